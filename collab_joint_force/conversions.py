@@ -1,0 +1,124 @@
+"""Messages <-> numpy, joint-name matching and input checks (no node needed to test them).
+
+Every function here raises :class:`MessageError` with a one-line reason when a message does not
+fit; nodes log that reason (rate-limited), count it in diagnostics and drop the message, so a
+bad message never reaches an estimate or a command.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, Optional, Sequence, Tuple
+
+import numpy as np
+
+#: Magnitudes beyond these are treated as garbage, not physics (rad, rad/s, Nm).
+ABSURD = {'position': 1.0e3, 'velocity': 1.0e4, 'effort': 1.0e5}
+
+
+class MessageError(ValueError):
+    """A message was rejected; ``str(err)`` is the reason."""
+
+
+def stamp_to_sec(stamp: Any) -> float:
+    """builtin_interfaces/Time -> seconds (float)."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def sec_to_stamp(t: float, stamp: Any) -> Any:
+    """Fill ``stamp`` (builtin_interfaces/Time) from seconds and return it."""
+    ns = int(round(t * 1e9))
+    stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+    return stamp
+
+
+class JointMatcher:
+    """Match the names of incoming JointState messages to a configured joint order.
+
+    The index map is cached against the last name list seen, so the hot path is one list
+    comparison when a publisher keeps its order (as every real one does).
+    """
+
+    def __init__(self, names: Sequence[str]) -> None:
+        if not names:
+            raise ValueError('at least one joint name is needed')
+        if len(set(names)) != len(names):
+            raise ValueError(f'duplicate joint names in {list(names)}')
+        self.names = list(names)
+        self._last: Optional[list] = None
+        self._index: Optional[np.ndarray] = None
+
+    def index(self, msg_names: Sequence[str]) -> np.ndarray:
+        """Indices into the message arrays in configured order; MessageError if they misfit."""
+        names = list(msg_names)
+        if names == self._last and self._index is not None:
+            return self._index
+        if len(set(names)) != len(names):
+            raise MessageError(f'duplicate joint names {names}')
+        where: Dict[str, int] = {n: i for i, n in enumerate(names)}
+        missing = [n for n in self.names if n not in where]
+        if missing:
+            raise MessageError(f'joint names {missing} missing from message names {names}')
+        self._index = np.array([where[n] for n in self.names], dtype=np.intp)
+        self._last = names
+        return self._index
+
+
+def _field(msg: Any, name: str, n_msg: int, idx: np.ndarray, required: bool) -> np.ndarray:
+    values = getattr(msg, name)
+    if len(values) == 0 and not required:
+        return np.zeros(len(idx))
+    if len(values) != n_msg:
+        raise MessageError(f'{name} has {len(values)} entries for {n_msg} names')
+    arr = np.asarray(values, dtype=float)[idx]
+    if not np.all(np.isfinite(arr)):
+        raise MessageError(f'non-finite {name} {arr.tolist()}')
+    if np.any(np.abs(arr) > ABSURD[name]):
+        raise MessageError(f'absurd {name} {arr.tolist()} (limit {ABSURD[name]:g})')
+    return arr
+
+
+def joint_state_arrays(msg: Any, matcher: JointMatcher,
+                       need: Tuple[str, ...] = ('position', 'velocity', 'effort')
+                       ) -> Tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """sensor_msgs/JointState -> (t, q, qd, tau) in configured joint order.
+
+    Fields named in ``need`` must be present with one entry per name; others may be empty
+    (then zeros). Non-finite or absurd values, wrong lengths and missing names raise.
+    """
+    idx = matcher.index(msg.name)
+    n_msg = len(msg.name)
+    t = stamp_to_sec(msg.header.stamp)
+    if t <= 0.0:
+        raise MessageError(f'stamp {t:.9f} s is not set')
+    q = _field(msg, 'position', n_msg, idx, 'position' in need)
+    qd = _field(msg, 'velocity', n_msg, idx, 'velocity' in need)
+    tau = _field(msg, 'effort', n_msg, idx, 'effort' in need)
+    return t, q, qd, tau
+
+
+def float_array(msg: Any, n: int, what: str) -> np.ndarray:
+    """std_msgs/Float64MultiArray -> array of length ``n``, all finite, or MessageError."""
+    data = msg.data
+    if len(data) != n:
+        raise MessageError(f'{what} has {len(data)} entries, expected {n}')
+    arr = np.asarray(data, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise MessageError(f'non-finite {what} {arr.tolist()}')
+    return arr
+
+
+def fill_joint_state(msg: Any, t: float, names: Sequence[str], position: Sequence[float] = (),
+                     velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> Any:
+    """Fill a sensor_msgs/JointState in place (arrays as plain float lists) and return it."""
+    sec_to_stamp(t, msg.header.stamp)
+    msg.name = list(names)
+    msg.position = [float(v) for v in position]
+    msg.velocity = [float(v) for v in velocity]
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def all_finite(values: Sequence[float]) -> bool:
+    """True when every value is a finite number."""
+    return all(math.isfinite(v) for v in values)

@@ -1,0 +1,1 @@
+"""Pure-numpy core of collab_joint_force (no rclpy)."""

@@ -1,0 +1,8 @@
+"""Thin ROS 2 nodes: parameters, message conversion, calls into the core, publishing."""
+
+#: node name -> module with its SCHEMA and main(); one YAML of defaults each in config/.
+NODE_MODULES = {
+    'sim_bridge': 'collab_joint_force.nodes.sim_bridge',
+    'observer': 'collab_joint_force.nodes.observer',
+    'impedance_controller': 'collab_joint_force.nodes.impedance_controller',
+}
