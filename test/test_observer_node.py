@@ -1,0 +1,139 @@
+"""The observer node in-process: estimates, name matching, bad input, runtime gains."""
+
+from __future__ import annotations
+
+import math
+
+from conftest import spin_future, spin_until
+
+
+def _observer(context: object, **overrides: object):
+    from rclpy.parameter import Parameter
+    from collab_joint_force.nodes.observer import ObserverNode
+    return ObserverNode(context=context,
+                        parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+
+
+class _Feed:
+    """Publishes synthetic joint states of a link held still under gravity plus tau_ext."""
+
+    def __init__(self, context: object) -> None:
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Bool
+        from collab_joint_force import qos
+        self.node = Node('observer_feed', context=context)
+        self.pub = self.node.create_publisher(JointState, 'joint_states', qos.CONTROL_PUB)
+        self.out: list = []
+        self.contact: list = []
+        self.node.create_subscription(JointState, 'external_torque', self.out.append,
+                                      qos.CONTROL_SUB)
+        self.node.create_subscription(Bool, 'contact', lambda m: self.contact.append(m.data),
+                                      qos.STATE)
+        self.t = 100.0
+        self.names = ['joint1']
+
+    def send(self, tau_ext: float, q: float = 0.3, **override: object) -> None:
+        from sensor_msgs.msg import JointState
+        from collab_joint_force.conversions import fill_joint_state
+        from collab_joint_force.core.dynamics import SingleJoint
+        self.t += 0.002
+        # link at rest: tau_j + tau_ext = G(q)
+        tau = float(SingleJoint().gravity(q)) - tau_ext
+        msg = fill_joint_state(JointState(), self.t, self.names, [q], [0.0], [tau])
+        for k, v in override.items():
+            setattr(msg, k, v)
+        self.pub.publish(msg)
+
+
+def _run(executor: object, feed: _Feed, tau_ext: float, n: int) -> None:
+    start = len(feed.out)
+    sent = [0]
+
+    def done() -> bool:
+        if sent[0] < n and len(feed.out) >= start + sent[0]:
+            feed.send(tau_ext)
+            sent[0] += 1
+        return len(feed.out) >= start + n
+    assert spin_until(executor, done, timeout=20.0), f'{len(feed.out) - start} of {n} outputs'
+
+
+def test_estimates_step_and_flags_contact(context: object, executor: object) -> None:
+    node = _observer(context)
+    feed = _Feed(context)
+    executor.add_node(node)
+    executor.add_node(feed.node)
+    assert spin_until(executor, lambda: feed.pub.get_subscription_count() > 0, timeout=5.0)
+    _run(executor, feed, 0.0, 50)
+    assert abs(feed.out[-1].effort[0]) < 1e-6
+    _run(executor, feed, 3.0, 300)
+    est = feed.out[-1]
+    assert est.name == ['joint1']
+    assert abs(est.effort[0] - 3.0) < 1e-3, est.effort
+    assert spin_until(executor, lambda: bool(feed.contact) and feed.contact[-1], timeout=2.0)
+
+
+def test_bad_input_never_reaches_the_estimate(context: object, executor: object) -> None:
+    node = _observer(context)
+    feed = _Feed(context)
+    executor.add_node(node)
+    executor.add_node(feed.node)
+    assert spin_until(executor, lambda: feed.pub.get_subscription_count() > 0, timeout=5.0)
+    _run(executor, feed, 1.0, 200)
+    before = len(feed.out)
+    for bad in ({'position': [math.nan]}, {'effort': [math.inf]}, {'name': ['other']},
+                {'name': ['joint1', 'joint1'], 'position': [0.3, 0.3]},
+                {'velocity': [0.0, 1.0]}, {'position': [1e9]}):
+        feed.send(1.0, **bad)
+        executor.spin_once(timeout_sec=0.05)
+    spin_until(executor, lambda: False, timeout=0.3)
+    assert len(feed.out) == before, 'a rejected message produced an estimate'
+    _run(executor, feed, 1.0, 20)
+    assert all(math.isfinite(m.effort[0]) for m in feed.out)
+    assert abs(feed.out[-1].effort[0] - 1.0) < 0.02
+
+
+def test_runtime_gains_bumpless_and_validated(context: object, executor: object) -> None:
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    node = _observer(context)
+    feed = _Feed(context)
+    executor.add_node(node)
+    executor.add_node(feed.node)
+    client_node = Node('observer_param_client', context=context)
+    executor.add_node(client_node)
+    client = AsyncParameterClient(client_node, 'observer')
+    assert spin_until(executor, client.services_are_ready, timeout=10.0)
+    assert spin_until(executor, lambda: feed.pub.get_subscription_count() > 0, timeout=5.0)
+    _run(executor, feed, 2.0, 300)
+    before = feed.out[-1].effort[0]
+    res = spin_future(executor, client.set_parameters([Parameter('Ka', value=8000.0),
+                                                       Parameter('Kb', value=0.0225)]))
+    assert all(r.successful for r in res.results), res
+    _run(executor, feed, 2.0, 1)
+    assert abs(feed.out[-1].effort[0] - before) < 1e-3, 'gain change moved the estimate'
+    # outside the accuracy region wn * dt <= 1 at the 2 ms nominal period: Ka > 250000
+    res = spin_future(executor, client.set_parameters([Parameter('Ka', value=1e6)]))
+    assert not res.results[0].successful and '250000' in res.results[0].reason, res
+    assert node.params['Ka'] == 8000.0
+    res = spin_future(executor, client.set_parameters([Parameter('Ka', value=math.nan)]))
+    assert not res.results[0].successful
+    # non-gain parameters: whole reconfiguration, still bumpless, contact flag kept
+    _run(executor, feed, 2.0, 5)
+    before = feed.out[-1].effort[0]
+    res = spin_future(executor, client.set_parameters_atomically(
+        [Parameter('collision_threshold', value=0.5), Parameter('max_gap', value=0.1)]))
+    assert res.result.successful, res.result.reason
+    _run(executor, feed, 2.0, 1)
+    assert abs(feed.out[-1].effort[0] - before) < 1e-3
+    assert node.core.detector.contact.all() and node.core.detector.params.threshold == 0.5
+
+
+def test_refuses_to_start_with_unstable_gains(context: object) -> None:
+    import pytest
+    from collab_joint_force.params import ConfigError
+    with pytest.raises(ConfigError, match='250000'):
+        _observer(context, Ka=1e6)
+    with pytest.raises(ConfigError, match='zeta|Kb'):
+        _observer(context, Ka=2000.0, Kb=0.001)

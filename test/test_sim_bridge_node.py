@@ -1,0 +1,120 @@
+"""The sim_bridge node in-process: rate, following commands, contact torque, runtime parameters."""
+
+from __future__ import annotations
+
+import math
+
+from conftest import spin_future, spin_until
+
+
+def _bridge(context: object, **overrides: object):
+    from rclpy.parameter import Parameter
+    from collab_joint_force.nodes.sim_bridge import SimBridge
+    params = [Parameter(k, value=v) for k, v in overrides.items()]
+    return SimBridge(context=context, parameter_overrides=params)
+
+
+class _Probe:
+    """A node recording joint states and ground truth, able to publish position commands."""
+
+    def __init__(self, context: object) -> None:
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        from collab_joint_force import qos
+        self.node = Node('bridge_probe', context=context)
+        self.states: list = []
+        self.truth: list = []
+        self.node.create_subscription(JointState, 'joint_states', self.states.append,
+                                      qos.CONTROL_SUB)
+        self.node.create_subscription(JointState, 'sim_bridge/ground_truth', self.truth.append,
+                                      qos.STATE)
+        self.cmd = self.node.create_publisher(Float64MultiArray, 'position_command',
+                                              qos.CONTROL_PUB)
+
+    def command(self, q: float) -> None:
+        from std_msgs.msg import Float64MultiArray
+        self.cmd.publish(Float64MultiArray(data=[q]))
+
+    def field(self, name: str) -> float:
+        from collab_joint_force.nodes.sim_bridge import TRUTH_FIELDS
+        return self.truth[-1].position[TRUTH_FIELDS.index(name)]
+
+
+def test_wall_mode_publishes_at_rate(context: object, executor: object) -> None:
+    from collab_joint_force.conversions import stamp_to_sec
+    bridge = _bridge(context, rate=200.0)
+    probe = _Probe(context)
+    executor.add_node(bridge)
+    executor.add_node(probe.node)
+    assert spin_until(executor, lambda: len(probe.states) >= 60, timeout=10.0)
+    stamps = [stamp_to_sec(m.header.stamp) for m in probe.states[-50:]]
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    # the bridge's timer is 200 Hz; DDS delivery may drop a sample, not add one
+    assert 150.0 < rate < 210.0, f'measured {rate:.1f} Hz for 200 Hz'
+    msg = probe.states[-1]
+    assert msg.name == ['joint1'] and len(msg.position) == len(msg.effort) == 1
+    assert all(math.isfinite(v) for v in (*msg.position, *msg.velocity, *msg.effort))
+
+
+def test_lockstep_follows_command_and_reports_contact(context: object, executor: object) -> None:
+    bridge = _bridge(context, mode='lockstep', surface_position=0.1,
+                     surface_stiffness=10000.0, lockstep_timeout=0.01)
+    probe = _Probe(context)
+    executor.add_node(bridge)
+    executor.add_node(probe.node)
+    # free motion: command 0.05 rad, short of the surface at 0.1 rad
+    assert spin_until(executor, lambda: len(probe.states) > 0, timeout=5.0)
+    target = 0.05
+    n0 = len(probe.states)
+
+    def settled() -> bool:
+        probe.command(target)
+        return len(probe.states) > n0 + 500 and bool(probe.truth)
+    assert spin_until(executor, settled, timeout=30.0)
+    assert abs(probe.states[-1].position[0] - target) < 2e-3
+    assert probe.field('contact_force') == 0.0
+    # 0.1 rad into a 10000 N/m surface at 0.25 m: the joint presses, contact torque reported
+    target = 0.104
+    n1 = len(probe.states)
+
+    def pressed() -> bool:
+        probe.command(target)
+        return len(probe.states) > n1 + 1000
+    assert spin_until(executor, pressed, timeout=30.0)
+    k_joint = 10000.0 * 0.25 ** 2
+    force = probe.field('contact_force')
+    assert force > 0.5, f'contact force {force} Nm'
+    pen = probe.field('penetration')
+    assert abs(force - k_joint * pen) < 1e-6 + 0.01 * force
+    # the measured effort carries the contact torque (against gravity's G(q) as well)
+    assert probe.field('in_contact') == 1.0
+
+
+def test_runtime_parameters_validated(context: object, executor: object) -> None:
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    bridge = _bridge(context, mode='lockstep')
+    executor.add_node(bridge)
+    from rclpy.node import Node
+    client_node = Node('param_client', context=context)
+    executor.add_node(client_node)
+    client = AsyncParameterClient(client_node, 'sim_bridge')
+    assert spin_until(executor, lambda: client.services_are_ready(), timeout=10.0)
+    res = spin_future(executor, client.set_parameters(
+        [Parameter('disturbance', value='{type: nope}')]))
+    assert not res.results[0].successful and 'unknown type' in res.results[0].reason
+    res = spin_future(executor, client.set_parameters(
+        [Parameter('surface_stiffness', value=5e7)]))
+    assert not res.results[0].successful, 'a too-stiff surface must be refused'
+    assert 'stiff' in res.results[0].reason, res.results[0].reason
+    assert bridge.params['surface_stiffness'] == 10000.0
+    res = spin_future(executor, client.set_parameters_atomically(
+        [Parameter('surface_stiffness', value=2000.0), Parameter('rate', value=1000.0)]))
+    assert not res.result.successful and 'read-only' in res.result.reason
+    assert bridge.params['surface_stiffness'] == 10000.0
+    res = spin_future(executor, client.set_parameters(
+        [Parameter('surface_stiffness', value=2000.0),
+         Parameter('disturbance', value='{type: paper_eq15}')]))
+    assert all(r.successful for r in res.results)
+    assert bridge.plant.truth().kv == 2000.0
