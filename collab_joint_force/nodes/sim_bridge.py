@@ -86,8 +86,9 @@ SCHEMA = [
     Param('effort_noise_std', 0.01, 'torque measurement noise', 'Nm', 0.0, 10.0),
     Param('effort_bias', 0.0, 'torque measurement bias', 'Nm', -10.0, 10.0),
     Param('motor_encoder_bits', 17, 'motor encoder resolution (0 = exact)', 'bit', 0, 32),
-    Param('link_encoder_bits', 19, 'link encoder resolution (0 = exact)', 'bit', 0, 32),
-    Param('servo_bandwidth_hz', 20.0, 'drive position servo bandwidth', 'Hz', 0.5, 200.0),
+    Param('link_encoder_bits', 21, 'link encoder resolution (0 = exact); with K_t = 1e4 Nm/rad '
+          '19 bits resolve only 0.12 Nm of joint torque, 21 bits 0.03 Nm', 'bit', 0, 32),
+    Param('servo_bandwidth_hz', 20.0, 'drive position servo bandwidth', 'Hz', 0.5, 70.0),
     Param('motor_coulomb', 0.5, 'motor-side Coulomb friction (link side)', 'Nm', 0.0, 20.0),
     Param('motor_viscous', 0.3, 'motor-side viscous friction (link side)', 'Nm s/rad', 0.0,
           20.0),
