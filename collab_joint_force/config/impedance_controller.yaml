@@ -1,0 +1,54 @@
+# Defaults of the impedance_controller node (generated from its schema by
+# tools/gen_config.py; test/test_config.py checks the two agree).
+impedance_controller:
+  ros__parameters:
+    # joints to control, matched by name, read-only at run time
+    joint_names: ["joint1"]
+    # link length, converts N/m at the link end to Nm/rad [m] [0.01, 5], read-only at run time
+    link_length: 0.25
+    # +1: the environment lies toward +q, -1: toward -q [-1, 1], read-only at run time
+    surface_side: 1
+    # force law: adaptive = variable impedance (ours), constant = the constant-impedance baseline (one of: adaptive, constant)
+    law: 'adaptive'
+    # admittance inertia (paper Table 1) [Nm s^2/rad] [0.001, 1000]
+    M: 1.2
+    # admittance damping (paper Table 1) [Nm s/rad] [0.01, 10000]
+    B: 45.0
+    # nominal environment stiffness at the link end (need not be right) [N/m] [10, 1e+07]
+    Kv: 10000.0
+    # adaptive damping update rate [1/sample] [0, 10]
+    sigma: 0.01
+    # stiffness at which M and B apply unscaled [N/m] [10, 1e+07]
+    k_design: 10000.0
+    # free-motion stiffness toward the reference [Nm/rad] [0, 100000]
+    K_free: 300.0
+    # time constant of the desired-force ramp at onset and on steps [s] [0.001, 10]
+    ramp_tau: 0.05
+    # observer bandwidth sqrt(Ka) the law compensates [rad/s] [0, 10000]
+    obs_wn: 44.7
+    # observer and servo lag compensation of the adaptive law (none = the paper read literally) (one of: predict, none)
+    lag_comp: 'predict'
+    # stiffest surface this configuration is meant for: fixed-gain laws (constant) are only stable below about 1.1e4 N/m with B = 45 [N/m] [10, 1e+07]
+    k_env_max: 100000.0
+    # lowest position command [rad] [-6.28319, 6.28319], read-only at run time
+    q_min: -3.141592653589793
+    # highest position command [rad] [-6.28319, 6.28319], read-only at run time
+    q_max: 3.141592653589793
+    # command velocity limit [rad/s] [0.001, 100], read-only at run time
+    v_max: 1.0
+    # command step limit per cycle [rad] [1e-06, 1], read-only at run time
+    step_max: 0.004
+    # largest desired force accepted (larger is clamped) [Nm] [0, 1000], read-only at run time
+    fd_max: 20.0
+    # force error beyond which the joint gives up and holds [Nm] [0.001, 1000], read-only at run time
+    ef_max: 10.0
+    # how long ef_max may be exceeded before holding [s] [0, 10], read-only at run time
+    ef_max_time: 0.2
+    # extra travel allowed after contact is lost [rad] [0, 1], read-only at run time
+    release_travel: 0.02
+    # inputs older than this hold the joint [s] [0.001, 10], read-only at run time
+    watchdog_timeout: 0.01
+    # a desired force older than this ramps to zero [s] [0.01, 1000], read-only at run time
+    desired_force_timeout: 2.0
+    # nominal joint_states period, for the stability checks [s] [1e-05, 1], read-only at run time
+    expected_period: 0.002

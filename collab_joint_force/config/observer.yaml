@@ -1,0 +1,44 @@
+# Defaults of the observer node (generated from its schema by
+# tools/gen_config.py; test/test_config.py checks the two agree).
+observer:
+  ros__parameters:
+    # joints to observe, matched by name, read-only at run time
+    joint_names: ["joint1"]
+    # rigid-body model of the links (one of: single_joint, two_link), read-only at run time
+    model: 'single_joint'
+    # load at the link end (single_joint) [kg] [0, 100], read-only at run time
+    load_mass: 1.5
+    # link length (single_joint) [m] [0.01, 5], read-only at run time
+    link_length: 0.25
+    # link inertia beside the point load (plus reflected motor inertia when effort is motor torque) [kg m^2] [0, 100], read-only at run time
+    inertia_extra: 0.0
+    # observer order: 2 = paper eqs. 5-7, 1 = De Luca first order [1, 2]
+    order: 2
+    # second-order gain: wn = sqrt(Ka) [1/s^2] [0.001, 1e+07]
+    Ka: 2000.0
+    # second-order damping gain: zeta = Kb sqrt(Ka) / 2 [s] [1e-06, 10]
+    Kb: 0.045
+    # first-order gain (bandwidth) [1/s] [0.001, 10000]
+    K1: 50.0
+    # contact when |estimate| exceeds this [Nm] [0.0001, 1000]
+    collision_threshold: 0.3
+    # contact released below this fraction of the threshold [0.01, 1]
+    release_ratio: 0.5
+    # time above threshold before contact is flagged [s] [0, 1]
+    min_duration: 0.004
+    # subtract the friction model from the estimate
+    friction_compensation: true
+    # Coulomb friction of the model [Nm] [0, 100]
+    friction_coulomb: 0.0
+    # viscous friction of the model [Nm s/rad] [0, 100]
+    friction_viscous: 0.0
+    # velocity of the smooth sign tanh(v / v_eps) [rad/s] [1e-06, 10]
+    friction_v_eps: 0.01
+    # re-zero the estimate with this time constant while no contact is flagged (0 = off) [s] [0, 10000]
+    bias_time_constant: 0.0
+    # nominal joint_states period, for the gain checks [s] [1e-05, 1], read-only at run time
+    expected_period: 0.002
+    # a longer gap between stamps resets the observer [s] [0.0001, 10]
+    max_gap: 0.05
+    # steady publishing rate of the contact flag [Hz] [0.1, 1000], read-only at run time
+    contact_rate: 10.0

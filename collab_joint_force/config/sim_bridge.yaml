@@ -1,0 +1,60 @@
+# Defaults of the sim_bridge node (generated from its schema by
+# tools/gen_config.py; test/test_config.py checks the two agree).
+sim_bridge:
+  ros__parameters:
+    # name of the simulated joint, read-only at run time
+    joint_names: ["joint1"]
+    # clock: wall = real time at rate; lockstep = simulated time, publishes /clock, steps when the command arrives (one of: wall, lockstep), read-only at run time
+    mode: 'wall'
+    # joint_states rate (the paper: T = 2 ms) [Hz] [10, 5000], read-only at run time
+    rate: 500.0
+    # lockstep: wall time to wait for a command before stepping anyway [s] [0.0001, 10]
+    lockstep_timeout: 0.05
+    # initial link angle (0 = horizontal) [rad] [-3.14159, 3.14159], read-only at run time
+    q0: 0.0
+    # seed of the sensor noise [0, 2.14748e+09], read-only at run time
+    seed: 0
+    # lowest accepted position command (clamped) [rad] [-6.28319, 6.28319], read-only at run time
+    q_min: -3.141592653589793
+    # highest accepted position command (clamped) [rad] [-6.28319, 6.28319], read-only at run time
+    q_max: 3.141592653589793
+    # a command older than this is reported stale (the servo keeps holding it) [s] [0.001, 60], read-only at run time
+    command_timeout: 0.1
+    # contact surface position qe [rad] [-3.14159, 3.14159]
+    surface_position: 0.2
+    # profile added to surface_position, YAML flow, e.g. {type: sine, amplitude: 0.0087, freq_hz: 0.2} (empty = still)
+    surface_motion: ''
+    # surface stiffness at the link end (0 = no surface) [N/m] [0, 1e+08]
+    surface_stiffness: 10000.0
+    # profile of the stiffness overriding surface_stiffness, YAML flow, e.g. {type: paper_eq16} (empty = constant)
+    stiffness_schedule: ''
+    # surface damping at the link end [N s/m] [0, 10000]
+    surface_damping: 0.0
+    # +1: the surface lies toward +q, -1: toward -q [-1, 1]
+    surface_side: 1
+    # external torque profile on the link, YAML flow, e.g. {type: paper_eq15} (empty = none)
+    disturbance: ''
+    # load at the link end (paper Table 1) [kg] [0, 50], read-only at run time
+    link_mass: 1.5
+    # link length (paper Table 1) [m] [0.01, 2], read-only at run time
+    link_length: 0.25
+    # reported effort: joint_torque = K_t (theta - q) from the two encoders; motor_current = the motor torque (sensorless) (one of: joint_torque, motor_current)
+    effort_source: 'joint_torque'
+    # torque measurement noise [Nm] [0, 10]
+    effort_noise_std: 0.01
+    # torque measurement bias [Nm] [-10, 10]
+    effort_bias: 0.0
+    # motor encoder resolution (0 = exact) [bit] [0, 32]
+    motor_encoder_bits: 17
+    # link encoder resolution (0 = exact); with K_t = 1e4 Nm/rad 19 bits resolve only 0.12 Nm of joint torque, 21 bits 0.03 Nm [bit] [0, 32]
+    link_encoder_bits: 21
+    # drive position servo bandwidth [Hz] [0.5, 70]
+    servo_bandwidth_hz: 20.0
+    # motor-side Coulomb friction (link side) [Nm] [0, 20]
+    motor_coulomb: 0.5
+    # motor-side viscous friction (link side) [Nm s/rad] [0, 20]
+    motor_viscous: 0.3
+    # link-side Coulomb friction [Nm] [0, 20]
+    link_coulomb: 0.05
+    # link-side viscous friction [Nm s/rad] [0, 20]
+    link_viscous: 0.02

@@ -1,0 +1,123 @@
+"""Helpers of the impedance force controller: a second-order lag and a stiffness estimator.
+
+Pure numpy, vectorized over arrays of any shape, dt explicit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class Lag2:
+    """Second-order low-pass ``y'' = wn^2 (u - y) - 2 zeta wn y'`` (semi-implicit Euler).
+
+    ``wn`` may be an array broadcastable to the signal shape (one bandwidth per row).  The
+    controller uses it as the model of the force observer's lag (``obs_wn``), so that the
+    desired force and the positions fed to the stiffness estimator are delayed like the
+    observer's estimate ``tau_ext_hat`` is, and as a filtered differentiator (``yd``).
+    """
+
+    def __init__(self, shape: tuple[int, ...], wn: np.ndarray | float, zeta: float) -> None:
+        self.set_params(wn, zeta)
+        self.y = np.zeros(shape)
+        self.yd = np.zeros(shape)
+
+    def set_params(self, wn: np.ndarray | float, zeta: float) -> None:
+        self.wn = np.asarray(wn, dtype=float)
+        self.zeta = float(zeta)
+        self._wn2 = self.wn * self.wn
+        self._c1 = 2.0 * self.zeta * self.wn
+
+    def update(self, u: np.ndarray, dt: float) -> np.ndarray:
+        self.yd += (self._wn2 * (u - self.y) - self._c1 * self.yd) * dt
+        self.y += self.yd * dt
+        return self.y
+
+
+class StiffnessEstimator:
+    """Environment stiffness from increments: recursive least squares with forgetting.
+
+    Over a window of at most ``window`` seconds the force and the (lag-matched) position move
+    by ``dF`` and ``dx``; when both are significant (``|dF| >= df_min``, ``|dx| >= dx_min``)
+    and of the same sign (a spring), that increment is one sample of ``dF = k dx`` (the
+    unknown surface position cancels) and
+
+        num <- lam num + dF dx,   den <- lam den + dx^2,   k = num / den
+
+    i.e. scalar RLS with forgetting ``lam`` per informative increment (no forgetting without
+    excitation, so the estimate neither drifts nor winds up its covariance at steady state).
+    The anchor is re-taken after each decided increment (used, or rejected for the wrong
+    sign), after a force change ``|dF| >= df_break`` without motion or against it (a stiffness
+    change or a moving surface, not information on ``k``; flagged in ``brk``), after
+    ``window`` seconds and while inactive.  ``k`` is
+    bounded to ``[k_lo, k_hi]``.  All arrays have the shape given at construction.
+    """
+
+    def __init__(self, shape: tuple[int, ...], k0: float, k_lo: float, k_hi: float,
+                 forget: float, df_min: float, dx_min: float, window: float,
+                 df_break: float = 0.15) -> None:
+        self.shape = shape
+        self.k_lo, self.k_hi = float(k_lo), float(k_hi)
+        self.forget, self.df_min, self.dx_min = float(forget), float(df_min), float(dx_min)
+        self.df_break = float(df_break)
+        self.window = float(window)
+        self.reset(k0)
+
+    def reset(self, k0: float | np.ndarray) -> None:
+        self.k = np.broadcast_to(np.asarray(k0, dtype=float), self.shape).copy()
+        self.num = np.zeros(self.shape)
+        self.den = np.zeros(self.shape)
+        self.xa = np.zeros(self.shape)
+        self.fa = np.zeros(self.shape)
+        self.age = np.zeros(self.shape)
+        self.armed = np.zeros(self.shape, dtype=bool)
+        self.unarmed = ~self.armed
+        self.brk = None
+        self.samples = np.zeros(self.shape, dtype=np.int64)
+
+    def restart(self, mask: np.ndarray, k: np.ndarray) -> None:
+        """Forget the data of the entries in ``mask`` (bool, broadcastable), keep ``k`` there."""
+        self.k = np.where(mask, k, self.k)
+        self.num = np.where(mask, 0.0, self.num)
+        self.den = np.where(mask, 0.0, self.den)
+        self.unarmed = self.unarmed | mask
+
+    def update(self, x: np.ndarray, f: np.ndarray, active: np.ndarray, dt: float,
+               learn: np.ndarray | bool = True) -> np.ndarray:
+        """Feed lag-matched position ``x`` and force ``f``; returns ``k``.
+
+        ``active``: entries in contact (anchors follow the signals elsewhere); ``learn``:
+        entries whose increments may change ``k``.  ``self.brk`` flags the entries where a
+        force change without motion (a model change) was seen in this update.
+        """
+        dx = x - self.xa
+        df = f - self.fa
+        big_f = np.abs(df) >= self.df_min
+        big_f &= self.armed
+        rearm = self.age > self.window
+        rearm |= self.unarmed
+        if np.count_nonzero(big_f):
+            moved = np.abs(dx) >= self.dx_min
+            decided = big_f & moved
+            spring = df * dx > 0.0
+            ev = decided & spring & learn
+            if np.count_nonzero(ev):
+                lam = self.forget
+                self.num = np.where(ev, lam * self.num + df * dx, self.num)
+                self.den = np.where(ev, lam * self.den + dx * dx, self.den)
+                k = self.num / np.where(ev, self.den, 1.0)
+                self.k = np.where(ev, np.minimum(np.maximum(k, self.k_lo), self.k_hi), self.k)
+                self.samples = self.samples + ev
+            brk = big_f & (np.abs(df) >= self.df_break) & ~(moved & spring)
+            rearm = rearm | decided | brk
+            self.brk = brk
+        else:
+            self.brk = None
+        self.age += dt
+        if np.count_nonzero(rearm):
+            self.xa = np.where(rearm, x, self.xa)
+            self.fa = np.where(rearm, f, self.fa)
+            self.age = np.where(rearm, 0.0, self.age)
+        self.armed = active
+        self.unarmed = ~active
+        return self.k

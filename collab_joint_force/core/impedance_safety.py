@@ -1,0 +1,244 @@
+"""Parameters, their validation, output safety and the status record of the force controller.
+
+Pure numpy, vectorized over joints, no clock; the control law is in ``impedance.py``.
+
+:func:`check_params` rejects, naming the limit (derivation in ``impedance.py``):
+
+* ``T*B/M >= 1`` (explicit integration of the admittance pole ``-B/M``);
+* ``sigma >= T*B/M``: Routh limit of the adaptive damping loop, whose characteristic
+  polynomial ``T M s^3 + T B s^2 + rho k_d T s + rho k_d sigma`` is stable iff
+  ``sigma < T B / M``, whatever ``rho = k / k_hat`` (M_s, B_s scale together);
+* a crossover above ``wc_max_ratio*obs_wn``: ``k_design L^2 / B`` for the scheduled law,
+  ``k_env_max L^2 / B`` for fixed gains (constant law, unscheduled adaptive law): with the
+  paper's B = 45 and a 44.7 rad/s observer fixed gains are stable only up to ~1.1e4 N/m;
+* free motion: damping ratio ``B / (2 sqrt(K_free M)) < 0.7``, ``sqrt(K_free/M) T >= 0.5``;
+* malformed values (non-finite, non-positive, unknown law / lag_comp, empty ranges).
+
+:func:`clamp_output` applies the step-per-cycle / velocity and position limits and returns the
+velocity consistent with the clamped motion (back-calculation anti-windup).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any, NamedTuple, Sequence
+
+import numpy as np
+
+CLAMP_POS = 1      # position limit
+CLAMP_VEL = 2      # command velocity limit
+CLAMP_STEP = 4     # step per cycle limit
+CLAMP_TRAVEL = 8   # release extra-travel bound
+
+PHASE_FREE = 0
+PHASE_ONSET = 1
+PHASE_CONTACT = 2
+PHASE_RELEASE = 3
+PHASE_HOLD = 4
+PHASE_NAMES = ('free', 'onset', 'contact', 'release', 'hold')
+
+
+@dataclass(frozen=True)
+class ImpedanceConfig:
+    """Parameters of ``ImpedanceController`` (SI units, joint space unless noted).
+
+    The defaults are the shipped tuning (``bench/controller_offline.py``): the same gains on
+    every surface.  ``M``, ``B`` are the paper's (Table 1) taken as joint-space admittance.
+    """
+
+    law: str = 'adaptive'          # 'adaptive' (shipped) or 'constant' (baseline)
+    M: float = 1.2                 # admittance inertia [Nm s^2/rad] (paper Table 1)
+    B: float = 45.0                # admittance damping [Nm s/rad] (paper Table 1)
+    Kv: float = 10000.0            # nominal environment stiffness [N/m at the link end]
+    k_design: float = 10000.0      # stiffness at which M, B apply unscaled [N/m]
+    sigma: float = 0.01            # adaptive damping rate, Phi += sigma ef / B per sample
+    phi_band: float = 0.1          # Phi grows only while |ef| < phi_band (unwinds always) [Nm]
+    phi_max: float = 0.3           # bound on Phi [rad/s]
+    K_free: float = 300.0          # free-motion stiffness [Nm/rad]
+    ramp_tau: float = 0.05         # onset / Fd-step ramp time constant [s]
+    fd_rate_max: float = 20.0      # Fd rate passed through unramped [Nm/s]
+    fd_max: float = 20.0           # desired force bound [Nm]
+    ef_max: float = 10.0           # force error beyond which a joint gives up and holds [Nm]
+    ef_max_time: float = 0.2       # ... for that long [s]
+    release_travel: float = 0.02   # extra travel allowed after contact is lost [rad]
+    release_timeout: float = 0.5   # time in release before returning to free motion [s]
+    q_min: float | Sequence[float] = -math.pi   # position limits [rad]
+    q_max: float | Sequence[float] = math.pi
+    v_max: float = 1.0             # command velocity limit [rad/s]
+    step_max: float = 0.004        # command step limit per cycle [rad]
+    dt_max: float = 0.02           # longer periods are integrated as dt_max [s]
+    dt_nominal: float = 0.002      # period the parameters are checked at [s]
+    lag_comp: str = 'predict'      # observer / servo lag compensation: 'predict' or 'none'
+    obs_wn: float = 44.7           # observer lag model: wn [rad/s] (paper Ka = 2000)
+    obs_zeta: float = 1.0          # ... and damping ratio
+    servo_delay: float = 0.013     # position servo delay (predict: force predicted ahead) [s]
+    wc_max_ratio: float = 0.35     # crossover limit relative to obs_wn (check_params)
+    k_min: float = 100.0           # stiffness estimate bounds [N/m]
+    k_max: float = 1.0e6
+    k_env_max: float = 1.0e5       # stiffest surface this configuration is meant for [N/m]
+    k_fall_tau: float = 0.1        # the gains' stiffness falls at most e-fold per this [s]
+    est_forget: float = 0.7        # estimator forgetting per informative increment
+    est_df_min: float = 0.03       # estimator force increment threshold [Nm]
+    est_df_break: float = 0.15     # force change without motion = stiffness change [Nm]
+    est_dx_min: float = 2.0e-5     # estimator position increment threshold [rad]
+    est_window: float = 0.3        # longest increment [s]
+    est_f_gate: float = 0.04       # estimator active above this force [Nm]
+    est_every: int = 4             # estimator update every this many cycles
+    est_holdoff: float = 0.1       # after onset the estimate counts est_onset_bias times [s]
+    est_onset_bias: float = 2.0
+    est_open_time: float = 0.5     # the estimate learns this long after onset / a break [s]
+    est_fd_rate: float = 0.5       # ... and while |Fd'| exceeds this [Nm/s]
+    onset_stop: bool = True        # zero the admittance velocity at contact onset
+    schedule: bool = True          # adaptive: scale M, B with the stiffness estimate
+
+    def replace(self, **kw: Any) -> 'ImpedanceConfig':
+        return replace(self, **kw)
+
+
+class ImpedanceStatus(NamedTuple):
+    """What one controller step did, per joint (arrays of shape (n,)).
+
+    ``phase`` (``PHASE_*``, names in ``phase_names``), ``ef`` the force error against the
+    measured force (``Fd_eff - Fc``) [Nm], ``ef_ctrl`` the error the law integrates (with the
+    lag compensation), ``fd_eff`` the ramped desired force, ``force`` the measured force
+    ``Fc``, ``phi`` the adaptive term [rad/s], ``clamped`` a bit mask of ``CLAMP_*``, ``held``
+    the joints whose output was frozen this cycle, ``rejected`` the reasons (``'dt'``,
+    ``'nonfinite'``, ``'ef_max'``).  Properties: ``k_env`` the online environment stiffness
+    estimate (force vs. link angle) and ``k_gain`` the stiffness the gains are scheduled on
+    [N/m at the link end], ``damping`` the damping in use [Nm s/rad], ``gave_up`` joints
+    latched in hold by the force-error limit.
+    """
+
+    phase: np.ndarray
+    ef: np.ndarray
+    ef_ctrl: np.ndarray
+    fd_eff: np.ndarray
+    force: np.ndarray
+    phi: np.ndarray
+    clamped: np.ndarray
+    held: np.ndarray
+    rejected: tuple
+    k_env_joint: np.ndarray      # [Nm/rad]
+    k_gain_joint: np.ndarray     # [Nm/rad]
+    length2: float
+    damping_per_k: float         # B / k_design (adaptive) or 0 (constant: damping = B)
+    B: float
+
+    @property
+    def k_env(self) -> np.ndarray:
+        return self.k_env_joint / self.length2
+
+    @property
+    def k_gain(self) -> np.ndarray:
+        return self.k_gain_joint / self.length2
+
+    @property
+    def damping(self) -> np.ndarray:
+        if self.damping_per_k > 0.0:
+            return self.damping_per_k * self.k_gain_joint
+        return np.full(self.phase.shape, self.B)
+
+    @property
+    def gave_up(self) -> np.ndarray:
+        return self.phase == PHASE_HOLD
+
+    @property
+    def phase_names(self) -> list[str]:
+        return [PHASE_NAMES[int(p)] for p in self.phase]
+
+
+def clamp_output(q_new: np.ndarray, v_new: np.ndarray, q_prev: np.ndarray, dt: float,
+                 q_min: np.ndarray, q_max: np.ndarray, v_max: float,
+                 step_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Limit a command: step per cycle ``min(step_max, v_max dt)``, then position limits.
+
+    Returns ``(q_out, v_out, flags)``; ``v_out`` is the velocity consistent with the clamped
+    motion (back-calculation anti-windup: the caller writes both into the admittance state).
+    ``v_new`` must be the velocity that moved ``q_prev`` to ``q_new`` (``q_new = q_prev +
+    v_new dt``), so that a step within the limit implies a velocity within the limit.
+    """
+    step = min(step_max, v_max * dt)
+    dq = q_new - q_prev
+    if not (np.count_nonzero(np.abs(dq) > step) or np.count_nonzero(q_new < q_min)
+            or np.count_nonzero(q_new > q_max)):
+        return q_new, v_new, np.zeros(q_new.shape, dtype=np.int64)
+    dq_c = np.minimum(np.maximum(dq, -step), step)
+    q_out = np.minimum(np.maximum(q_prev + dq_c, q_min), q_max)
+    moved = dq_c != dq
+    flags = np.where(moved, CLAMP_STEP if step_max < v_max * dt else CLAMP_VEL, 0)
+    at_lim = q_out != q_prev + dq_c
+    flags = flags | np.where(at_lim, CLAMP_POS, 0)
+    v_out = np.where(at_lim, 0.0, np.where(moved, (q_out - q_prev) / dt, v_new))
+    return q_out, v_out, flags
+
+
+def _pos(cfg: Any, names: tuple, out: list[str], strict: bool = True) -> None:
+    for name in names:
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or (v <= 0 if strict else v < 0):
+            out.append(f'{name} = {v!r} must be finite and {">" if strict else ">="} 0')
+
+
+def check_params(cfg: Any, dt_nominal: float, link_length: float = 0.25) -> list[str]:
+    """Return the reasons ``cfg`` (an ``ImpedanceConfig``) is rejected at period ``dt_nominal``.
+
+    An empty list means accepted.  Each reason names the limit it violates (module docstring:
+    ``T*B/M < 1``, ``sigma < T*B/M``, crossover ``< wc_max_ratio*obs_wn``, free-motion
+    damping and discretization).  ``link_length`` converts N/m at the link end to Nm/rad.
+    """
+    r: list[str] = []
+    if cfg.lag_comp not in ('predict', 'none'):
+        r.append(f"lag_comp = {cfg.lag_comp!r} must be 'predict' or 'none'")
+    if cfg.law not in ('adaptive', 'constant'):
+        r.append(f"law = {cfg.law!r} must be 'adaptive' or 'constant'")
+    _pos(cfg, ('M', 'B', 'Kv', 'k_design', 'ramp_tau', 'v_max', 'step_max', 'fd_max',
+               'ef_max', 'release_travel', 'release_timeout', 'dt_max', 'dt_nominal', 'k_min',
+               'k_max', 'k_env_max', 'k_fall_tau', 'fd_rate_max', 'obs_wn', 'obs_zeta',
+               'wc_max_ratio', 'est_df_min', 'est_df_break', 'est_dx_min', 'est_window',
+               'est_onset_bias', 'est_fd_rate'), r)
+    _pos(cfg, ('sigma', 'phi_band', 'phi_max', 'K_free', 'ef_max_time', 'servo_delay',
+               'est_f_gate', 'est_holdoff', 'est_open_time'), r, strict=False)
+    for name, v in (('dt_nominal (argument)', dt_nominal), ('link_length', link_length)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            r.append(f'{name} = {v!r} must be finite and > 0')
+    if not (isinstance(cfg.est_every, int) and cfg.est_every >= 1):
+        r.append(f'est_every = {cfg.est_every!r} must be an integer >= 1')
+    if not (isinstance(cfg.est_forget, (int, float)) and 0.0 < cfg.est_forget <= 1.0):
+        r.append(f'est_forget = {cfg.est_forget!r} must be in (0, 1]')
+    if r:
+        return r
+    t_b_m = dt_nominal * cfg.B / cfg.M
+    if t_b_m >= 1.0:
+        r.append(f'T*B/M = {t_b_m:.3g} >= 1: explicit admittance integration limit')
+    if cfg.law == 'adaptive' and cfg.sigma >= t_b_m:
+        r.append(f'sigma = {cfg.sigma:.3g} >= T*B/M = {t_b_m:.3g}: Routh limit of the '
+                 'adaptive damping loop')
+    if cfg.K_free > 0:
+        wn = math.sqrt(cfg.K_free / cfg.M)
+        if wn * dt_nominal >= 0.5:
+            r.append(f'sqrt(K_free/M)*T = {wn * dt_nominal:.3g} >= 0.5: free-motion '
+                     'discretization limit')
+        if cfg.B / (2.0 * math.sqrt(cfg.K_free * cfg.M)) < 0.7:
+            r.append('free-motion damping ratio B/(2 sqrt(K_free M)) < 0.7')
+    length2 = float(link_length) ** 2
+    wc_lim = cfg.wc_max_ratio * cfg.obs_wn
+    if cfg.law == 'adaptive' and cfg.schedule:
+        wc = cfg.k_design * length2 / cfg.B
+        if wc > wc_lim:
+            r.append(f'crossover k_design*L^2/B = {wc:.3g} rad/s > wc_max_ratio*obs_wn = '
+                     f'{wc_lim:.3g} rad/s')
+    else:
+        wc = cfg.k_env_max * length2 / cfg.B
+        if wc > wc_lim:
+            r.append(f'crossover k_env_max*L^2/B = {wc:.3g} rad/s > wc_max_ratio*obs_wn '
+                     f'= {wc_lim:.3g} rad/s (fixed gains on the stiffest surface)')
+    if cfg.k_min >= cfg.k_max or not cfg.k_min <= cfg.Kv <= cfg.k_max \
+            or cfg.k_env_max > cfg.k_max:
+        r.append('need k_min <= Kv <= k_max, k_min < k_max and k_env_max <= k_max')
+    if cfg.step_max >= cfg.release_travel:
+        r.append('step_max must be < release_travel')
+    if not np.all(np.asarray(cfg.q_min, dtype=float) < np.asarray(cfg.q_max, dtype=float)):
+        r.append('q_min must be < q_max')
+    return r

@@ -1,0 +1,334 @@
+"""``impedance_controller``: desired force + observer estimate in, position command out.
+
+Subscribes ``joint_states`` (sensor_msgs/JointState), ``external_torque`` (the observer's
+JointState, effort = estimated external torque), ``contact`` (std_msgs/Bool), ``desired_force``
+(std_msgs/Float64MultiArray, Nm per joint, the paper's Fd) and the optional
+``reference_position`` (std_msgs/Float64MultiArray, the free-motion trajectory qd; without it qd
+holds the position at start). Publishes ``position_command`` (std_msgs/Float64MultiArray),
+``~/status`` (sensor_msgs/JointState as a named vector: ``name`` = ``<joint>/<field>`` for
+:data:`STATUS_FIELDS`, ``position`` the values, stamp = the joint state's) and ``/diagnostics``.
+
+It runs on the stamps of its inputs: one cycle per joint state, taken when the observer's
+estimate for that same stamp has arrived (an exact-time pair), so a lockstep simulation is
+deterministic. Watchdog: when the estimate lags the joint states by more than
+``watchdog_timeout`` (stamp time), or no joint state arrives for ``watchdog_timeout`` of wall
+time, the command holds the last safe position and the status says why; it resumes bumplessly.
+A ``desired_force`` older than ``desired_force_timeout`` is replaced by zero, which the law ramps
+out rather than steps.
+
+The law is :mod:`collab_joint_force.core.impedance`; this node only declares parameters,
+converts messages and publishes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from typing import Any, Dict, List, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64MultiArray
+
+from collab_joint_force import qos
+from collab_joint_force.conversions import (JointMatcher, MessageError, float_array,
+                                            joint_state_arrays)
+from collab_joint_force.core.impedance import ImpedanceConfig, ImpedanceController, PHASE_NAMES
+from collab_joint_force.core.impedance import check_params as check_law
+from collab_joint_force.nodes.runtime import Throttle, diagnostic_array, run
+from collab_joint_force.params import Config, NodeParameters, Param
+
+STATUS_FIELDS = ('phase', 'ef', 'fd_eff', 'force', 'k_env', 'damping', 'phi', 'clamped',
+                 'held', 'stale')
+_LAW_FIELDS = {f.name for f in dataclasses.fields(ImpedanceConfig)}
+
+SCHEMA = [
+    Param('joint_names', ['joint1'], 'joints to control, matched by name', read_only=True),
+    Param('link_length', 0.25, 'link length, converts N/m at the link end to Nm/rad', 'm',
+          0.01, 5.0, read_only=True),
+    Param('surface_side', 1, '+1: the environment lies toward +q, -1: toward -q', '', -1, 1,
+          read_only=True),
+    Param('law', 'adaptive', 'force law: adaptive = variable impedance (ours), constant = '
+          'the constant-impedance baseline', choices=('adaptive', 'constant')),
+    Param('M', 1.2, 'admittance inertia (paper Table 1)', 'Nm s^2/rad', 1e-3, 1e3),
+    Param('B', 45.0, 'admittance damping (paper Table 1)', 'Nm s/rad', 1e-2, 1e4),
+    Param('Kv', 10000.0, 'nominal environment stiffness at the link end (need not be right)',
+          'N/m', 10.0, 1e7),
+    Param('sigma', 0.01, 'adaptive damping update rate', '1/sample', 0.0, 10.0),
+    Param('k_design', 10000.0, 'stiffness at which M and B apply unscaled', 'N/m', 10.0, 1e7),
+    Param('K_free', 300.0, 'free-motion stiffness toward the reference', 'Nm/rad', 0.0, 1e5),
+    Param('ramp_tau', 0.05, 'time constant of the desired-force ramp at onset and on steps',
+          's', 1e-3, 10.0),
+    Param('obs_wn', 44.7, 'observer bandwidth sqrt(Ka) the law compensates', 'rad/s',
+          0.0, 1e4),
+    Param('lag_comp', 'predict', 'observer and servo lag compensation of the adaptive law '
+          '(none = the paper read literally)', choices=('predict', 'none')),
+    Param('k_env_max', 1.0e5, 'stiffest surface this configuration is meant for: fixed-gain '
+          'laws (constant) are only stable below about 1.1e4 N/m with B = 45', 'N/m',
+          10.0, 1e7),
+    # the safety envelope: fixed at startup, never widened from the open graph
+    Param('q_min', -math.pi, 'lowest position command', 'rad', -2 * math.pi, 2 * math.pi,
+          read_only=True),
+    Param('q_max', math.pi, 'highest position command', 'rad', -2 * math.pi, 2 * math.pi,
+          read_only=True),
+    Param('v_max', 1.0, 'command velocity limit', 'rad/s', 1e-3, 100.0, read_only=True),
+    Param('step_max', 0.004, 'command step limit per cycle', 'rad', 1e-6, 1.0,
+          read_only=True),
+    Param('fd_max', 20.0, 'largest desired force accepted (larger is clamped)', 'Nm', 0.0,
+          1e3, read_only=True),
+    Param('ef_max', 10.0, 'force error beyond which the joint gives up and holds', 'Nm',
+          1e-3, 1e3, read_only=True),
+    Param('ef_max_time', 0.2, 'how long ef_max may be exceeded before holding', 's', 0.0,
+          10.0, read_only=True),
+    Param('release_travel', 0.02, 'extra travel allowed after contact is lost', 'rad', 0.0,
+          1.0, read_only=True),
+    Param('watchdog_timeout', 0.01, 'inputs older than this hold the joint', 's', 1e-3,
+          10.0, read_only=True),
+    Param('desired_force_timeout', 2.0, 'a desired force older than this ramps to zero', 's',
+          1e-2, 1e3, read_only=True),
+    Param('expected_period', 0.002, 'nominal joint_states period, for the stability checks',
+          's', 1e-5, 1.0, read_only=True),
+]
+
+
+def law_config(cfg: Config) -> ImpedanceConfig:
+    """The core's configuration from a node configuration."""
+    kw = {k: v for k, v in cfg.items() if k in _LAW_FIELDS}
+    kw['dt_nominal'] = cfg['expected_period']
+    return ImpedanceConfig(**kw)
+
+
+def validate(cfg: Config) -> List[str]:
+    """Whole-configuration check: the law's stability condition and the envelope."""
+    reasons = []
+    if cfg['q_min'] >= cfg['q_max']:
+        reasons.append(f"q_min {cfg['q_min']:g} must be below q_max {cfg['q_max']:g} rad")
+    if cfg['surface_side'] == 0:
+        reasons.append('surface_side must be +1 or -1, got 0')
+    if not cfg['joint_names']:
+        reasons.append('joint_names must name at least one joint')
+    return reasons + check_law(law_config(cfg), cfg['expected_period'], cfg['link_length'])
+
+
+def _ns(stamp: Any) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class ImpedanceControllerNode(Node):
+    """The controller node; ``node_kwargs`` go to rclpy's Node (context, parameter_overrides)."""
+
+    def __init__(self, node_name: str = 'impedance_controller', **node_kwargs: Any) -> None:
+        super().__init__(node_name, **node_kwargs)
+        self.core: Optional[ImpedanceController] = None
+        self.params = NodeParameters(self, SCHEMA, validate, self._apply)
+        cfg = self.params.values
+        names = list(cfg['joint_names'])
+        self.n = len(names)
+        self.matcher = JointMatcher(names)
+        self.et_matcher = JointMatcher(names)
+        self._js: Dict[int, tuple] = {}     # stamp ns -> (t, q, qd), the last few
+        self._et: Dict[int, np.ndarray] = {}
+        self._et_last_ns = -1
+        self._t_prev: Optional[float] = None
+        self._q_ref: Optional[np.ndarray] = None
+        self._fd = np.zeros(self.n)
+        self._fd_time = -math.inf          # node clock (sim time under use_sim_time)
+        self._contact = False
+        self._js_wall = time.monotonic()
+        self._stale = ''
+        self.cycles = 0
+        self.holds = 0
+        self._bad = Throttle(1.0)
+        self._last_reason = ''
+        self._cmd = Float64MultiArray()
+        self._status = JointState()
+        self._status.name = [f'{j}/{f}' for j in names for f in STATUS_FIELDS]
+        self.cmd_pub = self.create_publisher(Float64MultiArray, 'position_command',
+                                             qos.CONTROL_PUB)
+        self.status_pub = self.create_publisher(JointState, '~/status', qos.STATE)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+                                 qos.CONTROL_SUB)
+        self.create_subscription(JointState, 'external_torque', self._on_estimate,
+                                 qos.CONTROL_SUB)
+        self.create_subscription(Bool, 'contact', self._on_contact, qos.STATE)
+        self.create_subscription(Float64MultiArray, 'desired_force', self._on_desired_force,
+                                 qos.CONTROL_SUB)
+        self.create_subscription(Float64MultiArray, 'reference_position', self._on_reference,
+                                 qos.CONTROL_SUB)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(max(cfg['watchdog_timeout'], 0.005), self._on_watchdog, clock=steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+
+    # ---------------------------------------------------------------- parameters
+    def _apply(self, cfg: Config, changed: Dict[str, Any]) -> None:
+        law = law_config(cfg)
+        if self.core is None:
+            self.core = ImpedanceController(law, len(cfg['joint_names']), cfg['link_length'],
+                                            cfg['surface_side'])
+            return
+        reasons = self.core.set_config(law)
+        if reasons:  # validated before; a core refusal here is a bug worth shouting about
+            self.get_logger().error('controller refused validated parameters: '
+                                    + '; '.join(reasons))
+
+    # ---------------------------------------------------------------- inputs
+    def _on_joint_state(self, msg: JointState) -> None:
+        self._js_wall = time.monotonic()
+        try:
+            t, q, qd, _ = joint_state_arrays(msg, self.matcher, need=('position',))
+        except MessageError as exc:
+            self._reject(f'joint_states: {exc}')
+            return
+        key = _ns(msg.header.stamp)
+        if self._q_ref is None:
+            self._q_ref = q.copy()
+            self.core.reset(q)
+        self._js[key] = (t, q, qd)
+        if len(self._js) > 8:
+            del self._js[next(iter(self._js))]
+        if key in self._et:
+            self._cycle(key)
+        elif self._et_last_ns >= 0 and key - self._et_last_ns > \
+                self.params['watchdog_timeout'] * 1e9:
+            self._hold(key, 'external_torque stale')
+
+    def _on_estimate(self, msg: JointState) -> None:
+        try:
+            idx = self.et_matcher.index(msg.name)
+            if len(msg.effort) != len(msg.name):
+                raise MessageError(f'{len(msg.effort)} efforts for {len(msg.name)} names')
+            tau = np.asarray(msg.effort, dtype=float)[idx]
+            if not np.all(np.isfinite(tau)):
+                raise MessageError(f'non-finite estimate {tau.tolist()}')
+        except MessageError as exc:
+            self._reject(f'external_torque: {exc}')
+            return
+        key = _ns(msg.header.stamp)
+        self._et_last_ns = max(self._et_last_ns, key)
+        self._et[key] = tau
+        if len(self._et) > 8:
+            del self._et[next(iter(self._et))]
+        if key in self._js:
+            self._cycle(key)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_contact(self, msg: Bool) -> None:
+        self._contact = bool(msg.data)
+
+    def _on_desired_force(self, msg: Float64MultiArray) -> None:
+        try:
+            fd = float_array(msg, self.n, 'desired_force')
+        except MessageError as exc:
+            self._reject(str(exc))
+            return
+        if np.any(fd < 0.0):
+            self._reject(f'desired_force {fd.tolist()} is negative: the contact cannot pull')
+            return
+        fd_max = self.params['fd_max']
+        if np.any(fd > fd_max):
+            self._reject(f'desired_force {fd.tolist()} above fd_max {fd_max:g} Nm: clamped')
+            fd = np.minimum(fd, fd_max)
+        self._fd = fd
+        self._fd_time = self._now()
+
+    def _on_reference(self, msg: Float64MultiArray) -> None:
+        try:
+            q = float_array(msg, self.n, 'reference_position')
+        except MessageError as exc:
+            self._reject(str(exc))
+            return
+        lo, hi = self.params['q_min'], self.params['q_max']
+        if np.any(q < lo) or np.any(q > hi):
+            self._reject(f'reference_position {q.tolist()} outside [{lo:g}, {hi:g}]: clamped')
+            q = np.clip(q, lo, hi)
+        self._q_ref = q
+
+    # ---------------------------------------------------------------- the cycle
+    def _cycle(self, key: int) -> None:
+        t, q, qd = self._js.pop(key)
+        tau = self._et.pop(key)
+        dt = 0.0 if self._t_prev is None else t - self._t_prev
+        if self._t_prev is not None and dt <= 0.0:
+            return  # a repeated or older stamp: that cycle was taken already
+        self._t_prev = t
+        fd = self._fd
+        if self._now() - self._fd_time > self.params['desired_force_timeout']:
+            fd = np.zeros(self.n)
+        if self._stale:
+            self.get_logger().info(f'inputs back after: {self._stale}; resuming')
+            self._stale = ''
+        if dt <= 0.0:
+            q_cmd = self.core.q_out.copy()
+            status = self.core.last_status
+        else:
+            q_cmd, status = self.core.step(dt, q, qd, tau, self._contact, fd, self._q_ref)
+        self.cycles += 1
+        self._publish(q_cmd, status, t_stamp_ns=key)
+
+    def _hold(self, key: Optional[int], reason: str) -> None:
+        if not self._stale:
+            self.get_logger().warning(f'holding position: {reason}')
+        self._stale = reason
+        self.holds += 1
+        q_cmd, status = self.core.hold(reason)
+        self._publish(q_cmd, status, key)
+
+    def _on_watchdog(self) -> None:
+        """Wall-time check of joint_states: report only. Without joint states there is
+        nothing to command from (the drive's servo keeps holding the last command), and a
+        command sent on a wall timer would advance a lockstep simulation out of turn."""
+        if self._q_ref is None:
+            return
+        if time.monotonic() - self._js_wall > self.params['watchdog_timeout'] * 2 + 0.05:
+            if not self._stale:
+                self.get_logger().warning('joint_states stale: holding the last command')
+            self._stale = 'joint_states stale'
+
+    def _publish(self, q_cmd: np.ndarray, status: Any, t_stamp_ns: Optional[int]) -> None:
+        self._cmd.data = q_cmd.tolist()
+        self.cmd_pub.publish(self._cmd)
+        st = self._status
+        if t_stamp_ns is not None:
+            st.header.stamp.sec, st.header.stamp.nanosec = divmod(t_stamp_ns, 1_000_000_000)
+        stale = np.full(self.n, 1.0 if self._stale else 0.0)
+        rows = [status.phase, status.ef, status.fd_eff, status.force, status.k_env,
+                status.damping, status.phi, status.clamped, status.held, stale]
+        st.position = np.column_stack([np.asarray(r, dtype=float) for r in rows]).ravel().tolist()
+        self.status_pub.publish(st)
+
+    def _reject(self, reason: str) -> None:
+        self._last_reason = reason
+        if self._bad.hit(time.monotonic()):
+            self.get_logger().warning(reason)
+
+    def _publish_diagnostics(self) -> None:
+        st = self.core.last_status
+        level = 2 if self._stale else (1 if self._bad.count else 0)
+        message = (f'holding: {self._stale}' if self._stale
+                   else (self._last_reason or 'ok'))
+        values = {'cycles': self.cycles, 'holds': self.holds, 'rejected': self._bad.count,
+                  'law': self.params['law'],
+                  'phase': [PHASE_NAMES[int(p)] for p in st.phase],
+                  'force_error': list(np.round(st.ef, 4)),
+                  'stiffness_estimate_N_per_m': list(np.round(st.k_env, 1))}
+        self.diag_pub.publish(diagnostic_array(
+            self.get_clock().now().to_msg(), f'{self.get_name()}: impedance controller',
+            'collab_joint_force', level, message, values))
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """``ros2 run collab_joint_force impedance_controller [--ros-args ...]``."""
+    return run(lambda ns: ImpedanceControllerNode(), 'Variable impedance force controller.',
+               argv)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

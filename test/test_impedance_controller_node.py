@@ -1,0 +1,195 @@
+"""The impedance_controller node in-process: closed loop, watchdog, bad input, parameters."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from conftest import spin_future, spin_until
+
+
+def _params(**kw: object) -> list:
+    from rclpy.parameter import Parameter
+    return [Parameter(k, value=v) for k, v in kw.items()]
+
+
+class _Rig:
+    """Feeds the controller synthetic joint states and estimates; records its commands."""
+
+    def __init__(self, context: object) -> None:
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Bool, Float64MultiArray
+        from collab_joint_force import qos
+        self.node = Node('controller_rig', context=context)
+        self.js = self.node.create_publisher(JointState, 'joint_states', qos.CONTROL_PUB)
+        self.et = self.node.create_publisher(JointState, 'external_torque', qos.CONTROL_PUB)
+        self.contact = self.node.create_publisher(Bool, 'contact', qos.STATE)
+        self.fd = self.node.create_publisher(Float64MultiArray, 'desired_force', qos.CONTROL_PUB)
+        self.cmds: list = []
+        self.status: list = []
+        self.node.create_subscription(Float64MultiArray, 'position_command',
+                                      lambda m: self.cmds.append(list(m.data)),
+                                      qos.CONTROL_SUB)
+        self.node.create_subscription(JointState, 'impedance_controller/status',
+                                      self.status.append, qos.STATE)
+        self.t = 50.0
+        self.q = 0.0
+
+    def cycle(self, tau_ext: float, with_estimate: bool = True) -> None:
+        from sensor_msgs.msg import JointState
+        from collab_joint_force.conversions import fill_joint_state
+        self.t += 0.002
+        self.js.publish(fill_joint_state(JointState(), self.t, ['joint1'], [self.q], [0.0],
+                                         [0.0]))
+        if with_estimate:
+            self.et.publish(fill_joint_state(JointState(), self.t, ['joint1'], [], [],
+                                             [tau_ext]))
+
+    def run(self, executor: object, n: int, tau_ext: float = 0.0,
+            with_estimate: bool = True) -> None:
+        start = len(self.cmds)
+        sent = [0]
+
+        # with estimates, one command per cycle comes back: send the next once it has;
+        # without, the controller answers only once its watchdog holds
+        expect = n if with_estimate else 1
+
+        def done() -> bool:
+            if sent[0] < n and (len(self.cmds) >= start + sent[0] or not with_estimate):
+                self.cycle(tau_ext, with_estimate)
+                sent[0] += 1
+            return sent[0] >= n and len(self.cmds) >= start + expect
+        assert spin_until(executor, done, timeout=20.0), f'{len(self.cmds) - start} of {n}'
+
+
+def _controller(context: object, **overrides: object):
+    from collab_joint_force.nodes.impedance_controller import ImpedanceControllerNode
+    return ImpedanceControllerNode(context=context, parameter_overrides=_params(**overrides))
+
+
+def _setup(context: object, executor: object, **overrides: object):
+    ctl = _controller(context, **overrides)
+    rig = _Rig(context)
+    executor.add_node(ctl)
+    executor.add_node(rig.node)
+    assert spin_until(executor, lambda: rig.js.get_subscription_count() > 0 and
+                      rig.et.get_subscription_count() > 0, timeout=5.0)
+    return ctl, rig
+
+
+def test_free_motion_holds_start_and_watchdog_holds(context: object, executor: object) -> None:
+    ctl, rig = _setup(context, executor)
+    rig.q = 0.1
+    rig.run(executor, 20)
+    assert all(abs(c[0] - 0.1) < 1e-6 for c in rig.cmds[-5:]), rig.cmds[-5:]
+    # the observer goes silent: the first joint state past the 10 ms watchdog holds
+    t_last_estimate = rig.t
+    n0 = len(rig.cmds)
+    rig.run(executor, 10, with_estimate=False)
+    assert len(rig.cmds) > n0, 'no command while the estimate is stale'
+    assert ctl.holds >= 1 and ctl._stale == 'external_torque stale'
+    held = [s for s in rig.status[-5:]]
+    stale_idx = held[-1].name.index('joint1/stale')
+    assert held[-1].position[stale_idx] == 1.0
+    # the hold came within 3 cycles of the estimate going stale (10 ms watchdog)
+    from collab_joint_force.conversions import stamp_to_sec
+    first = next(st for st in rig.status if st.position[stale_idx] == 1.0)
+    late = stamp_to_sec(first.header.stamp) - t_last_estimate
+    assert 0.01 < late <= 0.01 + 3 * 0.002 + 1e-9, f'held {late * 1e3:.1f} ms after'
+    assert abs(rig.cmds[-1][0] - 0.1) < 1e-6
+    rig.run(executor, 5)
+    assert ctl._stale == '' and abs(rig.cmds[-1][0] - 0.1) < 1e-6, 'no jump on resume'
+
+
+def test_bad_desired_force_rejected_and_never_nan(context: object, executor: object) -> None:
+    from std_msgs.msg import Float64MultiArray
+    ctl, rig = _setup(context, executor)
+    rig.run(executor, 5)
+    for bad in ([math.nan], [math.inf], [-1.0], [1.0, 2.0]):
+        rig.fd.publish(Float64MultiArray(data=bad))
+        rig.run(executor, 2)
+    assert ctl._bad.count >= 4
+    assert float(ctl._fd[0]) == 0.0
+    rig.fd.publish(Float64MultiArray(data=[1e6]))
+    rig.run(executor, 2)
+    assert float(ctl._fd[0]) == ctl.params['fd_max'], 'beyond fd_max is clamped'
+    assert all(math.isfinite(v) for c in rig.cmds for v in c)
+
+
+def test_parameters_runtime_and_envelope(context: object, executor: object) -> None:
+    from rclpy.node import Node
+    from rclpy.parameter_client import AsyncParameterClient
+    ctl, rig = _setup(context, executor)
+    client_node = Node('ctl_param_client', context=context)
+    executor.add_node(client_node)
+    client = AsyncParameterClient(client_node, 'impedance_controller')
+    assert spin_until(executor, client.services_are_ready, timeout=10.0)
+    rig.q = 0.05
+    rig.run(executor, 10)
+    before = rig.cmds[-1][0]
+    res = spin_future(executor, client.set_parameters(_params(B=60.0, sigma=0.02)))
+    assert all(r.successful for r in res.results), res
+    rig.run(executor, 3)
+    assert abs(rig.cmds[-1][0] - before) < 1e-6, 'gain change bumped the command'
+    # the fixed-gain baseline is refused for the default 1e5 N/m range, with the limit named,
+    # and accepted (bumplessly) once the range is declared within its stability limit
+    res = spin_future(executor, client.set_parameters(_params(law='constant')))
+    assert not res.results[0].successful and 'k_env_max' in res.results[0].reason, res
+    res = spin_future(executor, client.set_parameters_atomically(
+        _params(law='constant', k_env_max=1.0e4, lag_comp='none')))
+    assert res.result.successful, res.result.reason
+    rig.run(executor, 3)
+    assert ctl.core.cfg.law == 'constant' and abs(rig.cmds[-1][0] - before) < 1e-6
+    # a runtime attempt to widen the safety envelope is refused; gains stay tunable
+    res = spin_future(executor, client.set_parameters(_params(v_max=50.0)))
+    assert not res.results[0].successful and 'read-only' in res.results[0].reason
+    assert ctl.params['v_max'] == 1.0
+    res = spin_future(executor, client.set_parameters(_params(M=math.nan)))
+    assert not res.results[0].successful
+    res = spin_future(executor, client.set_parameters(_params(M=1.5)))
+    assert res.results[0].successful and ctl.core.cfg.M == 1.5
+
+
+def test_refuses_unstable_startup(context: object) -> None:
+    from collab_joint_force.params import ConfigError
+    # explicit admittance integration needs T B / M < 1: B = 1000 with M = 1.2 at 2 ms breaks it
+    with pytest.raises(ConfigError, match='B'):
+        _controller(context, B=1000.0)
+
+
+def test_closed_loop_tracks_force_on_sim_joint(context: object, executor: object) -> None:
+    """Bridge (lockstep) + observer + controller: 2.9 Nm on a 10000 N/m surface, Kv x5 off."""
+    from std_msgs.msg import Float64MultiArray
+    from collab_joint_force.nodes.impedance_controller import ImpedanceControllerNode
+    from collab_joint_force.nodes.observer import ObserverNode
+    from collab_joint_force.nodes.sim_bridge import SimBridge
+    from collab_joint_force import qos
+    from rclpy.node import Node
+    bridge = SimBridge(context=context, parameter_overrides=_params(
+        mode='lockstep', surface_position=0.02, surface_stiffness=10000.0))
+    obs = ObserverNode(context=context, parameter_overrides=_params(use_sim_time=True))
+    ctl = ImpedanceControllerNode(context=context, parameter_overrides=_params(
+        use_sim_time=True, Kv=2000.0))
+    driver = Node('fd_driver', context=context)
+    fd_pub = driver.create_publisher(Float64MultiArray, 'desired_force', qos.CONTROL_PUB)
+    ref_pub = driver.create_publisher(Float64MultiArray, 'reference_position', qos.CONTROL_PUB)
+    for n in (bridge, obs, ctl, driver):
+        executor.add_node(n)
+    forces = []
+    last = [-1]
+
+    def step() -> bool:
+        t = bridge.plant.t
+        if bridge.steps == last[0]:
+            return False
+        last[0] = bridge.steps
+        fd_pub.publish(Float64MultiArray(data=[2.9 if t > 0.3 else 0.0]))
+        ref_pub.publish(Float64MultiArray(data=[min(0.01 * t, 0.03)]))
+        if t > 2.5:
+            forces.append(bridge.plant.truth().contact_force)
+        return t >= 3.0
+    assert spin_until(executor, step, timeout=60.0), f'sim reached {bridge.plant.t:.3f} s'
+    mean_err = sum(abs(2.9 - f) for f in forces) / len(forces)
+    assert mean_err < 0.05, f'mean |ef| {mean_err:.4f} Nm over the last 0.5 s'
