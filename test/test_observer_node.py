@@ -137,3 +137,30 @@ def test_refuses_to_start_with_unstable_gains(context: object) -> None:
         _observer(context, Ka=1e6)
     with pytest.raises(ConfigError, match='zeta|Kb'):
         _observer(context, Ka=2000.0, Kb=0.001)
+
+
+def test_stamps_zero_repeated_backwards_and_jumps(context: object, executor: object) -> None:
+    node = _observer(context)
+    feed = _Feed(context)
+    executor.add_node(node)
+    executor.add_node(feed.node)
+    assert spin_until(executor, lambda: feed.pub.get_subscription_count() > 0, timeout=5.0)
+    _run(executor, feed, 1.0, 200)
+    settled = feed.out[-1].effort[0]
+
+    def send_at(t: float) -> int:
+        n = len(feed.out)
+        feed.t = t - 0.002
+        feed.send(1.0)
+        spin_until(executor, lambda: len(feed.out) > n, timeout=0.3)
+        return len(feed.out) - n
+    t_last = feed.t
+    assert send_at(0.0) == 0, 'a zero stamp produced an estimate'
+    assert send_at(t_last) == 0, 'a repeated stamp produced an estimate'
+    assert send_at(t_last - 0.01) == 0, 'a stamp going back produced an estimate'
+    assert node.core.last.status == 'held'
+    # a jump of seconds resets (with a warning) and the estimate carries on, finite
+    assert send_at(t_last + 3.0) == 1
+    assert node._resets == 1 and math.isfinite(feed.out[-1].effort[0])
+    _run(executor, feed, 1.0, 50)
+    assert abs(feed.out[-1].effort[0] - settled) < 0.02

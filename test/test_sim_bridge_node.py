@@ -118,3 +118,25 @@ def test_runtime_parameters_validated(context: object, executor: object) -> None
          Parameter('disturbance', value='{type: paper_eq15}')]))
     assert all(r.successful for r in res.results)
     assert bridge.plant.truth().kv == 2000.0
+
+
+def test_bad_position_commands_never_reach_the_servo(context: object, executor: object) -> None:
+    from std_msgs.msg import Float64MultiArray
+    bridge = _bridge(context, mode='lockstep', lockstep_timeout=0.01, q_min=-1.0, q_max=1.0)
+    probe = _Probe(context)
+    executor.add_node(bridge)
+    executor.add_node(probe.node)
+    assert spin_until(executor, lambda: probe.cmd.get_subscription_count() > 0, timeout=5.0)
+    probe.command(0.2)
+    assert spin_until(executor, lambda: bridge.q_cmd == 0.2, timeout=5.0)
+    for bad in ([math.nan], [math.inf], [0.1, 0.2], []):
+        probe.cmd.publish(Float64MultiArray(data=bad))
+        spin_until(executor, lambda: False, timeout=0.1)
+        assert bridge.q_cmd == 0.2, f'{bad} changed the command'
+    assert bridge._bad.count >= 4
+    probe.command(5.0)
+    assert spin_until(executor, lambda: bridge.q_cmd == 1.0, timeout=5.0), 'not clamped'
+    assert bridge.clamped >= 1
+    n = len(probe.states)
+    assert spin_until(executor, lambda: len(probe.states) > n + 20, timeout=5.0)
+    assert all(math.isfinite(m.position[0]) for m in probe.states)
