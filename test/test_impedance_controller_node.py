@@ -90,16 +90,18 @@ def test_free_motion_holds_start_and_watchdog_holds(context: object, executor: o
     rig.run(executor, 10, with_estimate=False)
     assert len(rig.cmds) > n0, 'no command while the estimate is stale'
     assert ctl.holds >= 1 and ctl._stale == 'external_torque stale'
-    held = [s for s in rig.status[-5:]]
-    stale_idx = held[-1].name.index('joint1/stale')
-    assert held[-1].position[stale_idx] == 1.0
+    stale_idx = rig.status[-1].name.index('joint1/stale')
+    assert spin_until(executor, lambda: rig.status[-1].position[stale_idx] == 1.0, timeout=2.0)
     # the hold came within 3 cycles of the estimate going stale (10 ms watchdog)
     from collab_joint_force.conversions import stamp_to_sec
     first = next(st for st in rig.status if st.position[stale_idx] == 1.0)
     late = stamp_to_sec(first.header.stamp) - t_last_estimate
     assert 0.01 < late <= 0.01 + 3 * 0.002 + 1e-9, f'held {late * 1e3:.1f} ms after'
     assert abs(rig.cmds[-1][0] - 0.1) < 1e-6
-    rig.run(executor, 5)
+    # back: it keeps holding for resume_settle (0.3 s) so a restarted observer settles
+    rig.run(executor, 100)
+    assert ctl._stale == 'external_torque stale'
+    rig.run(executor, 60)
     assert ctl._stale == '' and abs(rig.cmds[-1][0] - 0.1) < 1e-6, 'no jump on resume'
 
 

@@ -89,6 +89,8 @@ SCHEMA = [
           1.0, read_only=True),
     Param('watchdog_timeout', 0.01, 'inputs older than this hold the joint', 's', 1e-3,
           10.0, read_only=True),
+    Param('resume_settle', 0.3, 'after a stale input returns, keep holding this long (stamp '
+          'time) so a restarted observer settles first', 's', 0.0, 10.0, read_only=True),
     Param('desired_force_timeout', 2.0, 'a desired force older than this ramps to zero', 's',
           1e-2, 1e3, read_only=True),
     Param('expected_period', 0.002, 'nominal joint_states period, for the stability checks',
@@ -141,6 +143,7 @@ class ImpedanceControllerNode(Node):
         self._contact = False
         self._js_wall = time.monotonic()
         self._stale = ''
+        self._resume_ns: Optional[int] = None
         self.cycles = 0
         self.holds = 0
         self._bad = Throttle(1.0)
@@ -263,8 +266,16 @@ class ImpedanceControllerNode(Node):
         if self._now() - self._fd_time > self.params['desired_force_timeout']:
             fd = np.zeros(self.n)
         if self._stale:
+            # inputs are back: keep holding until a restarted observer has settled (its
+            # residual starts from zero and needs ~0.13 s at Ka = 2000), then resume
+            if self._resume_ns is None:
+                self._resume_ns = key + int(self.params['resume_settle'] * 1e9)
+            if key < self._resume_ns:
+                self._hold(key, self._stale)
+                return
             self.get_logger().info(f'inputs back after: {self._stale}; resuming')
             self._stale = ''
+            self._resume_ns = None
         if dt <= 0.0:
             q_cmd = self.core.q_out.copy()
             status = self.core.last_status
@@ -276,6 +287,8 @@ class ImpedanceControllerNode(Node):
     def _hold(self, key: Optional[int], reason: str) -> None:
         if not self._stale:
             self.get_logger().warning(f'holding position: {reason}')
+        if reason != self._stale:
+            self._resume_ns = None
         self._stale = reason
         self.holds += 1
         q_cmd, status = self.core.hold(reason)
