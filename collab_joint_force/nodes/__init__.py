@@ -5,4 +5,6 @@ NODE_MODULES = {
     'sim_bridge': 'collab_joint_force.nodes.sim_bridge',
     'observer': 'collab_joint_force.nodes.observer',
     'impedance_controller': 'collab_joint_force.nodes.impedance_controller',
+    'recorder': 'collab_joint_force.nodes.recorder',
+    'player': 'collab_joint_force.nodes.player',
 }

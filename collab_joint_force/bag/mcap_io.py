@@ -1,0 +1,253 @@
+"""One MCAP file, written the way rosbag2_storage_mcap (Jazzy) writes it, and read tolerantly.
+
+Conventions doc §1 and pitfalls 1, 2, 5:
+
+* Header profile ``ros2``; chunked, uncompressed (``compression=""``), 768 KiB chunks, chunk
+  CRC 0, ``DataEnd.crc`` 0; one Schema per type and one Channel per topic, registered up front
+  (they are repeated in the summary even with no message) but written *lazily*, inside the
+  chunk holding the channel's first message; Message ``sequence = 0``; message indexes per
+  chunk in channel order; summary = Schemas, Channels, Statistics (counting only written
+  schemas / channels), ChunkIndexes, MetadataIndexes, SummaryOffsets, Footer with summary CRC.
+* Before a Metadata record the open chunk is closed, as the C++ writer does.
+* **Bounded loss (pitfall 1).** A chunk is closed when it reaches ``chunk_size`` *or* when its
+  first message is ``flush_period`` (default 1 s) old; :meth:`McapFileWriter.tick` checks the
+  age from a timer, so idle topics are flushed too. Every closed chunk (and the Header + first
+  metadata record) is ``write``-n, flushed and ``fsync``-ed, so a SIGKILL or a power cut loses
+  at most the open chunk: the messages of the last ``flush_period`` plus one tick interval.
+* Reading (:func:`scan`, :func:`read_summary`, :func:`iter_messages`, tolerant of unindexed
+  and truncated files) lives in :mod:`.mcap_read` and is re-exported here.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import time
+import zlib
+from typing import Any, BinaryIO, Dict, List, Optional
+
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata,
+                          MetadataIndex, Schema, Statistics, SummaryOffset)
+
+from .mcap_read import (check_magic, FileSummary, iter_messages, MAGIC,  # noqa: F401
+                        McapError, read_summary, scan, ScanResult)
+
+CHUNK_SIZE = 786432          # mcap C++ DefaultChunkSize, rosbag2's default
+FLUSH_PERIOD = 1.0           # [s] oldest message age at which an open chunk is closed
+LIBRARY = 'collab_joint_force mcap_io (rosbag2_storage_mcap layout)'
+_MSG = struct.Struct('<BQHIQQ')          # opcode, record length, channel, sequence, times
+
+
+def _bytes(record: Any) -> bytes:
+    builder = RecordBuilder()
+    record.write(builder)
+    return builder.end()
+
+
+class McapFileWriter:
+    """Writes one ``.mcap`` file in rosbag2's layout with the bounded-loss flush policy.
+
+    ``add_schema`` / ``add_channel`` register; ``write`` appends a message (the raw CDR bytes);
+    ``tick`` closes a chunk that has become ``flush_period`` old; ``finish`` writes the summary.
+    The file is created exclusively: an existing file is never overwritten.
+    """
+
+    def __init__(self, path: str, chunk_size: int = CHUNK_SIZE,
+                 flush_period: float = FLUSH_PERIOD, fsync: bool = True,
+                 profile: str = 'ros2', library: str = LIBRARY) -> None:
+        self.path = str(path)
+        self.chunk_size = int(chunk_size)
+        self.flush_period = float(flush_period)
+        self.fsync = fsync
+        self._f: BinaryIO = open(self.path, 'xb')
+        self._pos = 0
+        self.schemas: Dict[int, Schema] = {}
+        self.channels: Dict[int, Channel] = {}
+        self._written_schemas: set = set()
+        self._written_channels: set = set()
+        self._chunk = bytearray()
+        self._chunk_msgs = 0
+        self._chunk_start = 0
+        self._chunk_end = 0
+        self._chunk_opened = 0.0
+        self._index: Dict[int, List[int]] = {}
+        self._chunk_indexes: List[ChunkIndex] = []
+        self._metadata_indexes: List[MetadataIndex] = []
+        self.message_count = 0
+        self.channel_counts: Dict[int, int] = {}
+        self.start_time = 0
+        self.end_time = 0
+        self.chunk_count = 0
+        self.metadata_count = 0
+        self.closed = False
+        self._emit(MAGIC + _bytes(Header(profile=profile, library=library)), sync=False)
+
+    # ------------------------------------------------------------------ registration
+    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        """Register a schema; it is written with the first message that uses it."""
+        sid = len(self.schemas) + 1
+        self.schemas[sid] = Schema(id=sid, name=name, encoding=encoding, data=bytes(data))
+        return sid
+
+    def add_channel(self, topic: str, schema_id: int, message_encoding: str = 'cdr',
+                    metadata: Optional[Dict[str, str]] = None) -> int:
+        """Register a channel; it is written with its first message."""
+        cid = len(self.channels) + 1
+        self.channels[cid] = Channel(id=cid, topic=topic, message_encoding=message_encoding,
+                                     metadata=dict(metadata or {}), schema_id=schema_id)
+        return cid
+
+    # ------------------------------------------------------------------ data
+    @property
+    def size(self) -> int:
+        """Bytes written so far plus the open chunk."""
+        return self._pos + len(self._chunk)
+
+    def write(self, channel_id: int, log_time: int, data: bytes,
+              publish_time: Optional[int] = None) -> None:
+        """Append one message (``sequence = 0``) to the open chunk."""
+        if channel_id not in self._written_channels:
+            self._introduce(channel_id)
+        chunk = self._chunk
+        if self._chunk_msgs == 0:
+            self._chunk_start = self._chunk_end = log_time
+            self._chunk_opened = time.monotonic()
+        elif log_time < self._chunk_start:
+            self._chunk_start = log_time
+        elif log_time > self._chunk_end:
+            self._chunk_end = log_time
+        entries = self._index.get(channel_id)
+        if entries is None:
+            entries = self._index[channel_id] = []
+        entries.append(log_time)
+        entries.append(len(chunk))
+        chunk += _MSG.pack(Opcode.MESSAGE, 22 + len(data), channel_id, 0, log_time,
+                           log_time if publish_time is None else publish_time)
+        chunk += data
+        self._chunk_msgs += 1
+        if self.message_count == 0:
+            self.start_time = self.end_time = log_time
+        elif log_time < self.start_time:
+            self.start_time = log_time
+        elif log_time > self.end_time:
+            self.end_time = log_time
+        self.message_count += 1
+        self.channel_counts[channel_id] = self.channel_counts.get(channel_id, 0) + 1
+        if len(chunk) >= self.chunk_size:
+            self.close_chunk()
+
+    def _introduce(self, channel_id: int) -> None:
+        channel = self.channels[channel_id]
+        if channel.schema_id and channel.schema_id not in self._written_schemas:
+            self._chunk += _bytes(self.schemas[channel.schema_id])
+            self._written_schemas.add(channel.schema_id)
+        self._chunk += _bytes(channel)
+        self._written_channels.add(channel_id)
+
+    def due(self, now: Optional[float] = None) -> bool:
+        """True when the open chunk holds a message older than ``flush_period``."""
+        now = time.monotonic() if now is None else now
+        return self._chunk_msgs > 0 and now - self._chunk_opened >= self.flush_period
+
+    def tick(self, now: Optional[float] = None) -> bool:
+        """Close the open chunk when it is due (call at least every ``flush_period / 4``)."""
+        if self.due(now):
+            self.close_chunk()
+            return True
+        return False
+
+    def close_chunk(self) -> None:
+        """Write the open chunk and its message indexes, flush and fsync."""
+        if self._chunk_msgs == 0:
+            return
+        data = bytes(self._chunk)
+        chunk = Chunk(compression='', data=data, message_start_time=self._chunk_start,
+                      message_end_time=self._chunk_end, uncompressed_crc=0,
+                      uncompressed_size=len(data))
+        record = _bytes(chunk)
+        start = self._pos
+        indexes = bytearray()
+        offsets: Dict[int, int] = {}
+        for cid in sorted(self._index):
+            flat = self._index[cid]
+            offsets[cid] = start + len(record) + len(indexes)
+            n = len(flat) * 8
+            indexes += struct.pack('<BQHI', Opcode.MESSAGE_INDEX, 6 + n, cid, n)
+            indexes += struct.pack(f'<{len(flat)}Q', *flat)
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
+            chunk_start_offset=start, chunk_length=len(record),
+            message_index_offsets=offsets, message_index_length=len(indexes),
+            compression='', compressed_size=len(data), uncompressed_size=len(data)))
+        self._chunk = bytearray()
+        self._chunk_msgs = 0
+        self._index = {}
+        self.chunk_count += 1
+        self._emit(record + bytes(indexes))
+
+    def add_metadata(self, name: str, data: Dict[str, str]) -> None:
+        """Close the open chunk, then write a Metadata record (indexed in the summary)."""
+        self.close_chunk()
+        record = _bytes(Metadata(name=name, metadata=dict(data)))
+        self._metadata_indexes.append(MetadataIndex(offset=self._pos, length=len(record),
+                                                    name=name))
+        self.metadata_count += 1
+        self._emit(record)
+
+    def _emit(self, data: bytes, sync: bool = True) -> None:
+        self._f.write(data)
+        self._pos += len(data)
+        self._f.flush()
+        if sync and self.fsync:
+            os.fsync(self._f.fileno())
+
+    # ------------------------------------------------------------------ summary
+    def statistics(self) -> Statistics:
+        """The Statistics record as it would be written now."""
+        return Statistics(
+            message_count=self.message_count, schema_count=len(self._written_schemas),
+            channel_count=len(self._written_channels), attachment_count=0,
+            metadata_count=self.metadata_count, chunk_count=self.chunk_count,
+            message_start_time=self.start_time, message_end_time=self.end_time,
+            channel_message_counts=dict(self.channel_counts))
+
+    def finish(self) -> None:
+        """Close the chunk, write DataEnd, the summary, Footer and magic; close the file."""
+        if self.closed:
+            return
+        self.close_chunk()
+        self._emit(_bytes(DataEnd(data_section_crc=0)), sync=False)
+        summary_start = self._pos
+        summary = bytearray()
+        offsets = []
+        groups = [(Opcode.SCHEMA, [self.schemas[k] for k in sorted(self.schemas)]),
+                  (Opcode.CHANNEL, [self.channels[k] for k in sorted(self.channels)]),
+                  (Opcode.STATISTICS, [self.statistics()]),
+                  (Opcode.CHUNK_INDEX, self._chunk_indexes),
+                  (Opcode.METADATA_INDEX, self._metadata_indexes)]
+        for opcode, records in groups:
+            if not records:
+                continue
+            begin = len(summary)
+            for r in records:
+                summary += _bytes(r)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
+                                         group_length=len(summary) - begin))
+        offset_start = summary_start + len(summary)
+        for o in offsets:
+            summary += _bytes(o)
+        footer_head = struct.pack('<BQQQ', Opcode.FOOTER, 20, summary_start, offset_start)
+        crc = zlib.crc32(footer_head, zlib.crc32(bytes(summary)))
+        footer = _bytes(Footer(summary_start=summary_start, summary_offset_start=offset_start,
+                               summary_crc=crc))
+        self._emit(bytes(summary) + footer + MAGIC)
+        self._f.close()
+        self.closed = True
+
+    def abandon(self) -> None:
+        """Close the file as it is (no summary), e.g. after a write error."""
+        if not self.closed:
+            self._f.close()
+            self.closed = True

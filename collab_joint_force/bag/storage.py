@@ -1,0 +1,288 @@
+"""rosbag2 bag directories: write (with splitting) and open (a directory or a bare file).
+
+Conventions doc:
+
+* §1 "Files": ``<uri>/<basename(uri)>_<N>.mcap`` + ``metadata.yaml``; an existing directory is
+  refused ("Bag directory already exists"). After a split each file gets its own Header, both
+  ``rosbag2`` records and every topic re-created.
+* §1 "Metadata records": written at open (initial state, INT64_MAX start, no topics) and at
+  close (final state); metadata.yaml (§5, version 9) is written at close, from the same
+  :class:`~.metadata.BagMetadata` as the records and channel QoS (pitfall 3).
+* §6: a directory is read through its metadata.yaml (file list, topics, QoS); a directory
+  without one is not a bag. A bare ``.mcap`` is described from its summary (or a scan), the
+  last ``rosbag2`` record (version, distro; none = version 8) and the Channels.
+* Pitfall 1: :func:`.recover.recover` rebuilds a bag after a crash (its own module).
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+from typing import Dict, Iterator, List, NamedTuple, Optional, Sequence, Tuple
+
+from . import msgdefs
+from .mcap_io import (CHUNK_SIZE, check_magic, FLUSH_PERIOD, iter_messages, McapError,
+                      McapFileWriter, read_summary)
+from .metadata import (BagMetadata, FileInfo, INT64_MAX, metadata_yaml, MetadataError,
+                       parse_metadata, parse_qos, qos_yaml, serialized_metadata, summarize,
+                       TopicInfo)
+
+METADATA_FILE = 'metadata.yaml'
+#: rosbag2's smallest accepted --max-bag-size [bytes].
+MIN_SPLIT_SIZE = 86016
+
+
+class BagError(ValueError):
+    """Not a bag / not readable; ``str()`` is one line naming the file and the reason."""
+
+
+def ros_distro() -> str:
+    """``$ROS_DISTRO``, else ``jazzy`` (the distro of the wheels this package runs on)."""
+    return os.environ.get('ROS_DISTRO') or 'jazzy'
+
+
+def fsync_dir(path: pathlib.Path) -> None:
+    """fsync a directory so a rename in it survives a power cut (best effort)."""
+    try:
+        fd = os.open(str(path), os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def write_metadata_file(directory: pathlib.Path, md: BagMetadata) -> pathlib.Path:
+    """Write ``metadata.yaml`` atomically (temp file, fsync, rename)."""
+    path = directory / METADATA_FILE
+    tmp = directory / (METADATA_FILE + '.tmp')
+    with open(tmp, 'w', encoding='utf-8') as f:
+        f.write(metadata_yaml(md))
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    fsync_dir(directory)
+    return path
+
+
+class BagWriter:
+    """A bag directory being recorded: topics, messages, splits, final metadata.
+
+    ``max_bagfile_size`` [bytes] and ``max_bagfile_duration`` [ns] (0 = no limit) split like
+    rosbag2: checked before each message; the new file re-creates every topic.
+    """
+
+    def __init__(self, uri: str, max_bagfile_size: int = 0, max_bagfile_duration: int = 0,
+                 chunk_size: int = CHUNK_SIZE, flush_period: float = FLUSH_PERIOD,
+                 fsync: bool = True, distro: Optional[str] = None) -> None:
+        self.dir = pathlib.Path(uri)
+        if self.dir.exists():
+            raise FileExistsError(f'Bag directory already exists ({self.dir}), can not '
+                                  'record to it')
+        self.dir.mkdir(parents=True)
+        self.base = self.dir.resolve().name
+        self.max_size = int(max_bagfile_size)
+        self.max_duration = int(max_bagfile_duration)
+        self._opts = dict(chunk_size=chunk_size, flush_period=flush_period, fsync=fsync)
+        self.metadata = BagMetadata(ros_distro=distro if distro is not None else ros_distro())
+        self.topics: List[TopicInfo] = []
+        self._topic_ids: Dict[str, int] = {}
+        self._schema_of: Dict[str, Tuple[str, bytes]] = {}
+        self.file: Optional[FileInfo] = None
+        self.writer: Optional[McapFileWriter] = None
+        self._channels: List[int] = []
+        self._file_end = 0
+        self.closed = False
+        self._open_file()
+
+    # ------------------------------------------------------------------ files
+    def _snapshot(self) -> BagMetadata:
+        md = self.metadata
+        md.topics = self.topics
+        return summarize(md)
+
+    def _open_file(self) -> None:
+        name = f'{self.base}_{len(self.metadata.files)}.mcap'
+        self.file = FileInfo(path=name)
+        first = not self.metadata.files
+        self.metadata.files.append(self.file)
+        self.writer = McapFileWriter(str(self.dir / name), **self._opts)
+        md = self._snapshot()
+        if first:
+            md = BagMetadata(ros_distro=md.ros_distro, files=[FileInfo(path=name)])
+        self.writer.add_metadata('rosbag2', {'serialized_metadata': serialized_metadata(md)})
+        self._schemas: Dict[str, int] = {}
+        self._channels = [self._register(t) for t in self.topics]
+        self._file_end = 0
+
+    def _register(self, t: TopicInfo) -> int:
+        sid = self._schemas.get(t.type)
+        if sid is None:
+            encoding, data = self._schema_of[t.type]
+            sid = self._schemas[t.type] = self.writer.add_schema(t.type, encoding, data)
+        meta = {'offered_qos_profiles': qos_yaml(t.offered_qos_profiles),
+                'topic_type_hash': t.type_description_hash}
+        return self.writer.add_channel(t.name, sid, t.serialization_format, meta)
+
+    def _close_file(self) -> None:
+        self.writer.add_metadata('rosbag2',
+                                 {'serialized_metadata': serialized_metadata(self._snapshot())})
+        self.writer.finish()
+
+    def split(self) -> None:
+        """Finish the current file and continue in ``<base>_<N+1>.mcap``."""
+        self._close_file()
+        self._open_file()
+
+    # ------------------------------------------------------------------ topics and data
+    def create_topic(self, name: str, type_name: str, serialization_format: str = 'cdr',
+                     offered_qos_profiles: Sequence[dict] = (), type_hash: str = '') -> int:
+        """Add a topic (listed in metadata even with 0 messages); returns its id for write()."""
+        if name in self._topic_ids:
+            return self._topic_ids[name]
+        if type_name not in self._schema_of:
+            self._schema_of[type_name] = msgdefs.definition(type_name)
+        t = TopicInfo(name=name, type=type_name, serialization_format=serialization_format,
+                      offered_qos_profiles=list(offered_qos_profiles),
+                      type_description_hash=type_hash or msgdefs.type_hash(type_name))
+        self.topics.append(t)
+        self._topic_ids[name] = len(self.topics) - 1
+        self._channels.append(self._register(t))
+        return len(self.topics) - 1
+
+    def write(self, topic_id: int, log_time: int, data: bytes,
+              publish_time: Optional[int] = None) -> None:
+        """Record one serialized message received at ``log_time`` [ns]."""
+        f = self.file
+        if f.message_count and (
+                (self.max_duration and log_time - f.starting_time > self.max_duration)
+                or (self.max_size and self.writer.size >= self.max_size)):
+            self.split()
+            f = self.file
+        self.writer.write(self._channels[topic_id], log_time, data, publish_time)
+        if f.message_count == 0:
+            f.starting_time = self._file_end = log_time
+        elif log_time < f.starting_time:
+            f.starting_time = log_time
+        if log_time > self._file_end:
+            self._file_end = log_time
+        f.duration = self._file_end - f.starting_time
+        f.message_count += 1
+        self.topics[topic_id].message_count += 1
+
+    def tick(self) -> bool:
+        """Apply the time-based flush policy (call every ``flush_period / 4``)."""
+        return self.writer.tick()
+
+    def close(self) -> BagMetadata:
+        """Finish the last file and write metadata.yaml; returns the final metadata."""
+        if not self.closed:
+            self.closed = True
+            self._close_file()
+            write_metadata_file(self.dir, self._snapshot())
+        return self.metadata
+
+
+# ====================================================================================== reading
+class BagMessage(NamedTuple):
+    """One stored message: the raw bytes exactly as recorded."""
+
+    topic: str
+    type: str
+    log_time: int
+    publish_time: int
+    data: bytes
+
+
+def metadata_from_file(path: str) -> Tuple[BagMetadata, bool]:
+    """Describe a bare ``.mcap`` as rosbag2's ``MCAPStorage::get_metadata``; (md, complete)."""
+    s = read_summary(path)
+    md = BagMetadata(version=8, ros_distro='')
+    record = s.rosbag2_record()
+    if record is not None:
+        try:
+            rec = parse_metadata(record, where=f'{path} rosbag2 record')
+            md.version, md.ros_distro = rec.version, rec.ros_distro
+            md.custom_data = rec.custom_data
+        except MetadataError:
+            pass
+    counts = s.statistics.channel_message_counts if s.statistics else {}
+    for cid in sorted(s.channels):
+        ch = s.channels[cid]
+        schema = s.schemas.get(ch.schema_id)
+        if schema is None:
+            continue
+        try:
+            qos = parse_qos(ch.metadata.get('offered_qos_profiles', ''))
+        except MetadataError:
+            qos = []
+        md.topics.append(TopicInfo(name=ch.topic, type=schema.name,
+                                   serialization_format=ch.message_encoding,
+                                   offered_qos_profiles=qos,
+                                   type_description_hash=ch.metadata.get('topic_type_hash', ''),
+                                   message_count=counts.get(cid, 0)))
+    st = s.statistics
+    n = st.message_count if st else 0
+    f = FileInfo(path=os.path.basename(path), message_count=n,
+                 starting_time=st.message_start_time if n else INT64_MAX,
+                 duration=(st.message_end_time - st.message_start_time) if n else 0)
+    md.files = [f]
+    return summarize(md), s.complete
+
+
+class Bag:
+    """A bag opened for reading: a directory with metadata.yaml or a bare ``.mcap`` file."""
+
+    def __init__(self, path: str) -> None:
+        p = pathlib.Path(path)
+        self.path = p
+        self.complete = True
+        if p.is_dir():
+            meta = p / METADATA_FILE
+            if not meta.is_file():
+                has = sorted(p.glob('*.mcap'))
+                hint = (f'; it holds {has[0].name}: run `bag recover {p}` or play the file'
+                        if has else '')
+                raise BagError(f'{p}: not a bag directory (no {METADATA_FILE}{hint})')
+            try:
+                self.metadata = parse_metadata(meta.read_text(encoding='utf-8'), str(meta))
+            except (MetadataError, OSError, UnicodeDecodeError) as exc:
+                raise BagError(str(exc)) from None
+            if self.metadata.storage_identifier not in ('mcap', ''):
+                raise BagError(f'{meta}: storage {self.metadata.storage_identifier!r} is not '
+                               'supported (only mcap)')
+            self.files = [str(p / f) for f in self.metadata.relative_file_paths]
+            for f in self.files:
+                if not os.path.isfile(f):
+                    raise BagError(f'{f}: listed in {meta} but missing')
+                self._check(f)
+        elif p.is_file():
+            self._check(str(p))
+            self.files = [str(p)]
+            try:
+                self.metadata, self.complete = metadata_from_file(str(p))
+            except McapError as exc:
+                raise BagError(str(exc)) from None
+        else:
+            raise BagError(f'{p}: no such file or directory')
+        self.topics: Dict[str, TopicInfo] = {t.name: t for t in self.metadata.topics}
+
+    @staticmethod
+    def _check(path: str) -> None:
+        try:
+            check_magic(path)
+        except McapError as exc:
+            raise BagError(str(exc)) from None
+
+    def messages(self, topics: Optional[Sequence[str]] = None,
+                 start_time: Optional[int] = None) -> Iterator[BagMessage]:
+        """Every message (of ``topics``), file by file, in log-time order within a file."""
+        for path in self.files:
+            for channel, schema, msg in iter_messages(path, topics, start_time):
+                info = self.topics.get(channel.topic)
+                type_name = schema.name if schema is not None else (info.type if info else '')
+                yield BagMessage(channel.topic, type_name, msg.log_time, msg.publish_time,
+                                 msg.data)
