@@ -42,6 +42,10 @@ setup(
             'sim_bridge = collab_joint_force.nodes.sim_bridge:main',
             'observer = collab_joint_force.nodes.observer:main',
             'impedance_controller = collab_joint_force.nodes.impedance_controller:main',
+            'recorder = collab_joint_force.nodes.recorder:main',
+            'player = collab_joint_force.nodes.player:main',
+            'bag = collab_joint_force.bag.tool:main',
+            'demo = collab_joint_force.demo:main',
         ],
     },
 )

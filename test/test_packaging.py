@@ -20,9 +20,9 @@ import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 PKG = 'collab_joint_force'
-EXECUTABLES = ['sim_bridge', 'observer', 'impedance_controller']
-NODE_NAMES = {'sim_bridge': 'sim_bridge', 'observer': 'observer',
-              'impedance_controller': 'impedance_controller'}
+NODES = ['sim_bridge', 'observer', 'impedance_controller', 'recorder']
+TOOLS = ['player', 'bag', 'demo']   # need an argument (a bag) or run a job: --help only
+EXECUTABLES = NODES + TOOLS
 COPY_IGNORE = shutil.ignore_patterns('.venv', 'build', 'install', 'log', 'out', '.git',
                                      '__pycache__', '*.egg-info', '.pytest_cache')
 
@@ -52,8 +52,9 @@ def test_layout(install_tree: pathlib.Path) -> None:
     assert marker.is_file(), f'ament index marker missing: {marker}'
     share = install_tree / 'share' / PKG
     assert (share / 'package.xml').read_text() == (REPO / 'package.xml').read_text()
-    for node in ('sim_bridge', 'observer', 'impedance_controller'):
+    for node in ('sim_bridge', 'observer', 'impedance_controller', 'recorder', 'player'):
         assert (share / 'config' / f'{node}.yaml').is_file(), f'config/{node}.yaml missing'
+    assert (share / 'scenarios' / 'paper_4_1.yaml').is_file(), 'scenario files missing'
     assert (share / 'msg_defs/sensor_msgs/msg/JointState.msg').is_file()
     assert (_site_packages(install_tree) / PKG / 'core' / 'observer.py').is_file()
     for exe in EXECUTABLES:
@@ -64,19 +65,32 @@ def test_layout(install_tree: pathlib.Path) -> None:
         assert first.startswith('#!') and 'python' in first, f'{exe} shebang {first!r}'
 
 
-@pytest.mark.parametrize('exe', EXECUTABLES)
-def test_installed_executable_runs(install_tree: pathlib.Path, exe: str, context: object,
-                                   executor: object) -> None:
-    from rclpy.node import Node
-    from conftest import spin_until
-
+def _env(install_tree: pathlib.Path) -> dict:
     env = dict(os.environ)
     env['PYTHONPATH'] = str(_site_packages(install_tree))
     env['AMENT_PREFIX_PATH'] = os.pathsep.join([str(install_tree), sys.prefix])
-    name = f'{NODE_NAMES[exe]}_{os.getpid()}'
-    proc = subprocess.Popen([str(install_tree / 'lib' / PKG / exe), '--ros-args',
-                             '-r', f'__node:={name}'],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return env
+
+
+@pytest.mark.parametrize('exe', TOOLS)
+def test_installed_tool_answers_help(install_tree: pathlib.Path, exe: str) -> None:
+    proc = subprocess.run([str(install_tree / 'lib' / PKG / exe), '--help'],
+                          env=_env(install_tree), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, f'{exe} --help: {proc.returncode}\n{proc.stdout}{proc.stderr}'
+    assert 'usage' in proc.stdout.lower()
+
+
+@pytest.mark.parametrize('exe', NODES)
+def test_installed_executable_runs(install_tree: pathlib.Path, exe: str, context: object,
+                                   executor: object, tmp_path: pathlib.Path) -> None:
+    from rclpy.node import Node
+    from conftest import spin_until
+
+    name = f'{exe}_{os.getpid()}'
+    extra = [str(tmp_path / 'bag')] if exe == 'recorder' else []
+    proc = subprocess.Popen([str(install_tree / 'lib' / PKG / exe), *extra, '--ros-args',
+                             '-r', f'__node:={name}'], cwd=tmp_path, env=_env(install_tree),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     probe = Node('layout_probe', context=context)
     executor.add_node(probe)
     try:

@@ -1,0 +1,209 @@
+"""The scenario metrics, computed from a run's time series (pure numpy; no ROS, no bag).
+
+:func:`compute` evaluates the named metrics of a scenario on a :class:`Series` (what
+:mod:`.score` reads from a bag). Each metric has a ``type`` (default: its name) and optional
+parameters; times are simulated seconds from the start of the run, forces joint torques [Nm].
+``ef = Fd - F`` with ``F`` the *true* contact force when the bag has the simulator's ground
+truth (else the observer's estimate, ``F = -side tau_ext_hat``: a real-robot bag);
+``t_c`` is the first contact (first sample with ``F > 0``; with the estimate, ``F > threshold``).
+The band is ``max(rel |Fd|, floor)``, by default ``rel = 0.05``, ``floor = 0.05 Nm`` (the
+controller issue's settling band). The exact definitions of the primitives are in
+:mod:`collab_joint_force.core.metrics`.
+
+==================  ====================================================  =================
+type                definition                                            parameters
+==================  ====================================================  =================
+ss_mean_abs_ef      mean ``|ef|`` over ``window`` (default the last 1 s)  window
+mean_abs_ef         mean ``|ef|`` over ``window`` (default ``[t_c, T]``)  window
+rms_ef              RMS of ``ef`` over ``window`` (default ``[t_c, T]``)  window
+max_abs_ef          max ``|ef|`` over ``window`` (default ``[t_c, T]``)   window
+overshoot           ``max(0, max(F - Fd))`` over ``window`` (``[t_c, T]``)  window
+settle_s            settling time into the band from ``from`` (``t_c``)   from, until, rel, floor
+response_s          first entry into the band after ``from`` (``t_c``)    from, until, rel, floor
+recovery_s          worst settling time after each of ``changes`` (default: the times the true
+                    stiffness changes), each within its own interval      changes, rel, floor
+contact_lost        contact-loss events after ``t_c + grace`` (0.2 s)     grace, window
+peak_force          max ``F`` over ``window``                             window
+resume_s            from the end of the last contact (``F`` back to 0 for good) to the first
+                    status sample in free motion (phase 0) [s]            (none)
+overshoot_ratio     of the estimate on a step of the true torque: ``y0``, ``y1`` default to the
+                    true torque at the window's start and end             window, y0, y1
+plateau_abs_err     mean ``|tau_hat - tau|`` over ``window``              window
+detect_ms           latency [ms] from the true ``|tau|`` crossing ``threshold`` (default: the
+                    observer's collision_threshold) in ``window`` to the contact flag
+                                                                          window, threshold
+false_contacts      flag onsets with the true ``|tau| < threshold`` over the preceding
+                    ``lookback`` (0.1 s), in ``windows`` (default all)    windows, threshold,
+                                                                          lookback
+noise_std           std of ``tau_hat - tau`` over ``windows``             windows
+==================  ====================================================  =================
+
+``inf`` means "never" (not settled, never detected); ``nan`` "undefined" (no contact, no
+crossing in the window). Both are written as JSON ``null``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Dict, Mapping, Optional
+
+import numpy as np
+
+from collab_joint_force.core import metrics as cm
+
+#: metric type -> the parameter keys it accepts
+METRIC_TYPES: Dict[str, tuple] = {
+    'ss_mean_abs_ef': ('window',), 'mean_abs_ef': ('window',), 'rms_ef': ('window',),
+    'max_abs_ef': ('window',), 'overshoot': ('window',),
+    'settle_s': ('from', 'until', 'rel', 'floor'), 'response_s': ('from', 'until', 'rel', 'floor'),
+    'recovery_s': ('changes', 'rel', 'floor'), 'contact_lost': ('grace', 'window'),
+    'peak_force': ('window',), 'resume_s': (), 'overshoot_ratio': ('window', 'y0', 'y1'),
+    'plateau_abs_err': ('window',), 'detect_ms': ('window', 'threshold'),
+    'false_contacts': ('windows', 'threshold', 'lookback'), 'noise_std': ('windows',),
+}
+#: types that need the ground-truth external torque (observer metrics)
+NEEDS_TRUTH = ('overshoot_ratio', 'plateau_abs_err', 'detect_ms', 'false_contacts',
+               'noise_std')
+
+
+@dataclass
+class Series:
+    """A run on one time grid ``t`` [s] (the joint-state stamps); all arrays of ``len(t)``.
+
+    ``force`` contact force F [Nm]; ``tau_true`` true external torque [Nm] (None without ground
+    truth); ``est`` estimated external torque [Nm]; ``flag`` the contact flag; ``fd`` desired
+    force [Nm]; ``q`` link angle, ``q_cmd`` position command, ``q_ref`` free-motion reference
+    [rad]; ``kv`` true stiffness, ``k_est`` the controller's estimate [N/m] (nan where absent);
+    ``phase`` the controller phase (nan where absent); ``force_source`` 'truth' or 'estimate'.
+    """
+
+    t: np.ndarray
+    force: np.ndarray
+    tau_true: Optional[np.ndarray]
+    est: np.ndarray
+    flag: np.ndarray
+    fd: np.ndarray
+    q: np.ndarray
+    q_cmd: np.ndarray
+    q_ref: np.ndarray
+    kv: np.ndarray
+    k_est: np.ndarray
+    phase: np.ndarray
+    force_source: str = 'truth'
+
+    @property
+    def ef(self) -> np.ndarray:
+        return self.fd - self.force
+
+    @property
+    def end(self) -> float:
+        return float(self.t[-1]) if len(self.t) else 0.0
+
+
+def first_contact(s: Series, threshold: float = 0.0) -> float:
+    """``t_c``: the first sample with ``F > 0`` (``F > threshold`` from the estimate); nan."""
+    lim = 0.0 if s.force_source == 'truth' else threshold
+    idx = np.nonzero(s.force > lim)[0]
+    return float(s.t[idx[0]]) if len(idx) else math.nan
+
+
+def _window(p: Mapping[str, Any], default: tuple) -> tuple:
+    w = p.get('window')
+    return (float(w[0]), float(w[1])) if w is not None else default
+
+
+def _windows(p: Mapping[str, Any]) -> Optional[list]:
+    ws = p.get('windows')
+    return None if ws is None else [(float(a), float(b)) for a, b in ws]
+
+
+def _stiffness_changes(s: Series) -> list:
+    kv = s.kv
+    ok = np.isfinite(kv)
+    jumps = np.nonzero(ok[1:] & ok[:-1] & (np.abs(np.diff(kv)) > 1e-6 * np.abs(kv[:-1])))[0]
+    return [float(s.t[i + 1]) for i in jumps]
+
+
+def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -> float:
+    """One metric of type ``mtype`` with parameters ``p`` (module docstring)."""
+    if not len(s.t):
+        return math.nan
+    if mtype in NEEDS_TRUTH and s.tau_true is None:
+        return math.nan
+    tc = first_contact(s, threshold)
+    after = (tc, s.end)
+    ef = s.ef
+    if mtype in ('settle_s', 'response_s', 'recovery_s'):
+        tol = cm.band(s.fd, float(p.get('rel', 0.05)), float(p.get('floor', 0.05)))
+    if mtype in ('mean_abs_ef', 'rms_ef', 'max_abs_ef', 'overshoot', 'settle_s',
+                 'response_s', 'contact_lost') and math.isnan(tc) and 'window' not in p:
+        return math.nan
+    if mtype == 'ss_mean_abs_ef':
+        return cm.mean_abs(s.t, ef, _window(p, (s.end - 1.0, s.end)))
+    if mtype == 'mean_abs_ef':
+        return cm.mean_abs(s.t, ef, _window(p, after))
+    if mtype == 'rms_ef':
+        return cm.rms(s.t, ef, _window(p, after))
+    if mtype == 'max_abs_ef':
+        return cm.peak(s.t, np.abs(ef), _window(p, after))
+    if mtype == 'overshoot':
+        return cm.overshoot(s.t, s.force, s.fd, _window(p, after))
+    if mtype in ('settle_s', 'response_s'):
+        t0 = p.get('from', 'contact')
+        t0 = tc if t0 == 'contact' else float(t0)
+        if math.isnan(t0):
+            return math.nan
+        fn = cm.settling_time if mtype == 'settle_s' else cm.response_time
+        return fn(s.t, ef, tol, t0, p.get('until'))
+    if mtype == 'recovery_s':
+        changes = p.get('changes')
+        changes = _stiffness_changes(s) if changes is None else [float(c) for c in changes]
+        if not changes:
+            return math.nan
+        return float(max(cm.recovery_times(s.t, ef, tol, changes)))
+    if mtype == 'contact_lost':
+        w = _window(p, (-math.inf, math.inf))
+        return float(cm.contact_lost(s.t, s.force, tc + float(p.get('grace', 0.2)), w))
+    if mtype == 'peak_force':
+        return cm.peak(s.t, s.force, _window(p, (0.0, s.end)))
+    if mtype == 'resume_s':
+        return _resume(s)
+    thr = float(p.get('threshold', threshold))
+    tau = s.tau_true
+    if mtype == 'overshoot_ratio':
+        w = _window(p, (0.0, s.end))
+        sel = cm.mask(s.t, w)
+        y0 = float(p['y0']) if 'y0' in p else float(tau[sel][0])
+        y1 = float(p['y1']) if 'y1' in p else float(tau[sel][-1])
+        return cm.overshoot_ratio(s.t, s.est, y0, y1, w)
+    if mtype == 'plateau_abs_err':
+        return cm.mean_abs(s.t, s.est - tau, _window(p, (0.0, s.end)))
+    if mtype == 'detect_ms':
+        return 1e3 * cm.detection_latency(s.t, tau, s.flag, thr, _window(p, (0.0, s.end)))
+    if mtype == 'false_contacts':
+        return float(cm.false_contacts(s.t, s.flag, tau, thr, _windows(p),
+                                       float(p.get('lookback', 0.1))))
+    if mtype == 'noise_std':
+        return cm.std(s.t, s.est - tau, _windows(p))
+    raise ValueError(f'unknown metric type {mtype!r}; known: {sorted(METRIC_TYPES)}')
+
+
+def _resume(s: Series) -> float:
+    on = np.nonzero(s.force > 0.0)[0]
+    if not len(on) or on[-1] == len(s.t) - 1:
+        return math.nan                      # never touched, or still in contact at the end
+    t_end = float(s.t[on[-1] + 1])
+    free = np.nonzero((s.t >= t_end) & (s.phase == 0.0))[0]
+    return float(s.t[free[0]] - t_end) if len(free) else math.inf
+
+
+def compute(s: Series, metrics: Mapping[str, Mapping[str, Any]],
+            threshold: float) -> Dict[str, float]:
+    """All metrics of a scenario: ``{name: {type?, params...}}`` -> ``{name: value}``."""
+    out = {}
+    for name, spec in metrics.items():
+        spec = dict(spec or {})
+        mtype = spec.pop('type', name)
+        out[name] = compute_one(s, mtype, spec, threshold)
+    return out

@@ -1,0 +1,152 @@
+"""``--processes``: the nodes of a run as separate processes over DDS (see :mod:`.runner`).
+
+The observer and the controller are started first (``python -m
+collab_joint_force.nodes.<node> --ros-args --params-file <work>/params/<node>.yaml -p
+use_sim_time:=true``, output in ``<work>/logs/``); once they subscribe and the recorder has
+subscribed to their topics, the bridge is started in lockstep. The driver and the recorder run
+here; parameter changes go through the target node's parameter services, as ``ros2 param set``
+does. A run that makes no progress for ``STALL_S`` seconds of wall time is stopped and
+reported.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+from typing import Any, Dict, Optional
+
+from collab_joint_force.scenarios.runner import (
+    close_recorder, make_driver, make_recorder, PERIOD, Progress, record_change, RunResult,
+    SCENARIO_TOPIC, spin_until, wall_limit)
+from collab_joint_force.scenarios.spec import Scenario
+
+STALL_S = 20.0            # no /clock for this long [s of wall time] = stalled
+
+
+def _params_file(path: pathlib.Path, node: str, params: Dict[str, Any]) -> pathlib.Path:
+    import yaml
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump({node: {'ros__parameters': params}}, sort_keys=True))
+    return path
+
+
+def _spawn(node: str, params_file: pathlib.Path, log: pathlib.Path,
+           sim_time: bool) -> subprocess.Popen:
+    root = str(pathlib.Path(__file__).resolve().parents[2])
+    env = dict(os.environ)
+    env['PYTHONPATH'] = root + (os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else '')
+    env['PYTHONUNBUFFERED'] = '1'
+    cmd = [sys.executable, '-m', f'collab_joint_force.nodes.{node}', '--ros-args',
+           '--params-file', str(params_file)]
+    if sim_time:
+        cmd += ['-p', 'use_sim_time:=true']
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, 'wb') as f:
+        return subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+
+
+def _stop(procs: Dict[str, subprocess.Popen]) -> None:
+    for p in procs.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + 5.0
+    for p in procs.values():
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathlib.Path,
+                  progress: Optional[Progress] = None) -> RunResult:
+    """One variant with the nodes as separate processes over DDS (module docstring)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from collab_joint_force.nodes.runtime import make_executor
+
+    result = RunResult(sc.name, variant, str(bag_dir), 'processes')
+    params = sc.node_params(variant)
+    params['sim_bridge']['lockstep_timeout'] = 0.3   # startup: a lost first state costs 0.3 s
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=[])
+    ex = make_executor('events', context=ctx)
+    procs: Dict[str, subprocess.Popen] = {}
+    clients: Dict[str, Any] = {}
+    rec = None
+    t_wall = time.monotonic()
+    try:
+        def setter(node: str, values: Dict[str, Any], t: float) -> None:
+            fut = clients[node].set_parameters([Parameter(k, value=v)
+                                                for k, v in values.items()])
+
+            def done(f: Any) -> None:
+                try:
+                    res = f.result().results
+                    bad = [r.reason for r in res if not r.successful]
+                    record_change(result, node, values, t, not bad, '; '.join(bad))
+                except Exception as exc:  # noqa: BLE001 - report, do not crash the run
+                    record_change(result, node, values, t, False, str(exc))
+            fut.add_done_callback(done)
+
+        rec = make_recorder(ctx, bag_dir)
+        driver = make_driver(sc, variant, ctx, setter, result, progress)
+        ex.add_node(rec)
+        ex.add_node(driver)
+        consumers = [n for n in sc.node_list if n != 'sim_bridge']
+        for node in consumers:
+            f = _params_file(work / 'params' / f'{node}.yaml', node, params[node])
+            procs[node] = _spawn(node, f, work / 'logs' / f'{node}.log', True)
+        for node in sc.node_list:
+            clients[node] = AsyncParameterClient(driver, node)
+
+        def dead() -> Dict[str, int]:
+            return {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+        up = spin_until(ex, lambda: dead() or driver.count_subscribers('/joint_states')
+                        >= len(consumers), 30.0)
+        exited = dead()
+        if not up or exited:
+            result.error = (f'nodes exited at startup {exited} (logs in {work / "logs"})'
+                            if exited else 'nodes did not come up within 30 s')
+            return result
+        driver.preroll()
+        wanted = {'/external_torque', '/contact', '/reference_position', SCENARIO_TOPIC,
+                  '/position_command'}
+        if sc.controller:
+            wanted |= {'/desired_force', '/impedance_controller/status'}
+        if not spin_until(ex, lambda: wanted <= set(rec.subscriptions_by_topic), 10.0):
+            result.error = 'recorder did not subscribe within 10 s'
+            return result
+        f = _params_file(work / 'params' / 'sim_bridge.yaml', 'sim_bridge',
+                         params['sim_bridge'])
+        procs['sim_bridge'] = _spawn('sim_bridge', f, work / 'logs' / 'sim_bridge.log', False)
+        last = [driver.t, time.monotonic()]
+
+        def finished() -> bool:
+            if driver.t != last[0]:
+                last[:] = [driver.t, time.monotonic()]
+            return (driver.done.done() or procs['sim_bridge'].poll() is not None
+                    or time.monotonic() - last[1] > STALL_S)
+        spin_until(ex, finished, wall_limit(sc) + 10.0)
+        spin_until(ex, lambda: len(result.changes) >= len(sc.changes), 2.0)
+        result.sim_s = driver.t
+        result.steps = int(round(driver.t / PERIOD))
+        if not driver.done.done():
+            code = procs['sim_bridge'].poll()
+            result.error = (f'sim_bridge exited with {code}' if code is not None else
+                            f'stalled at t = {driver.t:.3f} s of {sc.duration:g} s (no /clock '
+                            f'for {STALL_S:g} s; logs in {work / "logs"})')
+    finally:
+        result.wall_s = time.monotonic() - t_wall
+        _stop(procs)
+        ex.shutdown()
+        if rec is not None:
+            close_recorder(rec)
+        ctx.try_shutdown()
+    return result

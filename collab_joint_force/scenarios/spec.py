@@ -1,0 +1,421 @@
+"""Declarative scenarios: load a YAML file, merge the shared defaults, validate everything.
+
+A scenario file (``scenarios/files/<name>.yaml``, installed to
+``share/collab_joint_force/scenarios/``) holds, all times in simulated seconds from the start:
+
+``name`` (= the file stem), ``title``, ``section`` (where in the paper), ``duration`` [s], ``seed``
+(sensor noise), ``q0`` [rad] initial link angle;
+``desired_force`` (profile [Nm], the paper's Fd), ``reference`` (profile [rad], the free-motion
+trajectory qd); ``controller`` (false: observer only, the reference goes straight to the drive
+as ``position_command``);
+``environment``: ``surface_position`` [rad], ``surface_motion`` (profile [rad] added to it),
+``stiffness`` (N/m at the link end: a number, or a profile = a stiffness schedule),
+``damping`` [N s/m], ``side`` (+1/-1); ``disturbance`` (profile [Nm] on the link);
+``sensor``: the bridge's sensor parameters (``effort_noise_std``, ``effort_bias``,
+``effort_source``, ``motor_encoder_bits``, ``link_encoder_bits``);
+``nodes``: parameters per node (``sim_bridge``, ``observer``, ``impedance_controller``);
+``changes``: ``[{time, node, set: {param: value}}]`` applied at run time as ``ros2 param set``;
+``variants``: ``{name: {node: {param: value}}}`` the runs to compare on identical inputs, with
+``ours`` and ``baseline`` naming two of them; ``metrics``: ``{name: {type?, params}}``
+(:mod:`.measures`); ``targets``: ``{metric: {max?, min?, vs_baseline?}}`` (``vs_baseline: r``:
+ours <= r x baseline); ``claims``: ``{metric: text}``, what the paper states.
+
+Profiles are :mod:`collab_joint_force.core.profiles` specs. ``_defaults.yaml`` is merged under
+every scenario (``nodes`` per node and ``sensor`` and ``environment`` key by key, anything else
+only when the scenario leaves it out). Every error is a :class:`ScenarioError` naming the file
+and the key.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+import math
+import os
+import pathlib
+from typing import Any, Dict, List, Mapping, Optional
+
+import yaml
+
+from collab_joint_force.core.profiles import Profile
+from collab_joint_force.params import Param, check_value, defaults
+from collab_joint_force.scenarios.measures import METRIC_TYPES
+
+FILES = pathlib.Path(__file__).resolve().parent / 'files'
+DEFAULTS_FILE = '_defaults.yaml'
+NODE_NAMES = ('sim_bridge', 'observer', 'impedance_controller')
+TOP_KEYS = {'name', 'title', 'section', 'duration', 'seed', 'q0', 'desired_force', 'reference',
+            'controller', 'environment', 'disturbance', 'sensor', 'nodes', 'changes',
+            'variants', 'ours', 'baseline', 'metrics', 'targets', 'claims'}
+ENV_KEYS = {'surface_position', 'surface_motion', 'stiffness', 'damping', 'side'}
+SENSOR_KEYS = {'effort_noise_std', 'effort_bias', 'effort_source', 'motor_encoder_bits',
+               'link_encoder_bits'}
+TARGET_KEYS = {'max', 'min', 'vs_baseline'}
+#: bridge parameters the scenario sets itself (from environment, sensor, seed, q0)
+_OWNED = {'mode', 'seed', 'q0', 'surface_position', 'surface_motion', 'surface_stiffness',
+          'stiffness_schedule', 'surface_damping', 'surface_side', 'disturbance'}
+
+
+class ScenarioError(ValueError):
+    """A scenario file is missing, unreadable or invalid; the message says where and why."""
+
+
+def schemas() -> Dict[str, List[Param]]:
+    """The parameter schema of each node (imports the node modules, hence rclpy)."""
+    from collab_joint_force.nodes import impedance_controller, observer, sim_bridge
+    return {'sim_bridge': sim_bridge.SCHEMA, 'observer': observer.SCHEMA,
+            'impedance_controller': impedance_controller.SCHEMA}
+
+
+def validators() -> Dict[str, Any]:
+    """Each node's whole-configuration check ``validate(config) -> [reasons]``."""
+    from collab_joint_force.nodes import impedance_controller, observer, sim_bridge
+    return {'sim_bridge': sim_bridge.validate, 'observer': observer.validate,
+            'impedance_controller': impedance_controller.validate}
+
+
+@dataclass(frozen=True)
+class Change:
+    """Parameters set on ``node`` at simulated time ``time`` [s]."""
+
+    time: float
+    node: str
+    params: Dict[str, Any]
+
+
+@dataclass
+class Scenario:
+    """A validated scenario; ``raw`` is the merged document (for the report and the bag)."""
+
+    name: str
+    title: str
+    section: str
+    duration: float
+    seed: int
+    q0: float
+    desired_force: Profile
+    reference: Profile
+    controller: bool
+    environment: Dict[str, Any]
+    disturbance: Optional[Profile]
+    sensor: Dict[str, Any]
+    nodes: Dict[str, Dict[str, Any]]
+    changes: List[Change]
+    variants: Dict[str, Dict[str, Dict[str, Any]]]
+    ours: str
+    baseline: str
+    metrics: Dict[str, Dict[str, Any]]
+    targets: Dict[str, Dict[str, float]]
+    claims: Dict[str, str]
+    path: str = ''
+    raw: Dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def node_list(self) -> List[str]:
+        """The nodes this scenario runs."""
+        return list(NODE_NAMES if self.controller else NODE_NAMES[:2])
+
+    def role(self, variant: str) -> str:
+        """'ours', 'baseline' or '' for a variant name."""
+        return 'ours' if variant == self.ours else ('baseline' if variant == self.baseline
+                                                    else '')
+
+    def bridge_params(self) -> Dict[str, Any]:
+        """The sim_bridge parameters implied by environment, sensor, seed and q0."""
+        env = self.environment
+        p: Dict[str, Any] = {'mode': 'lockstep', 'seed': self.seed, 'q0': self.q0,
+                             'surface_position': env['surface_position'],
+                             'surface_damping': env['damping'], 'surface_side': env['side']}
+        stiff = env['stiffness']
+        if isinstance(stiff, Profile):
+            p['stiffness_schedule'] = flow(stiff.spec)
+            p['surface_stiffness'] = float(stiff.max_abs())
+        else:
+            p['surface_stiffness'] = float(stiff)
+        if env['surface_motion'] is not None:
+            p['surface_motion'] = flow(env['surface_motion'].spec)
+        if self.disturbance is not None:
+            p['disturbance'] = flow(self.disturbance.spec)
+        p.update(self.sensor)
+        return p
+
+    def node_params(self, variant: str) -> Dict[str, Dict[str, Any]]:
+        """Startup parameters of every node for one variant (typed as the schemas want)."""
+        out = {n: dict(self.nodes.get(n, {})) for n in self.node_list}
+        out['sim_bridge'] = {**out['sim_bridge'], **self.bridge_params()}
+        if self.controller:
+            out['impedance_controller'].setdefault('surface_side', self.environment['side'])
+        for node, params in self.variants[variant].items():
+            if node in out:
+                out[node].update(params)
+        return out
+
+
+def flow(spec: Any) -> str:
+    """A profile spec as the one-line YAML flow string the bridge's parameters take."""
+    return yaml.safe_dump(spec, default_flow_style=True, width=10 ** 6).strip()
+
+
+def _err(where: str, msg: str) -> ScenarioError:
+    return ScenarioError(f'{where}: {msg}')
+
+
+def _number(doc: Mapping[str, Any], key: str, where: str, default: Any = None,
+            positive: bool = False) -> float:
+    if key not in doc or doc[key] is None:
+        if default is None:
+            raise _err(where, f'missing required key {key!r}')
+        return float(default)
+    v = doc[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise _err(where, f'{key!r} must be a finite number, got {v!r}')
+    if positive and v <= 0:
+        raise _err(where, f'{key!r} must be > 0, got {v!r}')
+    return float(v)
+
+
+def _profile(value: Any, where: str, optional: bool = False) -> Optional[Profile]:
+    if value is None:
+        if optional:
+            return None
+        raise _err(where, 'missing (a number or a profile spec)')
+    try:
+        return Profile.from_spec(value)
+    except (ValueError, TypeError) as exc:
+        raise _err(where, str(exc)) from None
+
+
+def _mapping(value: Any, where: str) -> Dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise _err(where, f'must be a mapping, got {value!r}')
+    return dict(value)
+
+
+def _check_keys(doc: Mapping[str, Any], allowed: set, where: str) -> None:
+    extra = sorted(set(doc) - allowed)
+    if extra:
+        raise _err(where, f'unknown key(s) {extra}; allowed: {sorted(allowed)}')
+
+
+def _typed(schema: List[Param], params: Mapping[str, Any], where: str,
+           runtime: bool = False) -> Dict[str, Any]:
+    """Check node parameters against the node's schema; ints become floats where needed."""
+    by_name = {p.name: p for p in schema}
+    out = {}
+    for name, value in params.items():
+        spec = by_name.get(name)
+        if spec is None:
+            raise _err(where, f'unknown parameter {name!r}')
+        if runtime and spec.read_only:
+            raise _err(where, f'parameter {name!r} is read-only at run time')
+        if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        reason = check_value(spec, value)
+        if reason:
+            raise _err(where, reason)
+        out[name] = value
+    return out
+
+
+def merge_defaults(doc: Dict[str, Any], base: Mapping[str, Any]) -> Dict[str, Any]:
+    """``doc`` over ``base``: ``nodes`` (per node), ``sensor`` and ``environment`` key by key,
+    everything else whole."""
+    out = copy.deepcopy(dict(base))
+    for key, value in doc.items():
+        if key == 'nodes' and isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            nodes = {n: dict(v or {}) for n, v in out[key].items()}
+            for n, params in value.items():
+                nodes[n] = {**nodes.get(n, {}), **dict(params or {})}
+            out[key] = nodes
+        elif key in ('sensor', 'environment') and isinstance(value, Mapping) and \
+                isinstance(out.get(key), Mapping):
+            out[key] = {**out[key], **dict(value)}
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Scenario:
+    """Validate a merged scenario document and build a :class:`Scenario`."""
+    if not isinstance(doc, Mapping):
+        raise _err(where, f'a scenario must be a mapping, got {type(doc).__name__}')
+    _check_keys(doc, TOP_KEYS, where)
+    sc_name = doc.get('name')
+    if not isinstance(sc_name, str) or not sc_name:
+        raise _err(where, "missing 'name' (a string)")
+    if name is not None and sc_name != name:
+        raise _err(where, f'name {sc_name!r} must equal the file name {name!r}')
+    duration = _number(doc, 'duration', where, positive=True)
+    seed = doc.get('seed', 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise _err(where, f"'seed' must be an integer >= 0, got {seed!r}")
+    controller = doc.get('controller', True)
+    if not isinstance(controller, bool):
+        raise _err(where, f"'controller' must be true or false, got {controller!r}")
+    env_doc = _mapping(doc.get('environment'), f'{where}: environment')
+    _check_keys(env_doc, ENV_KEYS, f'{where}: environment')
+    stiff = env_doc.get('stiffness', 0.0)
+    if isinstance(stiff, Mapping):
+        stiff = _profile(stiff, f'{where}: environment.stiffness')
+    else:
+        stiff = _number(env_doc, 'stiffness', f'{where}: environment', 0.0)
+    side = env_doc.get('side', 1)
+    if side not in (1, -1) or isinstance(side, bool):
+        raise _err(where, f'environment.side must be +1 or -1, got {side!r}')
+    env = {'surface_position': _number(env_doc, 'surface_position', f'{where}: environment',
+                                       0.2),
+           'surface_motion': _profile(env_doc.get('surface_motion'),
+                                      f'{where}: environment.surface_motion', True),
+           'stiffness': stiff,
+           'damping': _number(env_doc, 'damping', f'{where}: environment', 0.0),
+           'side': int(side)}
+    sensor = _mapping(doc.get('sensor'), f'{where}: sensor')
+    _check_keys(sensor, SENSOR_KEYS, f'{where}: sensor')
+    sch = schemas()
+    sensor = _typed(sch['sim_bridge'], sensor, f'{where}: sensor')
+    nodes_doc = _mapping(doc.get('nodes'), f'{where}: nodes')
+    _check_keys(nodes_doc, set(NODE_NAMES), f'{where}: nodes')
+    nodes = {}
+    for n, params in nodes_doc.items():
+        params = _mapping(params, f'{where}: nodes.{n}')
+        owned = sorted(set(params) & _OWNED) if n == 'sim_bridge' else []
+        if owned:
+            raise _err(where, f'nodes.sim_bridge: {owned} come from environment, sensor, seed '
+                              'and q0; set them there')
+        nodes[n] = _typed(sch[n], params, f'{where}: nodes.{n}')
+    changes = []
+    for i, ch in enumerate(doc.get('changes') or []):
+        w = f'{where}: changes[{i}]'
+        ch = _mapping(ch, w)
+        _check_keys(ch, {'time', 'node', 'set'}, w)
+        t = _number(ch, 'time', w)
+        if not 0.0 <= t < duration:
+            raise _err(w, f'time {t:g} s must be within [0, duration {duration:g}) s')
+        node = ch.get('node')
+        if node not in NODE_NAMES:
+            raise _err(w, f'node must be one of {list(NODE_NAMES)}, got {node!r}')
+        params = _mapping(ch.get('set'), f'{w}.set')
+        if not params:
+            raise _err(w, "'set' must name at least one parameter")
+        changes.append(Change(t, node, _typed(sch[node], params, f'{w}.set', runtime=True)))
+    changes.sort(key=lambda c: c.time)
+    variants_doc = _mapping(doc.get('variants'), f'{where}: variants')
+    if len(variants_doc) < 1:
+        raise _err(where, "'variants' must name at least one run")
+    variants = {}
+    for v, per_node in variants_doc.items():
+        per_node = _mapping(per_node, f'{where}: variants.{v}')
+        _check_keys(per_node, set(NODE_NAMES), f'{where}: variants.{v}')
+        variants[str(v)] = {n: _typed(sch[n], _mapping(p, f'{where}: variants.{v}.{n}'),
+                                      f'{where}: variants.{v}.{n}')
+                            for n, p in per_node.items()}
+    ours, baseline = doc.get('ours'), doc.get('baseline')
+    for key, val in (('ours', ours), ('baseline', baseline)):
+        if val not in variants:
+            raise _err(where, f'{key!r} must name one of the variants {sorted(variants)}, '
+                              f'got {val!r}')
+    metrics = {}
+    for m, spec in _mapping(doc.get('metrics'), f'{where}: metrics').items():
+        spec = _mapping(spec, f'{where}: metrics.{m}')
+        mtype = spec.get('type', m)
+        if mtype not in METRIC_TYPES:
+            raise _err(where, f'metrics.{m}: unknown metric type {mtype!r}; known: '
+                              f'{sorted(METRIC_TYPES)}')
+        _check_keys(spec, set(METRIC_TYPES[mtype]) | {'type'}, f'{where}: metrics.{m}')
+        metrics[str(m)] = spec
+    targets = {}
+    for m, tgt in _mapping(doc.get('targets'), f'{where}: targets').items():
+        tgt = _mapping(tgt, f'{where}: targets.{m}')
+        if m not in metrics:
+            raise _err(where, f'targets.{m}: no such metric; metrics: {sorted(metrics)}')
+        _check_keys(tgt, TARGET_KEYS, f'{where}: targets.{m}')
+        targets[str(m)] = {k: _number(tgt, k, f'{where}: targets.{m}') for k in tgt}
+    claims = {str(k): str(v) for k, v in _mapping(doc.get('claims'),
+                                                  f'{where}: claims').items()}
+    sc = Scenario(
+        name=sc_name, title=str(doc.get('title', sc_name)), section=str(doc.get('section', '')),
+        duration=duration, seed=seed, q0=_number(doc, 'q0', where, 0.0),
+        desired_force=_profile(doc.get('desired_force', 0.0), f'{where}: desired_force'),
+        reference=_profile(doc.get('reference', doc.get('q0', 0.0)), f'{where}: reference'),
+        controller=controller, environment=env,
+        disturbance=_profile(doc.get('disturbance'), f'{where}: disturbance', True),
+        sensor=sensor, nodes=nodes, changes=changes, variants=variants, ours=ours,
+        baseline=baseline, metrics=metrics, targets=targets, claims=claims,
+        raw=copy.deepcopy(dict(doc)))
+    return sc
+
+
+def refusals(sc: Scenario, variant: str) -> List[str]:
+    """Why the nodes would refuse to start with a variant's parameters (their own
+    whole-configuration checks: stability regions and the like); empty when they start."""
+    sch, val = schemas(), validators()
+    out = []
+    for node, params in sc.node_params(variant).items():
+        cfg = {**defaults(sch[node]), **_typed(sch[node], params, sc.name)}
+        out += [f'{node}: {r}' for r in val[node](cfg)]
+    return out
+
+
+def scenario_dirs() -> List[pathlib.Path]:
+    """Where scenario files are looked up: the package's ``files/``, then installed shares."""
+    dirs = [FILES]
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix:
+            dirs.append(pathlib.Path(prefix) / 'share' / 'collab_joint_force' / 'scenarios')
+    return [d for d in dirs if d.is_dir()]
+
+
+def find(name_or_path: str) -> pathlib.Path:
+    """The file of a scenario name, or the path itself when it is one."""
+    p = pathlib.Path(name_or_path)
+    if p.suffix in ('.yaml', '.yml') and p.is_file():
+        return p
+    for d in scenario_dirs():
+        f = d / f'{name_or_path}.yaml'
+        if f.is_file():
+            return f
+    raise ScenarioError(f'{name_or_path}: no such scenario; known: {", ".join(available())}')
+
+
+def available() -> List[str]:
+    """Names of the shipped scenarios, sorted (files starting with ``_`` are not scenarios)."""
+    names = set()
+    for d in scenario_dirs():
+        names |= {f.stem for f in d.glob('*.yaml') if not f.name.startswith('_')}
+    return sorted(names)
+
+
+def read_yaml(path: pathlib.Path) -> Any:
+    """Parse a YAML file; ScenarioError with the file name and line on syntax errors."""
+    try:
+        with open(path, encoding='utf-8') as f:
+            return yaml.safe_load(f)
+    except OSError as exc:
+        raise ScenarioError(f'{path}: cannot read: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f'{path}: not valid YAML: {" ".join(str(exc).split())}') from None
+
+
+def load(name_or_path: str, with_defaults: bool = True) -> Scenario:
+    """Load, merge with ``_defaults.yaml`` (the file's folder's, else the shipped one) and
+    validate a scenario (by name or path)."""
+    path = find(name_or_path)
+    doc = read_yaml(path)
+    if not isinstance(doc, Mapping):
+        raise ScenarioError(f'{path}: a scenario must be a mapping')
+    base = {}
+    dflt = path.parent / DEFAULTS_FILE
+    if not dflt.is_file():
+        dflt = FILES / DEFAULTS_FILE          # a scenario of one's own: the shipped defaults
+    if with_defaults and dflt.is_file():
+        base = read_yaml(dflt) or {}
+    sc = parse(merge_defaults(dict(doc), base), str(path), path.stem)
+    sc.path = str(path)
+    return sc
+
+
+def load_all(names: Optional[List[str]] = None) -> List[Scenario]:
+    """Scenarios by name (all shipped ones by default), in the given order."""
+    return [load(n) for n in (names or available())]
