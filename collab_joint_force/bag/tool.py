@@ -118,6 +118,8 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument('--namespace', default='', help='namespace the live nodes ran in')
     rep.add_argument('--no-copy', action='store_true', help='do not copy the input topics')
     rep.add_argument('--json', action='store_true', help='print the report as JSON')
+    sub.add_parser('score', help='metrics of a recorded run (see scenarios.score)',
+                   add_help=False)
     return p
 
 
@@ -126,6 +128,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if '--ros-args' in args:
         args = args[:args.index('--ros-args')]
+    if args[:1] == ['score']:
+        from collab_joint_force.scenarios.score import main as score_main
+        return score_main(args[1:], prog='bag score')
     ns = _parser().parse_args(args)
     try:
         if ns.command == 'info':
