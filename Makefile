@@ -34,7 +34,7 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -m slow $(PYTEST_ARGS)
 
 bench: $(STAMP)
-	$(PY) -m collab_joint_force.bench.observer_core
+	$(PY) -m collab_joint_force.bench $(ARGS)
 
 lint: $(STAMP)
 	$(PY) -m flake8 collab_joint_force test setup.py

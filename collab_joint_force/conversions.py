@@ -8,7 +8,8 @@ bad message never reaches an estimate or a command.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Optional, Sequence, Tuple
+import struct
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -47,6 +48,8 @@ class JointMatcher:
         self.names = list(names)
         self._last: Optional[list] = None
         self._index: Optional[np.ndarray] = None
+        #: True when the last message listed exactly the configured names in order
+        self.identity = False
 
     def index(self, msg_names: Sequence[str]) -> np.ndarray:
         """Indices into the message arrays in configured order; MessageError if they misfit."""
@@ -61,6 +64,7 @@ class JointMatcher:
             raise MessageError(f'joint names {missing} missing from message names {names}')
         self._index = np.array([where[n] for n in self.names], dtype=np.intp)
         self._last = names
+        self.identity = names == self.names
         return self._index
 
 
@@ -78,6 +82,10 @@ def _field(msg: Any, name: str, n_msg: int, idx: np.ndarray, required: bool) -> 
     return arr
 
 
+#: ABSURD as a column, for checking position / velocity / effort rows at once.
+_LIMITS = np.array([[ABSURD['position']], [ABSURD['velocity']], [ABSURD['effort']]])
+
+
 def joint_state_arrays(msg: Any, matcher: JointMatcher,
                        need: Tuple[str, ...] = ('position', 'velocity', 'effort')
                        ) -> Tuple[float, np.ndarray, np.ndarray, np.ndarray]:
@@ -85,12 +93,26 @@ def joint_state_arrays(msg: Any, matcher: JointMatcher,
 
     Fields named in ``need`` must be present with one entry per name; others may be empty
     (then zeros). Non-finite or absurd values, wrong lengths and missing names raise.
+
+    The common case (all three fields complete and sane) takes one array and one comparison
+    (NaN compares false, so ``|x| <= limit`` also rejects non-finite values): about 4 us
+    instead of 20-40 us field by field; anything else takes the field-by-field path, which
+    gives the reason.
     """
-    idx = matcher.index(msg.name)
-    n_msg = len(msg.name)
-    t = stamp_to_sec(msg.header.stamp)
+    names = msg.name
+    idx = matcher.index(names)
+    n_msg = len(names)
+    stamp = msg.header.stamp
+    t = stamp.sec + stamp.nanosec * 1e-9
     if t <= 0.0:
         raise MessageError(f'stamp {t:.9f} s is not set')
+    pos, vel, eff = msg.position, msg.velocity, msg.effort
+    if len(pos) == n_msg and len(vel) == n_msg and len(eff) == n_msg:
+        a = np.array((pos, vel, eff), dtype=float)
+        if (np.abs(a) <= _LIMITS).all():
+            if not matcher.identity:
+                a = a[:, idx]
+            return t, a[0], a[1], a[2]
     q = _field(msg, 'position', n_msg, idx, 'position' in need)
     qd = _field(msg, 'velocity', n_msg, idx, 'velocity' in need)
     tau = _field(msg, 'effort', n_msg, idx, 'effort' in need)
@@ -102,8 +124,8 @@ def float_array(msg: Any, n: int, what: str) -> np.ndarray:
     data = msg.data
     if len(data) != n:
         raise MessageError(f'{what} has {len(data)} entries, expected {n}')
-    arr = np.asarray(data, dtype=float)
-    if not np.all(np.isfinite(arr)):
+    arr = np.array(data, dtype=float)
+    if not np.isfinite(arr).all():
         raise MessageError(f'non-finite {what} {arr.tolist()}')
     return arr
 
@@ -122,3 +144,93 @@ def fill_joint_state(msg: Any, t: float, names: Sequence[str], position: Sequenc
 def all_finite(values: Sequence[float]) -> bool:
     """True when every value is a finite number."""
     return all(math.isfinite(v) for v in values)
+
+
+#: How the nodes turn a received JointState into Python: ``cdr`` = a raw subscription decoded by
+#: :func:`decode_joint_state` (3 us), ``rclpy`` = rclpy's message object (15-25 us: it runs the
+#: generated Python constructors and setters of JointState, Header and Time).
+DECODERS = ('cdr', 'rclpy')
+
+_HEAD = struct.Struct('<iII')        # stamp.sec, stamp.nanosec, frame_id length
+_U32 = struct.Struct('<I')
+
+
+class Stamp:
+    """builtin_interfaces/Time as decoded: ``sec``, ``nanosec``."""
+
+    __slots__ = ('sec', 'nanosec')
+
+    def __init__(self, sec: int, nanosec: int) -> None:
+        self.sec, self.nanosec = sec, nanosec
+
+
+class Header:
+    """std_msgs/Header as decoded: ``stamp``, ``frame_id``."""
+
+    __slots__ = ('stamp', 'frame_id')
+
+    def __init__(self, stamp: Stamp, frame_id: str) -> None:
+        self.stamp, self.frame_id = stamp, frame_id
+
+
+class JointStateView:
+    """A decoded sensor_msgs/JointState: the attributes the nodes read (arrays as tuples)."""
+
+    __slots__ = ('header', 'name', 'position', 'velocity', 'effort')
+
+    def __init__(self, header: Header, name: List[str], position: Sequence[float],
+                 velocity: Sequence[float], effort: Sequence[float]) -> None:
+        self.header, self.name = header, name
+        self.position, self.velocity, self.effort = position, velocity, effort
+
+
+def _align(pos: int, n: int) -> int:
+    return pos + (-(pos - 4) % n)          # CDR aligns from the end of the 4-byte header
+
+
+def decode_joint_state(data: bytes) -> Any:
+    """Serialized sensor_msgs/JointState (as a raw subscription hands it) -> its fields.
+
+    Little-endian plain CDR (what Fast DDS and Cyclone DDS send) is decoded here, the same
+    values as rclpy's ``deserialize_message``; any other encapsulation goes to rclpy.
+    Malformed data raises :class:`MessageError`.
+    """
+    if data[:2] != b'\x00\x01':
+        from rclpy.serialization import deserialize_message
+        from sensor_msgs.msg import JointState
+        return deserialize_message(data, JointState)
+    unpack = _U32.unpack_from
+    try:
+        sec, nanosec, n = _HEAD.unpack_from(data, 4)
+        frame_id = data[16:15 + n].decode('utf-8') if n else ''
+        pos = _align(16 + n, 4)
+        (count,) = unpack(data, pos)
+        pos += 4
+        names = []
+        for _ in range(count):
+            pos = _align(pos, 4)
+            (n,) = unpack(data, pos)
+            names.append(data[pos + 4:pos + 3 + n].decode('utf-8'))
+            pos += 4 + n
+        arrays = []
+        for _ in range(3):
+            pos = _align(pos, 4)
+            (n,) = unpack(data, pos)
+            pos += 4
+            if n:
+                pos = _align(pos, 8)
+                arrays.append(struct.unpack_from(f'<{n}d', data, pos))
+                pos += 8 * n
+            else:
+                arrays.append(())
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise MessageError(f'malformed JointState ({len(data)} bytes): {exc}') from None
+    if pos > len(data):
+        raise MessageError(f'truncated JointState ({len(data)} bytes)')
+    return JointStateView(Header(Stamp(sec, nanosec), frame_id), names, arrays[0], arrays[1],
+                          arrays[2])
+
+
+def stamp_key(stamp: Any) -> int:
+    """builtin_interfaces/Time (or a decoded :class:`Stamp`) -> integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec

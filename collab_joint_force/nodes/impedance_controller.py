@@ -36,7 +36,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 
 from collab_joint_force import qos
-from collab_joint_force.conversions import (JointMatcher, MessageError, float_array,
+from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
+                                            decode_joint_state, float_array,
                                             joint_state_arrays)
 from collab_joint_force.core.impedance import ImpedanceConfig, ImpedanceController, PHASE_NAMES
 from collab_joint_force.core.impedance import check_params as check_law
@@ -124,7 +125,10 @@ def _ns(stamp: Any) -> int:
 class ImpedanceControllerNode(Node):
     """The controller node; ``node_kwargs`` go to rclpy's Node (context, parameter_overrides)."""
 
-    def __init__(self, node_name: str = 'impedance_controller', **node_kwargs: Any) -> None:
+    def __init__(self, node_name: str = 'impedance_controller', decode: str = 'cdr',
+                 **node_kwargs: Any) -> None:
+        if decode not in DECODERS:
+            raise ValueError(f'decode must be one of {DECODERS}, got {decode!r}')
         super().__init__(node_name, **node_kwargs)
         self.core: Optional[ImpedanceController] = None
         self.params = NodeParameters(self, SCHEMA, validate, self._apply)
@@ -141,12 +145,15 @@ class ImpedanceControllerNode(Node):
         self._fd = np.zeros(self.n)
         self._fd_time = -math.inf          # node clock (sim time under use_sim_time)
         self._contact = False
+        self._contact_flags = np.zeros(self.n, dtype=bool)   # per joint: the core's shape
         self._js_wall = time.monotonic()
         self._stale = ''
         self._resume_ns: Optional[int] = None
         self.cycles = 0
         self.holds = 0
         self._bad = Throttle(1.0)
+        self._log_gate = Throttle(1.0)     # hold / resume messages: at most one a second
+        self._log_missed = 0
         self._last_reason = ''
         self._cmd = Float64MultiArray()
         self._status = JointState()
@@ -155,10 +162,12 @@ class ImpedanceControllerNode(Node):
                                              qos.CONTROL_PUB)
         self.status_pub = self.create_publisher(JointState, '~/status', qos.STATE)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+        # raw: the callbacks get the CDR bytes and decode them (conversions.DECODERS)
+        raw = decode == 'cdr'
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 qos.CONTROL_SUB)
+                                 qos.CONTROL_SUB, raw=raw)
         self.create_subscription(JointState, 'external_torque', self._on_estimate,
-                                 qos.CONTROL_SUB)
+                                 qos.CONTROL_SUB, raw=raw)
         self.create_subscription(Bool, 'contact', self._on_contact, qos.STATE)
         self.create_subscription(Float64MultiArray, 'desired_force', self._on_desired_force,
                                  qos.CONTROL_SUB)
@@ -184,6 +193,8 @@ class ImpedanceControllerNode(Node):
     def _on_joint_state(self, msg: JointState) -> None:
         self._js_wall = time.monotonic()
         try:
+            if isinstance(msg, bytes):
+                msg = decode_joint_state(msg)
             t, q, qd, _ = joint_state_arrays(msg, self.matcher, need=('position',))
         except MessageError as exc:
             self._reject(f'joint_states: {exc}')
@@ -203,11 +214,16 @@ class ImpedanceControllerNode(Node):
 
     def _on_estimate(self, msg: JointState) -> None:
         try:
-            idx = self.et_matcher.index(msg.name)
-            if len(msg.effort) != len(msg.name):
-                raise MessageError(f'{len(msg.effort)} efforts for {len(msg.name)} names')
-            tau = np.asarray(msg.effort, dtype=float)[idx]
-            if not np.all(np.isfinite(tau)):
+            if isinstance(msg, bytes):
+                msg = decode_joint_state(msg)
+            names, effort = msg.name, msg.effort
+            idx = self.et_matcher.index(names)
+            if len(effort) != len(names):
+                raise MessageError(f'{len(effort)} efforts for {len(names)} names')
+            tau = np.array(effort, dtype=float)
+            if not self.et_matcher.identity:
+                tau = tau[idx]
+            if not np.isfinite(tau).all():
                 raise MessageError(f'non-finite estimate {tau.tolist()}')
         except MessageError as exc:
             self._reject(f'external_torque: {exc}')
@@ -225,6 +241,7 @@ class ImpedanceControllerNode(Node):
 
     def _on_contact(self, msg: Bool) -> None:
         self._contact = bool(msg.data)
+        self._contact_flags = np.full(self.n, self._contact)
 
     def _on_desired_force(self, msg: Float64MultiArray) -> None:
         try:
@@ -273,20 +290,23 @@ class ImpedanceControllerNode(Node):
             if key < self._resume_ns:
                 self._hold(key, self._stale)
                 return
-            self.get_logger().info(f'inputs back after: {self._stale}; resuming')
+            self._log_transition('info', f'inputs back after: {self._stale}; resuming')
             self._stale = ''
             self._resume_ns = None
         if dt <= 0.0:
             q_cmd = self.core.q_out.copy()
             status = self.core.last_status
         else:
-            q_cmd, status = self.core.step(dt, q, qd, tau, self._contact, fd, self._q_ref)
+            # every input already has the core's (n,) shape: a scalar would make the core
+            # broadcast all five (30 us a cycle)
+            q_cmd, status = self.core.step(dt, q, qd, tau, self._contact_flags, fd,
+                                           self._q_ref)
         self.cycles += 1
         self._publish(q_cmd, status, t_stamp_ns=key)
 
     def _hold(self, key: Optional[int], reason: str) -> None:
         if not self._stale:
-            self.get_logger().warning(f'holding position: {reason}')
+            self._log_transition('warning', f'holding position: {reason}')
         if reason != self._stale:
             self._resume_ns = None
         self._stale = reason
@@ -297,9 +317,10 @@ class ImpedanceControllerNode(Node):
     def _on_watchdog(self) -> None:
         """Wall-time check of joint_states: report only. Without joint states there is
         nothing to command from (the drive's servo keeps holding the last command), and a
-        command sent on a wall timer would advance a lockstep simulation out of turn."""
-        if self._q_ref is None:
-            return
+        command sent on a wall timer would advance a lockstep simulation out of turn. Off on
+        simulated time, where a slow wall clock says nothing about the inputs."""
+        if self._q_ref is None or self.get_parameter('use_sim_time').value:
+            return  # on simulated time staleness is judged on stamps only
         if time.monotonic() - self._js_wall > self.params['watchdog_timeout'] * 2 + 0.05:
             if not self._stale:
                 self.get_logger().warning('joint_states stale: holding the last command')
@@ -311,10 +332,16 @@ class ImpedanceControllerNode(Node):
         st = self._status
         if t_stamp_ns is not None:
             st.header.stamp.sec, st.header.stamp.nanosec = divmod(t_stamp_ns, 1_000_000_000)
+        if not self.status_pub.get_subscription_count():
+            return   # nobody listens (volatile: nobody could later): 1 us, not 20
         stale = np.full(self.n, 1.0 if self._stale else 0.0)
         rows = [status.phase, status.ef, status.fd_eff, status.force, status.k_env,
                 status.damping, status.phi, status.clamped, status.held, stale]
-        st.position = np.column_stack([np.asarray(r, dtype=float) for r in rows]).ravel().tolist()
+        try:   # (fields, joints) -> joint-major: 3 us where column_stack takes 20 us
+            table = np.array(rows, dtype=float).T
+        except ValueError:   # a field of another shape: let column_stack broadcast it
+            table = np.column_stack([np.asarray(r, dtype=float) for r in rows])
+        st.position = table.ravel().tolist()
         self.status_pub.publish(st)
 
     def _reject(self, reason: str) -> None:
@@ -322,7 +349,24 @@ class ImpedanceControllerNode(Node):
         if self._bad.hit(time.monotonic()):
             self.get_logger().warning(reason)
 
+    def _log_transition(self, level: str, text: str) -> None:
+        """Log a hold / resume, at most once a second (an rclpy log call costs 0.3-1.6 ms,
+        several cycles, when inputs flap); the diagnostics timer logs the state reached
+        when some were left out."""
+        if self._log_gate.hit(time.monotonic()):
+            if level == 'info':   # one severity per call site: rclpy raises otherwise
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warning(text)
+        else:
+            self._log_missed += 1
+
     def _publish_diagnostics(self) -> None:
+        if self._log_missed:
+            state = f'holding position: {self._stale}' if self._stale else 'running'
+            self.get_logger().warning(f'{state} ({self._log_missed} more hold / resume '
+                                      'transitions not logged)')
+            self._log_missed = 0
         st = self.core.last_status
         level = 2 if self._stale else (1 if self._bad.count else 0)
         message = (f'holding: {self._stale}' if self._stale
@@ -339,8 +383,8 @@ class ImpedanceControllerNode(Node):
 
 def main(argv: Optional[List[str]] = None) -> int:
     """``ros2 run collab_joint_force impedance_controller [--ros-args ...]``."""
-    return run(lambda ns: ImpedanceControllerNode(), 'Variable impedance force controller.',
-               argv)
+    return run(lambda ns: ImpedanceControllerNode(decode=ns.decode),
+               'Variable impedance force controller.', argv)
 
 
 if __name__ == '__main__':

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from typing import Any, Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -22,7 +23,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from collab_joint_force import qos
-from collab_joint_force.conversions import JointMatcher, MessageError, joint_state_arrays
+from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
+                                            decode_joint_state, joint_state_arrays)
 from collab_joint_force.core.contact import ContactParams, check_contact_params
 from collab_joint_force.core.dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
 from collab_joint_force.core.observer import MomentumObserver, ObserverParams, check_gains
@@ -100,7 +102,10 @@ def validate(cfg: Config) -> List[str]:
 class ObserverNode(Node):
     """The observer node; ``node_kwargs`` go to rclpy's Node (context, parameter_overrides)."""
 
-    def __init__(self, node_name: str = 'observer', **node_kwargs: Any) -> None:
+    def __init__(self, node_name: str = 'observer', decode: str = 'cdr',
+                 **node_kwargs: Any) -> None:
+        if decode not in DECODERS:
+            raise ValueError(f'decode must be one of {DECODERS}, got {decode!r}')
         super().__init__(node_name, **node_kwargs)
         self.core: Optional[MomentumObserver] = None
         self.params = NodeParameters(self, SCHEMA, validate, self._apply)
@@ -111,6 +116,7 @@ class ObserverNode(Node):
         self._contact_msg = Bool()
         self._last_contact: Optional[bool] = None
         self._bad = Throttle(1.0)
+        self._reset_log = Throttle(1.0)
         self._resets = 0
         self._held = 0
         self._received = 0
@@ -119,8 +125,9 @@ class ObserverNode(Node):
         self.pub = self.create_publisher(JointState, 'external_torque', qos.CONTROL_PUB)
         self.contact_pub = self.create_publisher(Bool, 'contact', qos.STATE)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+        # raw: the callback gets the CDR bytes and decodes them itself (conversions.DECODERS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 qos.CONTROL_SUB)
+                                 qos.CONTROL_SUB, raw=decode == 'cdr')
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / cfg['contact_rate'], self._publish_contact, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
@@ -139,6 +146,8 @@ class ObserverNode(Node):
     def _on_joint_state(self, msg: Any) -> None:
         self._received += 1
         try:
+            if isinstance(msg, bytes):
+                msg = decode_joint_state(msg)
             t, q, qd, tau = joint_state_arrays(msg, self.matcher)
         except MessageError as exc:
             self._reject(str(exc))
@@ -152,11 +161,13 @@ class ObserverNode(Node):
             return
         if res.status == 'reset':
             self._resets += 1
-            self.get_logger().warning(f'observer reset: {res.note}',
-                                      throttle_duration_sec=1.0)
+            # gated here: an rclpy log call costs 0.3-1.6 ms even when it throttles itself
+            if self._reset_log.hit(time.monotonic()):
+                self.get_logger().warning(f'observer reset: {res.note}')
         self._last_stamp = t
         out = self._out
-        out.header.stamp = msg.header.stamp
+        stamp, ostamp = msg.header.stamp, out.header.stamp
+        ostamp.sec, ostamp.nanosec = stamp.sec, stamp.nanosec
         out.effort = res.r.tolist()
         self.pub.publish(out)
         contact = bool(res.contact.any())
@@ -193,7 +204,8 @@ class ObserverNode(Node):
 
 def main(argv: Optional[List[str]] = None) -> int:
     """``ros2 run collab_joint_force observer [--ros-args ...]``."""
-    return run(lambda ns: ObserverNode(), 'Second-order momentum observer node.', argv)
+    return run(lambda ns: ObserverNode(decode=ns.decode), 'Second-order momentum observer node.',
+               argv)
 
 
 if __name__ == '__main__':

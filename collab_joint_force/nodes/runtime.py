@@ -6,6 +6,17 @@ events|single`` before ``--ros-args`` (or ``CJF_EXECUTOR``); the default is rclp
 fewer missed cycles (``MultiThreadedExecutor`` cannot hold 500 Hz and is not offered).
 SIGINT and SIGTERM shut down cleanly (rclpy's signal handlers), the node's ``close()`` runs, and
 the exit code is 0; parameters rejected at startup print the reason and exit with 2.
+
+Real-time options (before ``--ros-args``; measured by ``python -m collab_joint_force.bench``):
+``--decode cdr|rclpy`` (``CJF_DECODE``): received JointStates come from a raw subscription
+through :func:`collab_joint_force.conversions.decode_joint_state` (3 us) instead of rclpy's
+message objects (15-25 us, and more garbage); default ``cdr``. ``--gc freeze|default``
+(``CJF_GC``): ``gc.freeze()`` once the nodes are built, so a full collection never walks the
+~40k startup objects (a full collection took 20-90 ms here); default ``freeze``.
+``--rt-priority N`` (``CJF_RT_PRIORITY``): SCHED_FIFO for every thread of the process, needs
+CAP_SYS_NICE; default 0 (off): it holds the rate on a loaded machine but, on this VM, adds
+latency when idle. ``--timer-slack-ns`` (``CJF_TIMER_SLACK_NS``): no measurable effect here
+(the kernel's 50 us slack delays every wake-up alike, so periods do not change); default 0.
 """
 
 from __future__ import annotations
@@ -15,9 +26,11 @@ import os
 import sys
 from typing import Any, Callable, List, Optional, Sequence
 
+from collab_joint_force.conversions import DECODERS
 from collab_joint_force.params import ConfigError
 
 EXECUTORS = ('events', 'single')
+GC_MODES = ('freeze', 'default')
 
 
 def make_executor(kind: str = 'events', context: Any = None) -> Any:
@@ -31,6 +44,33 @@ def make_executor(kind: str = 'events', context: Any = None) -> Any:
     raise ValueError(f'unknown executor {kind!r}: use one of {", ".join(EXECUTORS)}')
 
 
+def set_timer_slack(ns: int) -> bool:
+    """``prctl(PR_SET_TIMERSLACK, ns)`` for the calling thread and threads it starts later
+    (Linux; the default slack is 50 us). True when it was set."""
+    import ctypes
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(29, ctypes.c_ulong(max(int(ns), 1)), 0, 0, 0) == 0  # PR_SET_TIMERSLACK
+    except (OSError, AttributeError):
+        return False
+
+
+def tune_process(timer_slack_ns: int = 0, rt_priority: int = 0) -> List[str]:
+    """Timer slack and real-time priority for this thread and the threads it starts later;
+    what could not be applied is printed to stderr and returned."""
+    failed = []
+    if timer_slack_ns > 0 and not set_timer_slack(timer_slack_ns):
+        failed.append(f'timer slack {timer_slack_ns} ns')
+    if rt_priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(rt_priority, 99)))
+        except (OSError, AttributeError) as exc:
+            failed.append(f'SCHED_FIFO {rt_priority}: {exc}')
+    for f in failed:
+        print(f'warning: could not set {f}; running without it', file=sys.stderr)
+    return failed
+
+
 def split_args(argv: Optional[Sequence[str]], description: str,
                add_args: Optional[Callable[[argparse.ArgumentParser], None]] = None
                ) -> tuple:
@@ -42,6 +82,21 @@ def split_args(argv: Optional[Sequence[str]], description: str,
     parser.add_argument('--executor', choices=EXECUTORS,
                         default=os.environ.get('CJF_EXECUTOR', 'events'),
                         help='rclpy executor (default: events)')
+    parser.add_argument('--decode', choices=DECODERS,
+                        default=os.environ.get('CJF_DECODE', 'cdr'),
+                        help='received JointStates: cdr = raw subscription + a 3 us decoder, '
+                        'rclpy = rclpy message objects, 15-25 us (default: cdr)')
+    parser.add_argument('--timer-slack-ns', type=int,
+                        default=int(os.environ.get('CJF_TIMER_SLACK_NS', '0')),
+                        help='prctl(PR_SET_TIMERSLACK) of the process threads, 0 = leave '
+                        "the kernel's (50 us) (default: 0)")
+    parser.add_argument('--rt-priority', type=int,
+                        default=int(os.environ.get('CJF_RT_PRIORITY', '0')),
+                        help='SCHED_FIFO priority 1-99 of every thread (needs CAP_SYS_NICE); '
+                        '0 = normal scheduling (default: 0)')
+    parser.add_argument('--gc', choices=GC_MODES, default=os.environ.get('CJF_GC', 'freeze'),
+                        help='freeze = gc.freeze() once the nodes are built, so a full '
+                        'collection never walks the startup objects (default: freeze)')
     if add_args is not None:
         add_args(parser)
     ns = parser.parse_args(remove_ros_args(args=argv)[1:])
@@ -51,7 +106,9 @@ def split_args(argv: Optional[Sequence[str]], description: str,
 def run(node_factory: Callable[[argparse.Namespace], Any], description: str,
         argv: Optional[List[str]] = None,
         add_args: Optional[Callable[[argparse.ArgumentParser], None]] = None) -> int:
-    """Init rclpy with ``argv``, build the node, spin until Ctrl-C / SIGTERM, clean up.
+    """Init rclpy with ``argv``, build the node(s), spin until Ctrl-C / SIGTERM, clean up.
+
+    ``node_factory`` returns one node or a list of nodes (all spun by one executor).
 
     The main thread spins with ``spin_once`` and owns SIGINT and SIGTERM. rclpy's own handlers
     shut the context down in C++, which does not wake an ``EventsExecutor`` blocked in
@@ -66,20 +123,27 @@ def run(node_factory: Callable[[argparse.Namespace], Any], description: str,
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
     ns, full = split_args(argv, description, add_args)
+    tune_process(ns.timer_slack_ns, ns.rt_priority)   # before rclpy: its threads inherit it
     rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)
     context = rclpy.get_default_context()
     stop: List[int] = []
     previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
+    nodes: List[Any] = []
     try:
         try:
-            node = node_factory(ns)
+            made = node_factory(ns)
+            nodes = list(made) if isinstance(made, (list, tuple)) else [made]
         except ConfigError as exc:
             print(f'error: parameters rejected: {exc}', file=sys.stderr)
             return 2
         executor = make_executor(ns.executor, context=context)
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
+        if ns.gc == 'freeze':
+            import gc
+            gc.collect()
+            gc.freeze()
         try:
             while not stop and context.ok():
                 executor.spin_once(timeout_sec=0.1)
@@ -90,7 +154,7 @@ def run(node_factory: Callable[[argparse.Namespace], Any], description: str,
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        if node is not None:
+        for node in nodes:
             close = getattr(node, 'close', None)
             if close is not None:
                 close()

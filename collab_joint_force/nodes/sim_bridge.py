@@ -219,6 +219,8 @@ class SimBridge(Node):
             self._clock_msg.clock = js.header.stamp
             self.clock_pub.publish(self._clock_msg)
         self.js_pub.publish(js)
+        if not self.truth_pub.get_subscription_count():
+            return   # nobody listens (volatile: nobody could later): 1 us, not 20
         g = self.plant.truth()
         self._truth.header.stamp = js.header.stamp
         self._truth.position = [g.q, g.qd, g.theta, g.tau_j, g.tau_m, g.tau_ext,

@@ -1,0 +1,199 @@
+"""``python -m collab_joint_force.bench``: the whole benchmark, one command (``make bench``).
+
+Runs :mod:`.loop_bench` (3proc / 1proc / floor at 500 Hz and 1 kHz, idle and loaded, then the
+recorder at 1 kHz and the bag replay), :mod:`.core_cost`, prints the table and writes
+``out/bench/bench.json``::
+
+    {"configs": {"3proc_500hz" | "3proc_1000hz" | "1proc_500hz" | "1proc_1000hz" |
+                 "floor_500hz" | "floor_1000hz": {"rate_ratio", "miss_ratio",
+                 "period_err_p99_s", "latency_p50_s", "latency_p99_s", "latency_max_s",
+                 "cpu_percent", ...more}},
+     "configs_loaded": {same keys, with one core burnt}, "recorder_loss_1khz",
+     "replay_speed_x", "core_us_per_step": {"1": {...}, "7": {...}}, "machine": {...}}
+
+``configs`` is the idle machine (or the loaded one when only ``--load`` ran); each config also
+carries period error p50 / max, latency as a fraction of the period, CPU per process, a
+latency breakdown per leg of the loop and the load average around it.
+``--quick``: 2 s windows, 500 Hz and 1 kHz, idle only, no recorder (a smoke run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import pathlib
+import platform
+import sys
+import time
+from typing import Any, Dict, List, Optional
+
+from collab_joint_force.bench import loop_bench as lb
+from collab_joint_force.bench.core_cost import core_costs, format_costs
+
+CONTRACT_CONFIGS = [f'{k}_{r}hz' for k in lb.KINDS for r in (500, 1000)]
+
+
+def machine(conditions: List[str]) -> Dict[str, Any]:
+    cpu = ''
+    try:
+        with open('/proc/cpuinfo') as f:
+            cpu = next((ln.split(':', 1)[1].strip() for ln in f if ln.startswith('model name')),
+                       '')
+    except OSError:
+        pass
+    try:
+        from importlib.metadata import version
+        rclpy_v = version('ros-jazzy-rclpy')
+    except Exception:   # noqa: BLE001 - informative only
+        rclpy_v = 'unknown'
+    return {'date': datetime.datetime.now().astimezone().isoformat(timespec='seconds'),
+            'host': platform.node(), 'kernel': platform.release(), 'cpu': cpu,
+            'cpus': os.cpu_count(), 'python': platform.python_version(), 'rclpy': rclpy_v,
+            'rmw': os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)'),
+            'loadavg_start': [round(x, 2) for x in os.getloadavg()],
+            'conditions': conditions, 'load': 'loaded = a second process burning one core'}
+
+
+def fmt(v: Optional[float], scale: float = 1.0, digits: int = 1) -> str:
+    return '-' if v is None else f'{v * scale:.{digits}f}'
+
+
+def table(results: Dict[str, Dict[str, Any]], title: str) -> str:
+    head = (f"{title:<16} {'rate':>6} {'miss%':>6} {'perr p50':>8} {'p99':>6} {'max':>7} "
+            f"{'lat p50':>7} {'p99':>6} {'max':>7} {'p99/T':>6} {'CPU%':>6}  per process")
+    lines = [head, '-' * len(head)]
+    for name, r in results.items():
+        if r is None:
+            continue
+        if 'error' in r:
+            lines.append(f'{name:<16} error: {r["error"]}')
+            continue
+        per = ' '.join(f'{k[:4]}={v}' for k, v in r.get('cpu_by_process', {}).items())
+        lines.append(
+            f"{name:<16} {fmt(r['rate_ratio'], 1, 4):>6} {fmt(r['miss_ratio'], 100, 2):>6} "
+            f"{fmt(r['period_err_p50_s'], 1e6, 0):>8} {fmt(r['period_err_p99_s'], 1e6, 0):>6} "
+            f"{fmt(r['period_err_max_s'], 1e6, 0):>7} {fmt(r['latency_p50_s'], 1e6, 0):>7} "
+            f"{fmt(r['latency_p99_s'], 1e6, 0):>6} {fmt(r['latency_max_s'], 1e6, 0):>7} "
+            f"{fmt(r['latency_p99_period'], 1, 2):>6} {fmt(r['cpu_percent']):>6}  {per}")
+    lines.append('(period error and latency in us; miss% = deadline misses; CPU% summed '
+                 'over the loop processes)')
+    return '\n'.join(lines)
+
+
+def run_condition(ns: argparse.Namespace, loaded: bool, work: pathlib.Path
+                  ) -> Dict[str, Dict[str, Any]]:
+    out: Dict[str, Dict[str, Any]] = {}
+    for kind in ns.kinds:
+        for rate in ns.rates:
+            name = f'{kind}_{int(rate)}hz'
+            print(f"[bench] {'loaded' if loaded else 'idle'} {name} ...", flush=True)
+            try:
+                out[name] = lb.run_config(kind, rate, work / ('loaded' if loaded else 'idle'),
+                                          ns.domain_id, ns.warmup, ns.seconds, ns.node_opt)
+            except Exception as exc:   # noqa: BLE001 - reported in the table and the JSON
+                out[name] = {'error': str(exc)}
+    return out
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    ap = argparse.ArgumentParser(prog='python -m collab_joint_force.bench',
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument('--seconds', type=float, default=30.0, help='window per config [s]')
+    ap.add_argument('--warmup', type=float, default=4.0, help='warm-up per config [s]')
+    ap.add_argument('--quick', action='store_true', help='2 s windows, idle only, no recorder')
+    ap.add_argument('--load', action='store_true', help='only the loaded machine')
+    ap.add_argument('--idle', action='store_true', help='only the idle machine')
+    ap.add_argument('--rates', default='500,1000', help='comma-separated [Hz]')
+    ap.add_argument('--kinds', default=','.join(lb.KINDS + lb.EXTRA_KINDS),
+                    help='3proc,1proc,floor,rosfloor')
+    ap.add_argument('--no-recorder', action='store_true', help='skip the recorder run')
+    ap.add_argument('--node-opt', action='append', default=[], metavar='OPT',
+                    help='extra option for every loop process (e.g. --executor=single)')
+    ap.add_argument('--domain-id', type=int, default=int(os.environ.get('CJF_BENCH_DOMAIN',
+                                                                        '87')))
+    ap.add_argument('--out', default='out/bench/bench.json')
+    ap.add_argument('--core-steps', type=int, default=5000)
+    ns = ap.parse_args(argv)
+    if ns.quick:
+        ns.seconds, ns.warmup, ns.idle, ns.no_recorder = 2.0, 2.0, True, True
+        ns.core_steps = min(ns.core_steps, 500)
+    ns.rates = [float(r) for r in ns.rates.split(',') if r]
+    ns.kinds = [k for k in ns.kinds.split(',') if k]
+    out_path = pathlib.Path(ns.out)
+    work = out_path.parent / 'runs'
+    conditions = ['loaded'] if ns.load else (['idle'] if ns.idle else ['idle', 'loaded'])
+    report: Dict[str, Any] = {'machine': machine(conditions)}
+    t_start = time.monotonic()
+    results: Dict[str, Dict[str, Dict[str, Any]]] = {}
+    for cond in conditions:
+        if cond == 'loaded':
+            with lb.Burner():
+                results[cond] = run_condition(ns, True, work)
+        else:
+            results[cond] = run_condition(ns, False, work)
+    for cond, suffix in (('idle', ''), ('loaded', '_loaded')):
+        if cond not in results:
+            continue
+        if not suffix or 'idle' in results:
+            report['configs' + suffix] = {k: v for k, v in results[cond].items()
+                                          if k.split('_')[0] in lb.KINDS}
+            report['extra_configs' + suffix] = {k: v for k, v in results[cond].items()
+                                                if k.split('_')[0] not in lb.KINDS}
+        else:   # only --load ran: it fills the contract's configs
+            report['configs'] = {k: v for k, v in results[cond].items()
+                                 if k.split('_')[0] in lb.KINDS}
+            report['extra_configs'] = {k: v for k, v in results[cond].items()
+                                       if k.split('_')[0] not in lb.KINDS}
+    for key in [k for k in report if k.startswith('configs')]:
+        for name in CONTRACT_CONFIGS:     # every key of the contract; null = not run
+            report[key].setdefault(name, None)
+    report['recorder_loss_1khz'] = None
+    report['replay_speed_x'] = None
+    if ns.no_recorder or not lb.recorder_available():
+        report['recorder_note'] = ('skipped (--no-recorder)' if ns.no_recorder
+                                   else 'collab_joint_force/nodes/recorder.py not present')
+        report['replay_note'] = 'needs the recorder run'
+    else:
+        print('[bench] 3proc_1000hz with the recorder ...', flush=True)
+        bag = work / 'recorder' / 'bag'
+        if bag.exists():
+            import shutil
+            shutil.rmtree(bag)
+        bag.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            r = lb.run_config('3proc', 1000.0, work / 'recorder', ns.domain_id, ns.warmup,
+                              ns.seconds, ns.node_opt, recorder=bag)
+            report['recorder_loss_1khz'] = r['recorder']['loss']
+            report['recorder_run'] = r
+            speed, note = lb.replay_speed(bag, work / 'recorder', lb.child_env(ns.domain_id))
+            report['replay_speed_x'], report['replay_note'] = speed, note
+        except Exception as exc:   # noqa: BLE001 - reported in the JSON
+            report['recorder_note'] = f'recorder run failed: {exc}'
+            report['replay_note'] = 'needs the recorder run'
+    print('[bench] core costs ...', flush=True)
+    report['core_us_per_step'] = core_costs(ns.core_steps)
+    report['machine']['loadavg_end'] = [round(x, 2) for x in os.getloadavg()]
+    report['machine']['bench_wall_s'] = round(time.monotonic() - t_start, 1)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_text(json.dumps(report, indent=2, default=float) + '\n')
+    print()
+    for cond, res in results.items():
+        print(table(res, cond))
+        print()
+    if 'recorder_run' in report:
+        print(table({'3proc_1000hz+rec': report['recorder_run']}, 'with recorder'))
+    print(f"recorder loss at 1 kHz: {report['recorder_loss_1khz']} "
+          f"({report.get('recorder_note', '')})")
+    print(f"replay speed: {report['replay_speed_x']}x real time ({report.get('replay_note')})")
+    print('\ncore cost per step [us]:')
+    print(format_costs(report['core_us_per_step']))
+    m = report['machine']
+    print(f"\nmachine: {m['cpu']} x{m['cpus']}, {m['kernel']}, load {m['loadavg_start']} -> "
+          f"{m['loadavg_end']}, {m['date']}; written {out_path}")
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
