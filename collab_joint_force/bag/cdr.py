@@ -10,7 +10,7 @@ rosbags' serializer and a raw subscription in the tests). The decoder is a fast 
 from __future__ import annotations
 
 import struct
-from typing import List, NamedTuple, Sequence, Tuple
+from typing import List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -138,3 +138,146 @@ def decode_joint_state(data: bytes) -> JointStateView:
         raise ValueError(f'malformed JointState CDR: {exc}') from None
     return JointStateView(Header(Stamp(sec, nanosec), frame_id), names, arrays[0], arrays[1],
                           arrays[2])
+
+
+# ------------------------------------------------------------------------------- batches
+class JointStateLayout(NamedTuple):
+    """Where the fields of a JointState sit when names, frame_id and array sizes are fixed.
+
+    ``width`` bytes; ``fields``: (offset, count) of position, velocity, effort; ``fixed``:
+    indices of the bytes every message of the layout shares (encapsulation, frame_id, names,
+    sequence lengths; not the stamp, the doubles or the padding); ``template``: the bytes of
+    the message the layout was read from.
+    """
+
+    width: int
+    names: List[str]
+    frame_id: str
+    fields: Tuple[Tuple[int, int], ...]
+    fixed: np.ndarray
+    template: np.ndarray
+
+
+def joint_state_layout(data: bytes) -> Optional['JointStateLayout']:
+    """The layout of one little-endian CDR JointState, or None when it cannot be read."""
+    if data[:2] != b'\x00\x01':
+        return None
+    unpack = struct.unpack_from
+    fixed = list(range(4)) + list(range(12, 16))
+    try:
+        (n,) = unpack('<I', data, 12)
+        pos = 16 + n
+        fixed += range(16, pos)
+        frame_id = data[16:pos - 1].decode('utf-8')
+        pos = _aligned(pos, 4)
+        (count,) = unpack('<I', data, pos)
+        fixed += range(pos, pos + 4)
+        pos += 4
+        names = []
+        for _ in range(count):
+            pos = _aligned(pos, 4)
+            (n,) = unpack('<I', data, pos)
+            names.append(data[pos + 4:pos + 3 + n].decode('utf-8'))
+            fixed += range(pos, pos + 4 + n)
+            pos += 4 + n
+        fields = []
+        for _ in range(3):
+            pos = _aligned(pos, 4)
+            (n,) = unpack('<I', data, pos)
+            fixed += range(pos, pos + 4)
+            pos += 4
+            if n:
+                pos = _aligned(pos, 8)
+            fields.append((pos, n))
+            pos += 8 * n
+    except (struct.error, UnicodeDecodeError):
+        return None
+    if pos > len(data):
+        return None
+    return JointStateLayout(len(data), names, frame_id, tuple(fields),
+                            np.array(fixed, dtype=np.int64),
+                            np.frombuffer(data, dtype=np.uint8))
+
+
+def decode_joint_states(rows: np.ndarray, layout: JointStateLayout
+                        ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, List[np.ndarray]]:
+    """(k, width) uint8 payloads -> ``(match, sec, nanosec, [position, velocity, effort])``.
+
+    ``match`` (k,) bool: the row has ``layout`` (same names, frame_id and sizes); the other
+    columns are meaningful only there. Arrays are (k, count) float64, the values
+    :func:`decode_joint_state` gives.
+    """
+    k = rows.shape[0]
+    fixed = layout.fixed
+    match = (rows[:, fixed] == layout.template[fixed]).all(axis=1)
+    sec = np.ascontiguousarray(rows[:, 4:8]).view('<i4').reshape(k)
+    nanosec = np.ascontiguousarray(rows[:, 8:12]).view('<u4').reshape(k)
+    arrays = [np.ascontiguousarray(rows[:, off:off + 8 * n]).view('<f8').reshape(k, n)
+              .astype(float) for off, n in layout.fields]
+    return match, sec, nanosec, arrays
+
+
+def encode_joint_states(sec: np.ndarray, nanosec: np.ndarray, names: Sequence[str],
+                        position: Optional[np.ndarray] = None,
+                        velocity: Optional[np.ndarray] = None,
+                        effort: Optional[np.ndarray] = None, frame_id: str = '') -> List[bytes]:
+    """k JointStates at once (arrays (k, count) or None = empty): what k calls of
+    :func:`encode_joint_state` give, byte for byte."""
+    k = len(sec)
+    if k == 0:
+        return []
+    cols = [None if a is None else np.asarray(a, dtype='<f8').reshape(k, -1)
+            for a in (position, velocity, effort)]
+    template = encode_joint_state((0, 0), names, *[() if a is None else [0.0] * a.shape[1]
+                                                   for a in cols], frame_id=frame_id)
+    layout = joint_state_layout(template)
+    w = layout.width
+    rows = np.tile(np.frombuffer(template, dtype=np.uint8), (k, 1))
+    rows[:, 4:8] = np.asarray(sec, dtype='<i4').reshape(k, 1).view(np.uint8)
+    rows[:, 8:12] = np.asarray(nanosec, dtype='<u4').reshape(k, 1).view(np.uint8)
+    for (off, n), a in zip(layout.fields, cols):
+        if a is not None and n:
+            rows[:, off:off + 8 * n] = np.ascontiguousarray(a).view(np.uint8)
+    blob = rows.tobytes()
+    return [blob[i:i + w] for i in range(0, k * w, w)]
+
+
+# ------------------------------------------------------------------------------- std_msgs
+class Float64ArrayView(NamedTuple):
+    """A decoded std_msgs/msg/Float64MultiArray (``data`` only; the layout is skipped)."""
+
+    data: List[float]
+
+
+def decode_float64_array(data: bytes) -> Float64ArrayView:
+    """CDR bytes of a std_msgs/msg/Float64MultiArray -> its data; ValueError when malformed."""
+    if data[:2] != b'\x00\x01':
+        raise ValueError('not little-endian CDR')
+    unpack = struct.unpack_from
+    try:
+        (dims,) = unpack('<I', data, 4)
+        pos = 8
+        for _ in range(dims):
+            pos = _aligned(pos, 4)
+            (n,) = unpack('<I', data, pos)
+            pos = _aligned(pos + 4 + n, 4) + 8            # label, size, stride
+        pos = _aligned(pos, 4) + 4                        # data_offset
+        (n,) = unpack('<I', data, pos)
+        pos += 4
+        values: List[float] = []
+        if n:
+            pos = _aligned(pos, 8)
+            values = list(unpack(f'<{n}d', data, pos))
+            pos += 8 * n
+    except struct.error as exc:
+        raise ValueError(f'malformed Float64MultiArray CDR: {exc}') from None
+    if pos > len(data):
+        raise ValueError('truncated')
+    return Float64ArrayView(values)
+
+
+def decode_bool(data: bytes) -> bool:
+    """CDR bytes of a std_msgs/msg/Bool -> its value; ValueError when malformed."""
+    if data[:2] != b'\x00\x01' or len(data) < 5:
+        raise ValueError('not a little-endian CDR Bool')
+    return data[4] != 0

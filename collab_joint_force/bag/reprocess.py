@@ -1,140 +1,79 @@
 """The offline path: run the algorithm cores over a bag, as fast as the CPU allows.
 
-``reprocess(bag, out_dir, params)`` reads the bag's ``joint_states`` in log-time order, feeds
-each message to a chain of *stages* and writes what they emit (plus a copy of the inputs) to a
-new bag, with log_time = the input's log_time. Deterministic: no clock is read, no graph.
+``reprocess(bag, out_dir, params, stages)`` reads the bag's inputs in log-time order, feeds
+them to a chain of *stages* and writes what they emit (plus a copy of the inputs) to a new bag,
+with log_time = the input's log_time. Deterministic: no clock is read, no graph.
 
-:class:`ObserverStage` is the live ``observer`` node's message path without the node: the same
-schema and validation (``nodes.observer.SCHEMA`` / ``validate``), the same core construction
-(``build_model``, ``observer_params``, ``contact_params``), the same
-``joint_state_arrays`` -> ``MomentumObserver.step`` -> ``external_torque`` (stamp and names of
-the input, ``effort`` = estimate) and ``contact`` (on every change, and every
-``1 / contact_rate`` s of bag time, where the node uses a steady timer). Fed the same messages it
-gives the live estimate to the last bit.
+Stages (:data:`STAGES`): ``observer`` (:class:`ObserverStage`) and ``controller``
+(:class:`~.controller_stage.ControllerStage`), each the message path of its live node without
+the node: the node's schema, validation and core construction, the same conversions and
+rules, the same output messages. Fed the same messages they give the live outputs to the last
+bit. Stages run in the order given, each seeing the messages of the bag *and* the outputs of
+the stages before it; a topic a stage produces is not fed from the bag: ``--stages observer
+controller`` recomputes ``external_torque`` and ``contact`` and the controller uses those,
+each recomputed estimate taking the place of the live one with the same stamp in the bag
+(:class:`_Retimer`), so that with the live gains the controller sees what the live one saw, in
+the same order, and gives the live commands to the bit.
 
-Adding the impedance controller: write a stage with ``inputs`` (``/external_torque``,
-``/desired_force``, ``/reference_position``), ``outputs`` (``/position_command``) and
-``process()`` calling the controller core, and register it in :data:`STAGES`; stages run in
-the order given, each seeing the messages of the bag *and* the outputs of the stages before it.
+Parameters: ``NAME`` applies to every stage whose node has it (an error if none has), and
+``STAGE.NAME`` (``observer.Ka``, ``impedance_controller.M``; ``controller.M`` also works) to
+that stage only; a prefix naming a stage that is not run is ignored, so one set of
+parameters serves several runs.
+
+Stage interface: ``name``, ``inputs`` (topics), ``outputs`` (topic -> (type, offered QoS)),
+``process(topic, log_time, data) -> [(topic, log_time, data), ...]`` for one message, and
+``summary()``; optionally ``process_rows(rows) -> rows`` for a run of messages at once
+(:class:`~.batch.Rows`, outputs carrying the ``origin`` of their input), which must emit what
+``process`` would. Speed: the bag is read a chunk at a time into columns
+(:func:`~.batch.read_runs`), joint states are decoded and the estimates encoded with numpy
+over runs of one layout (:mod:`.cdr`), and the observer runs as
+:meth:`~collab_joint_force.core.observer.MomentumObserver.run` (plain floats, bit-identical to
+``step``); ``batch=False`` takes the message-by-message path (``Bag.messages``, ``process``),
+which the tests hold the fast one to.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
+import bisect
+import itertools
+import os
 import time
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
-from . import cdr
-from .metadata import qos_dict
+from .batch import read_runs, Rows, write_rows
+from .controller_stage import ControllerStage
+from .stages import decode_js, Emitted, node_config, ObserverStage  # noqa: F401
 from .storage import Bag, BagWriter
 
-Emitted = Tuple[str, int, bytes]          # (topic, log_time [ns], CDR bytes)
+#: Stage name -> class(params, namespace), with ``schema()`` and ``node`` (its node's name).
+STAGES: Dict[str, Any] = {'observer': ObserverStage, 'controller': ControllerStage}
 
 
-def node_config(schema: Sequence[Any], validate: Callable[[Dict[str, Any]], List[str]],
-                overrides: Dict[str, Any]) -> Dict[str, Any]:
-    """A node's configuration from its schema defaults and ``overrides``; ValueError if bad."""
-    from collab_joint_force.params import check_value, defaults
-    cfg = defaults(schema)
-    specs = {p.name: p for p in schema}
-    reasons = []
-    for name, value in overrides.items():
-        spec = specs.get(name)
-        if spec is None:
-            reasons.append(f'unknown parameter {name}')
+def stage_params(params: Dict[str, Any], stages: Sequence[str]) -> List[Dict[str, Any]]:
+    """Split ``NAME`` / ``STAGE.NAME`` parameters over ``stages`` (see the module doc)."""
+    alias = {}
+    for s, f in STAGES.items():
+        alias[s] = alias[f.node] = s
+    names = [{p.name for p in STAGES[s].schema()} for s in stages]
+    out: List[Dict[str, Any]] = [{} for _ in stages]
+    for key, value in params.items():
+        prefix, dot, name = key.rpartition('.')
+        if dot and prefix:
+            if prefix not in alias:
+                raise ValueError(f'parameter {key}: no stage {prefix!r} (stages: '
+                                 f'{", ".join(sorted(alias))})')
+            for i, s in enumerate(stages):
+                if s == alias[prefix]:
+                    out[i][name] = value
             continue
-        if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        reason = check_value(spec, value)
-        if reason:
-            reasons.append(reason)
-        else:
-            cfg[name] = list(value) if spec.kind is list else value
-    if not reasons:
-        reasons = validate(dict(cfg))
-    if reasons:
-        raise ValueError('; '.join(reasons))
-    return cfg
-
-
-class ObserverStage:
-    """The ``observer`` node's message path; ``params`` override its schema defaults.
-
-    Topics are the node's (``joint_states`` in, ``external_torque`` and ``contact`` out) in
-    ``namespace`` (``''`` = the root namespace).
-    """
-
-    name = 'observer'
-
-    def __init__(self, params: Optional[Dict[str, Any]] = None, namespace: str = '') -> None:
-        from collab_joint_force.conversions import JointMatcher
-        from collab_joint_force.core.observer import MomentumObserver
-        from collab_joint_force.nodes import observer as node
-        self.cfg = node_config(node.SCHEMA, node.validate, params or {})
-        cfg = self.cfg
-        self.core = MomentumObserver(node.build_model(cfg), node.observer_params(cfg),
-                                     node.contact_params(cfg))
-        self.matcher = JointMatcher(cfg['joint_names'])
-        self.names = list(cfg['joint_names'])
-        ns = namespace.rstrip('/')
-        self.inputs = (f'{ns}/joint_states',)
-        self.torque_topic, self.contact_topic = f'{ns}/external_torque', f'{ns}/contact'
-        torque_topic, contact_topic = self.torque_topic, self.contact_topic
-        control = qos_dict()      # qos.CONTROL_PUB / qos.STATE as discovery reports them
-        self.outputs = {torque_topic: ('sensor_msgs/msg/JointState', [control]),
-                        contact_topic: ('std_msgs/msg/Bool', [control])}
-        self._contact_period = int(1e9 / cfg['contact_rate'])
-        self._last_contact: Optional[bool] = None
-        self._next_contact = 0
-        self.received = self.rejected = self.held = self.resets = 0
-
-    def process(self, topic: str, log_time: int, data: bytes) -> List[Emitted]:
-        """One input message -> the messages the live node would publish on receiving it."""
-        from collab_joint_force.conversions import joint_state_arrays, MessageError
-        self.received += 1
-        try:
-            msg = cdr.decode_joint_state(data)
-        except ValueError:
-            msg = self._slow_decode(data)
-        try:
-            t, q, qd, tau = joint_state_arrays(msg, self.matcher)
-        except MessageError:
-            self.rejected += 1
-            return []
-        res = self.core.step(t, q, qd, tau)
-        if res.status == 'rejected':
-            self.rejected += 1
-            return []
-        if res.status == 'held':
-            self.held += 1
-            return []
-        self.resets += res.status == 'reset'
-        stamp = msg.header.stamp
-        out = [(self.torque_topic, log_time,
-                cdr.encode_joint_state((stamp.sec, stamp.nanosec), self.names,
-                                       effort=res.r.tolist()))]
-        contact = bool(res.contact.any())
-        if contact != self._last_contact or log_time >= self._next_contact:
-            self._last_contact = contact
-            self._next_contact = log_time + self._contact_period
-            out.append((self.contact_topic, log_time, cdr.encode_bool(contact)))
-        return out
-
-    @staticmethod
-    def _slow_decode(data: bytes) -> Any:
-        from rclpy.serialization import deserialize_message
-        from sensor_msgs.msg import JointState
-        return deserialize_message(data, JointState)
-
-    def summary(self) -> Dict[str, int]:
-        """Counters like the live node's diagnostics."""
-        return {'received': self.received, 'rejected': self.rejected, 'held': self.held,
-                'resets': self.resets}
-
-
-#: Stage name -> factory(params, namespace). The impedance controller stage goes here (see the
-#: module doc).
-STAGES: Dict[str, Callable[..., Any]] = {'observer': ObserverStage}
+        hits = [i for i, known in enumerate(names) if key in known]
+        if not hits:
+            raise ValueError(f'unknown parameter {key} (stages run: {", ".join(stages)})')
+        for i in hits:
+            out[i][key] = value
+    return out
 
 
 @dataclass
@@ -154,23 +93,143 @@ class Report:
         return self.bag_duration / self.wall_time if self.wall_time > 0 else float('inf')
 
 
+def _per_message(stage: Any, rows: Rows) -> Rows:
+    """``process`` over every row: the reference path, and stages without ``process_rows``."""
+    out = Rows.empty()
+    for topic, when, data, origin in zip(rows.topic, rows.log_time, rows.data, rows.origin):
+        for t, lt, d in stage.process(topic, when, data):
+            out.topic.append(t)
+            out.log_time.append(lt)
+            out.publish_time.append(lt)
+            out.origin.append(origin)
+            out.data.append(d)
+    return out
+
+
+def _single_runs(bag: Bag, topics: Sequence[str]) -> Iterator[Rows]:
+    for m in bag.messages(topics):
+        yield Rows([m.topic], [m.log_time], [m.publish_time], [0], [m.data])
+
+
+class _Retimer:
+    """Puts a stage's recomputed estimates where the live ones are in the bag.
+
+    When a later stage consumes a topic an earlier one recomputes (``external_torque`` with
+    ``--stages observer controller``) and the bag holds the live messages of that topic, each
+    recomputed message (with what the stage emitted along with it, ``contact``) takes the
+    place and log_time of the first live message after its input with the same stamp: the
+    controller then sees estimates, desired forces and references in the order the live one
+    did. When the live stream skips that stamp (the first live stamp after the input is
+    larger) the message goes there; at the end of the bag, after everything. The live messages
+    themselves are neither fed nor copied.
+    """
+
+    def __init__(self, topics: Sequence[str]) -> None:
+        self.topics = set(topics)
+        self.held: List[Tuple[int, Rows]] = []
+
+    @staticmethod
+    def stamp(data: bytes) -> Optional[int]:
+        """A JointState's stamp [ns], None when it cannot be read."""
+        try:
+            st = decode_js(data).header.stamp
+        except ValueError:
+            return None
+        return st.sec * 1_000_000_000 + st.nanosec
+
+    def split(self, rows: Rows) -> Tuple[Rows, List[Tuple[int, int, int]]]:
+        """(rows without the live messages, [(origin, log_time, stamp) of each live one])."""
+        keep, anchors = [], []
+        for i, t in enumerate(rows.topic):
+            if t in self.topics:
+                stamp = self.stamp(rows.data[i])
+                if stamp is not None:
+                    anchors.append((rows.origin[i], rows.log_time[i], stamp))
+            else:
+                keep.append(i)
+        return (rows if len(keep) == len(rows) else rows.take(keep)), anchors
+
+    def place(self, out: Rows, anchors: List[Tuple[int, int, int]], end: bool) -> Rows:
+        """``out`` (and what was held) moved to the live positions; the rest held back."""
+        groups = list(self.held)
+        self.held = []
+        i, n = 0, len(out)
+        while i < n:
+            j = i
+            while j < n and out.origin[j] == out.origin[i]:
+                j += 1
+            g = out.take(range(i, j))
+            stamp = next((self.stamp(d) for t, d in zip(g.topic, g.data) if t in self.topics),
+                         None)
+            groups.append((stamp, g) if stamp is not None else (None, g))
+            i = j
+        claimed: set = set()
+        placed = []
+        starts = [a[0] for a in anchors]
+        for stamp, g in groups:
+            if stamp is None:
+                placed.append(g)
+                continue
+            k = bisect.bisect_right(starts, g.origin[0]) if g.origin[0] >= 0 else 0
+            while k < len(anchors) and (anchors[k][2] < stamp or
+                                        (anchors[k][2] == stamp and k in claimed)):
+                k += 1
+            if k < len(anchors):
+                origin, when, live = anchors[k]
+                if live == stamp:
+                    claimed.add(k)
+                g.origin = [origin] * len(g)
+                g.log_time = [when] * len(g)
+                g.publish_time = list(g.log_time)
+                placed.append(g)
+            elif end:
+                g.origin = [1 << 62] * len(g)
+                placed.append(g)
+            else:
+                g.origin = [-1] * len(g)
+                self.held.append((stamp, g))
+        return Rows.concat(placed).by_origin()
+
+
+def _sync(writer: BagWriter) -> None:
+    """fsync the files written (metadata.yaml is synced by the writer)."""
+    for f in writer.metadata.files:
+        try:
+            fd = os.open(str(writer.dir / f.path), os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
 def reprocess(bag_path: str, out_dir: str, params: Optional[Dict[str, Any]] = None,
               stages: Sequence[str] = ('observer',), copy_inputs: bool = True,
-              namespace: str = '') -> Report:
+              namespace: str = '', batch: bool = True) -> Report:
     """Run ``stages`` over ``bag_path`` and write ``out_dir`` (a new bag directory).
 
-    ``params`` apply to every stage (unknown names are rejected by the stage's schema);
-    ``namespace`` is the one the live nodes ran in.
+    ``params``: see the module doc; ``namespace`` is the one the live nodes ran in;
+    ``batch=False``: message by message (same output, slower).
     Raises ValueError for bad parameters or an unknown stage, BagError for a bad bag.
     """
+    stages = list(stages)
     unknown = [s for s in stages if s not in STAGES]
-    if unknown:
+    if unknown or not stages:
         raise ValueError(f'unknown stage(s) {unknown}: known are {sorted(STAGES)}')
     bag = Bag(bag_path)
-    chain = [STAGES[s](params, namespace) for s in stages]
-    wanted = sorted({t for st in chain for t in st.inputs if t in bag.topics})
+    chain = [STAGES[s](p, namespace) for s, p in zip(stages, stage_params(params or {},
+                                                                          stages))]
+    made_by = {t: i for i, st in enumerate(chain) for t in st.outputs}
+    wanted = sorted({t for st in chain for t in st.inputs
+                     if t in bag.topics and t not in made_by})
+    live = sorted({t for i, st in enumerate(chain) for t in st.inputs
+                   if made_by.get(t, i) < i and t in bag.topics
+                   and bag.topics[t].type == 'sensor_msgs/msg/JointState'})
+    retimer = _Retimer(live) if live else None
+    retimed = {made_by[t] for t in live}
     report = Report(out_dir=out_dir)
-    writer = BagWriter(out_dir)
+    writer = BagWriter(out_dir, fsync=False)     # one fsync at the end, not one per chunk
     ids: Dict[str, int] = {}
     if copy_inputs:
         for t in wanted:
@@ -181,27 +240,54 @@ def reprocess(bag_path: str, out_dir: str, params: Optional[Dict[str, Any]] = No
         for topic, (type_name, offers) in st.outputs.items():
             ids.setdefault(topic, writer.create_topic(topic, type_name, 'cdr', offers))
     first = last = None
+    counts: Counter = Counter()
+    runs = read_runs(bag, wanted + live) if batch else _single_runs(bag, wanted + live)
     t0 = time.perf_counter()
     try:
-        for m in bag.messages(wanted):
-            report.inputs += 1
-            first = m.log_time if first is None else first
-            last = m.log_time
-            if copy_inputs:
-                writer.write(ids[m.topic], m.log_time, m.data, m.publish_time)
-            pending: List[Emitted] = [(m.topic, m.log_time, m.data)]
-            for st in chain:
-                produced: List[Emitted] = []
-                for topic, log_time, data in pending:
-                    if topic in st.inputs:
-                        produced += st.process(topic, log_time, data)
-                for topic, log_time, data in produced:
-                    writer.write(ids[topic], log_time, data)
-                    report.outputs[topic] = report.outputs.get(topic, 0) + 1
-                pending = pending + produced
+        for rows in itertools.chain(runs, [None]):
+            end = rows is None
+            if end:
+                if retimer is None or not retimer.held:
+                    break
+                rows = Rows.empty()
+            elif not len(rows):
+                continue
+            else:
+                first = rows.log_time[0] if first is None else first
+                last = rows.log_time[-1]
+            anchors: List[Tuple[int, int, int]] = []
+            if retimer is not None:
+                rows, anchors = retimer.split(rows)
+            report.inputs += len(rows)
+            parts = [rows] if copy_inputs else []
+            pending = rows
+            for level, st in enumerate(chain):
+                take = [i for i, t in enumerate(pending.topic) if t in st.inputs]
+                out = Rows.empty()
+                if take:
+                    sub = pending if len(take) == len(pending) else pending.take(take)
+                    run = getattr(st, 'process_rows', None) if batch else None
+                    out = run(sub) if run is not None else _per_message(st, sub)
+                if level in retimed:
+                    out = retimer.place(out, anchors, end)
+                if len(out):
+                    counts.update(out.topic)
+                    parts.append(out)
+                    if level + 1 < len(chain):
+                        pending = Rows.concat([pending, out]).by_origin()
+            done = Rows.concat(parts).by_origin() if len(parts) > 1 else (
+                parts[0] if parts else Rows.empty())
+            if batch:
+                write_rows(writer, ids, done)
+            else:
+                for topic, when, data, pub in zip(done.topic, done.log_time, done.data,
+                                                  done.publish_time):
+                    writer.write(ids[topic], when, data, pub)
     finally:
         writer.close()
+        _sync(writer)
     report.wall_time = time.perf_counter() - t0
+    report.outputs = dict(counts)
     report.bag_duration = 0.0 if first is None else (last - first) * 1e-9
     report.stages = {st.name: st.summary() for st in chain}
     return report

@@ -5,9 +5,16 @@
 * ``recover <bag> [--no-backup]``: after a SIGKILL or power cut, rebuild every file that lacks
   its summary from what is on disk and regenerate metadata.yaml (pitfall 1), like
   ``ros2 bag reindex`` / ``mcap recover``; originals are kept as ``*.mcap.orig``.
-* ``reprocess <bag> <out_dir> [-p NAME:=VALUE ...] [--params-file F] [--namespace NS]``:
-  the offline path (:mod:`.reprocess`), the observer with the given parameters over the bag's
-  joint_states, written to a new bag with ``external_torque`` and ``contact``.
+* ``reprocess <bag> <out_dir> [--stages observer [controller]] [-p [STAGE.]NAME:=VALUE ...]
+  [--params-file F] [--namespace NS] [--no-copy] [--json]``: the offline path
+  (:mod:`.reprocess`): the observer (``external_torque``, ``contact``) and / or the impedance
+  controller (``position_command``, ``impedance_controller/status``) with the given parameters
+  over the bag's joint_states (and desired_force, reference_position; ``--stages controller``
+  alone uses the recorded external_torque and contact), written to a new bag. ``-p Ka:=3000``
+  sets a parameter on every stage that has it, ``-p observer.Ka:=3000`` /
+  ``-p impedance_controller.M:=1.5`` on one; ``--params-file`` reads a ROS params file's
+  ``observer:`` and ``impedance_controller:`` sections (and ``/**`` for both; names a node
+  does not declare are ignored there, as ROS does), ``-p`` wins.
 
 Exit code 0 on success, 2 on bad input with one line naming the file and the reason. Arguments
 after ``--ros-args`` are accepted and ignored (this tool starts no node).
@@ -82,13 +89,22 @@ def _value(text: str) -> Any:
         return text
 
 
-def _params(pairs: List[str], params_file: Optional[str]) -> Dict[str, Any]:
+def _params(pairs: List[str], params_file: Optional[str], stages: List[str]) -> Dict[str, Any]:
     out: Dict[str, Any] = {}
     if params_file:
-        from collab_joint_force.params import load_yaml_defaults
+        import yaml
+        from .reprocess import STAGES
         try:
-            out.update(load_yaml_defaults(params_file, 'observer'))
-        except (OSError, ValueError, AttributeError) as exc:
+            with open(params_file, encoding='utf-8') as f:
+                doc = yaml.safe_load(f) or {}
+            known = {p.name for s in stages if s in STAGES for p in STAGES[s].schema()}
+            common = (doc.get('/**') or {}).get('ros__parameters') or {}
+            out.update({k: v for k, v in common.items() if k in known})
+            for name, cls in STAGES.items():   # names a node does not declare: ignored, as ROS
+                section = (doc.get(cls.node) or {}).get('ros__parameters') or {}
+                mine = {p.name for p in cls.schema()}
+                out.update({f'{name}.{k}': v for k, v in section.items() if k in mine})
+        except (OSError, ValueError, AttributeError, yaml.YAMLError) as exc:
             raise ValueError(f'{params_file}: cannot read parameters ({exc})') from None
     for pair in pairs:
         name, sep, value = pair.partition(':=')
@@ -108,13 +124,18 @@ def _parser() -> argparse.ArgumentParser:
     rec = sub.add_parser('recover', help='rebuild summaries and metadata.yaml after a crash')
     rec.add_argument('bag')
     rec.add_argument('--no-backup', action='store_true', help='do not keep *.mcap.orig')
-    rep = sub.add_parser('reprocess', help='run the observer offline over a bag')
+    rep = sub.add_parser('reprocess', help='run the observer and / or the controller offline '
+                         'over a bag')
     rep.add_argument('bag')
     rep.add_argument('out_dir', help='new bag directory to write')
-    rep.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
-                     help='observer parameter (repeatable)')
-    rep.add_argument('--params-file', help='ROS params YAML with an observer: section')
-    rep.add_argument('--stages', nargs='+', default=['observer'], help='stages to run')
+    rep.add_argument('-p', '--param', action='append', default=[],
+                     metavar='[STAGE.]NAME:=VALUE',
+                     help='parameter of every stage that has NAME, or of STAGE only '
+                     '(observer., impedance_controller.); repeatable')
+    rep.add_argument('--params-file', help='ROS params YAML: observer: and '
+                     'impedance_controller: sections (/** for both)')
+    rep.add_argument('--stages', nargs='+', default=['observer'],
+                     help='stages in order: observer, controller (default: observer)')
     rep.add_argument('--namespace', default='', help='namespace the live nodes ran in')
     rep.add_argument('--no-copy', action='store_true', help='do not copy the input topics')
     rep.add_argument('--json', action='store_true', help='print the report as JSON')
@@ -142,7 +163,7 @@ def main(argv: Optional[List[str]] = None) -> int:
             from .reprocess import reprocess
             if os.path.exists(ns.out_dir):
                 raise BagError(f'{ns.out_dir}: already exists, not overwriting it')
-            params = _params(ns.param, ns.params_file)
+            params = _params(ns.param, ns.params_file, ns.stages)
             Bag(ns.bag)
             report = reprocess(ns.bag, ns.out_dir, params, ns.stages,
                                copy_inputs=not ns.no_copy, namespace=ns.namespace)
