@@ -31,6 +31,7 @@ test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 test-slow: $(STAMP)
+	@command -v nft >/dev/null || { apt-get update -qq && apt-get install -y -qq nftables; }
 	$(PY) -m pytest -m slow $(PYTEST_ARGS)
 
 bench: $(STAMP)
