@@ -334,3 +334,13 @@ def test_step_cost_is_small():
         best = min(best, (time.perf_counter() - t0) / 2000 * 1e6)
     print(f'\nImpedanceController.step, n=1, in contact: {best:.1f} us')
     assert best < 1000.0            # generous: CI machines vary; the bench reports the figure
+
+
+def test_lag_model_stable_for_missed_cycles() -> None:
+    """Periods up to dt_max (20 ms, missed cycles) must not make the lag model diverge."""
+    from collab_joint_force.core.impedance_estimator import Lag2
+    lag = Lag2((2, 1), np.array([[44.7], [4 * 44.7]]), 1.0)
+    u = np.array([[1.0], [1.0]])
+    for _ in range(200):
+        y = lag.update(u, 0.02)
+    assert np.all(np.abs(y - 1.0) < 1e-3), y

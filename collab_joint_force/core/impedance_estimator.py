@@ -5,6 +5,8 @@ Pure numpy, vectorized over arrays of any shape, dt explicit.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -28,9 +30,18 @@ class Lag2:
         self._wn2 = self.wn * self.wn
         self._c1 = 2.0 * self.zeta * self.wn
 
+    #: longest integration step [s]. Semi-implicit Euler on this oscillator diverges once
+    #: wn dt passes ~0.8 (18 ms at the observer's 44.7 rad/s, 5 ms on the 4 wn row), and the
+    #: law accepts periods up to dt_max = 20 ms when cycles are missed: longer periods are
+    #: sub-stepped (the nominal 1 and 2 ms periods are one step, unchanged).
+    H_MAX = 0.0025
+
     def update(self, u: np.ndarray, dt: float) -> np.ndarray:
-        self.yd += (self._wn2 * (u - self.y) - self._c1 * self.yd) * dt
-        self.y += self.yd * dt
+        n = 1 if dt <= self.H_MAX else int(math.ceil(dt / self.H_MAX))
+        h = dt / n
+        for _ in range(n):
+            self.yd += (self._wn2 * (u - self.y) - self._c1 * self.yd) * h
+            self.y += self.yd * h
         return self.y
 
 
