@@ -3,6 +3,9 @@
 Same schema and validation (``nodes.impedance_controller.SCHEMA`` / ``validate``), same core
 (``ImpedanceController(law_config(cfg), n, link_length, surface_side)``) and the node's rules:
 
+The input rules are :class:`collab_joint_force.control_cycle.ControlCycle`, the same object the
+node uses:
+
 * one cycle per (``joint_states``, ``external_torque``) pair with the same stamp, taken when the
   second of the two arrives (the last 8 of each are kept); a stamp not after the previous
   cycle's is dropped; the first joint state resets the core and is the reference until a
@@ -23,10 +26,11 @@ offline counterpart. Outputs: ``position_command`` (Float64MultiArray) and
 
 from __future__ import annotations
 
-import math
 from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
+
+from collab_joint_force.control_cycle import ControlCycle, status_table
 
 from . import cdr
 from .metadata import qos_dict
@@ -71,21 +75,13 @@ class ControllerStage:
                           'external_torque': self._on_estimate, 'contact': self._on_contact,
                           'desired_force': self._on_desired_force,
                           'reference_position': self._on_reference}
-        self._js: Dict[int, tuple] = {}
-        self._et: Dict[int, np.ndarray] = {}
-        self._et_last_ns = -1
-        self._t_prev: Optional[float] = None
-        self._q_ref: Optional[np.ndarray] = None
-        self._fd = np.zeros(self.n)
-        self._fd_time = -math.inf
-        self._contact_flags = np.zeros(self.n, dtype=bool)
-        self._stale = ''
-        self._resume_ns: Optional[int] = None
         self._stamp = (0, 0)
         self._now = 0.0
         self._out: List[Emitted] = []
         self._log_time = 0
-        self.received = self.cycles = self.holds = self.rejected = 0
+        self.received = self.rejected = 0
+        self.cyc = ControlCycle(self.core, self.n, cfg, lambda: self._now, self._publish,
+                                self._count_reject)
 
     # ---------------------------------------------------------------- inputs
     def process(self, topic: str, log_time: int, data: bytes) -> List[Emitted]:
@@ -105,18 +101,8 @@ class ControllerStage:
         except MessageError:
             self.rejected += 1
             return
-        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if self._q_ref is None:
-            self._q_ref = q.copy()
-            self.core.reset(q)
-        self._js[key] = (t, q, qd)
-        if len(self._js) > 8:
-            del self._js[next(iter(self._js))]
-        if key in self._et:
-            self._cycle(key)
-        elif self._et_last_ns >= 0 and key - self._et_last_ns > \
-                self.cfg['watchdog_timeout'] * 1e9:
-            self._hold(key, 'external_torque stale')
+        self.cyc.joint_state(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                             t, q, qd)
 
     def _on_estimate(self, data: bytes) -> None:
         from collab_joint_force.conversions import MessageError
@@ -134,13 +120,7 @@ class ControllerStage:
         except MessageError:
             self.rejected += 1
             return
-        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self._et_last_ns = max(self._et_last_ns, key)
-        self._et[key] = tau
-        if len(self._et) > 8:
-            del self._et[next(iter(self._et))]
-        if key in self._js:
-            self._cycle(key)
+        self.cyc.estimate(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, tau)
 
     def _on_contact(self, data: bytes) -> None:
         try:
@@ -148,7 +128,7 @@ class ControllerStage:
         except ValueError:
             self.rejected += 1
             return
-        self._contact_flags = np.full(self.n, contact)
+        self.cyc.contact(contact)
 
     def _array(self, data: bytes, what: str) -> Optional[np.ndarray]:
         from collab_joint_force.conversions import float_array, MessageError
@@ -160,81 +140,29 @@ class ControllerStage:
 
     def _on_desired_force(self, data: bytes) -> None:
         fd = self._array(data, 'desired_force')
-        if fd is None:
-            return
-        if np.any(fd < 0.0):
-            self.rejected += 1
-            return
-        fd_max = self.cfg['fd_max']
-        if np.any(fd > fd_max):
-            self.rejected += 1
-            fd = np.minimum(fd, fd_max)
-        self._fd = fd
-        self._fd_time = self._now
+        if fd is not None:
+            self.cyc.desired_force(fd)
 
     def _on_reference(self, data: bytes) -> None:
         q = self._array(data, 'reference_position')
-        if q is None:
-            return
-        lo, hi = self.cfg['q_min'], self.cfg['q_max']
-        if np.any(q < lo) or np.any(q > hi):
-            self.rejected += 1
-            q = np.clip(q, lo, hi)
-        self._q_ref = q
+        if q is not None:
+            self.cyc.reference(q)
 
-    # ---------------------------------------------------------------- the cycle
-    def _cycle(self, key: int) -> None:
-        t, q, qd = self._js.pop(key)
-        tau = self._et.pop(key)
-        dt = 0.0 if self._t_prev is None else t - self._t_prev
-        if self._t_prev is not None and dt <= 0.0:
-            return
-        self._t_prev = t
-        fd = self._fd
-        if self._now - self._fd_time > self.cfg['desired_force_timeout']:
-            fd = np.zeros(self.n)
-        if self._stale:
-            if self._resume_ns is None:
-                self._resume_ns = key + int(self.cfg['resume_settle'] * 1e9)
-            if key < self._resume_ns:
-                self._hold(key, self._stale)
-                return
-            self._stale = ''
-            self._resume_ns = None
-        if dt <= 0.0:
-            q_cmd = self.core.q_out.copy()
-            status = self.core.last_status
-        else:
-            q_cmd, status = self.core.step(dt, q, qd, tau, self._contact_flags, fd,
-                                           self._q_ref)
-        self.cycles += 1
-        self._publish(q_cmd, status, key)
+    def _count_reject(self, reason: str) -> None:
+        self.rejected += 1
 
-    def _hold(self, key: Optional[int], reason: str) -> None:
-        if reason != self._stale:
-            self._resume_ns = None
-        self._stale = reason
-        self.holds += 1
-        q_cmd, status = self.core.hold(reason)
-        self._publish(q_cmd, status, key)
-
+    # ---------------------------------------------------------------- outputs
     def _publish(self, q_cmd: np.ndarray, status: Any, key: Optional[int]) -> None:
         when = self._log_time
         self._out.append((self.cmd_topic, when, cdr.encode_float64_array(q_cmd.tolist())))
         if key is not None:
             self._stamp = divmod(key, 1_000_000_000)
-        stale = np.full(self.n, 1.0 if self._stale else 0.0)
-        rows = [status.phase, status.ef, status.fd_eff, status.force, status.k_env,
-                status.damping, status.phi, status.clamped, status.held, stale]
-        try:
-            table = np.array(rows, dtype=float).T
-        except ValueError:
-            table = np.column_stack([np.asarray(r, dtype=float) for r in rows])
+        table = status_table(status, bool(self.cyc.stale), self.n)
         self._out.append((self.status_topic, when,
                           cdr.encode_joint_state(self._stamp, self.status_names,
-                                                 position=table.ravel().tolist())))
+                                                 position=table.tolist())))
 
     def summary(self) -> Dict[str, int]:
         """Counters like the live node's diagnostics."""
-        return {'received': self.received, 'cycles': self.cycles, 'holds': self.holds,
+        return {'received': self.received, 'cycles': self.cyc.cycles, 'holds': self.cyc.holds,
                 'rejected': self.rejected}

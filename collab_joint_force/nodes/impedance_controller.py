@@ -36,6 +36,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 
 from collab_joint_force import qos
+from collab_joint_force.control_cycle import ControlCycle, status_table
 from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
                                             decode_joint_state, float_array,
                                             joint_state_arrays)
@@ -137,20 +138,7 @@ class ImpedanceControllerNode(Node):
         self.n = len(names)
         self.matcher = JointMatcher(names)
         self.et_matcher = JointMatcher(names)
-        self._js: Dict[int, tuple] = {}     # stamp ns -> (t, q, qd), the last few
-        self._et: Dict[int, np.ndarray] = {}
-        self._et_last_ns = -1
-        self._t_prev: Optional[float] = None
-        self._q_ref: Optional[np.ndarray] = None
-        self._fd = np.zeros(self.n)
-        self._fd_time = -math.inf          # node clock (sim time under use_sim_time)
-        self._contact = False
-        self._contact_flags = np.zeros(self.n, dtype=bool)   # per joint: the core's shape
         self._js_wall = time.monotonic()
-        self._stale = ''
-        self._resume_ns: Optional[int] = None
-        self.cycles = 0
-        self.holds = 0
         self._bad = Throttle(1.0)
         self._log_gate = Throttle(1.0)     # hold / resume messages: at most one a second
         self._log_missed = 0
@@ -158,6 +146,10 @@ class ImpedanceControllerNode(Node):
         self._cmd = Float64MultiArray()
         self._status = JointState()
         self._status.name = [f'{j}/{f}' for j in names for f in STATUS_FIELDS]
+        # the input rules (pairing, watchdog, resume) live in control_cycle, shared with the
+        # offline replay; the node clock (sim time under use_sim_time) ages the desired force
+        self.cyc = ControlCycle(self.core, self.n, self.params, self._now, self._publish,
+                                self._reject, self._log_transition)
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'position_command',
                                              qos.CONTROL_PUB)
         self.status_pub = self.create_publisher(JointState, '~/status', qos.STATE)
@@ -199,18 +191,7 @@ class ImpedanceControllerNode(Node):
         except MessageError as exc:
             self._reject(f'joint_states: {exc}')
             return
-        key = _ns(msg.header.stamp)
-        if self._q_ref is None:
-            self._q_ref = q.copy()
-            self.core.reset(q)
-        self._js[key] = (t, q, qd)
-        if len(self._js) > 8:
-            del self._js[next(iter(self._js))]
-        if key in self._et:
-            self._cycle(key)
-        elif self._et_last_ns >= 0 and key - self._et_last_ns > \
-                self.params['watchdog_timeout'] * 1e9:
-            self._hold(key, 'external_torque stale')
+        self.cyc.joint_state(_ns(msg.header.stamp), t, q, qd)
 
     def _on_estimate(self, msg: JointState) -> None:
         try:
@@ -228,20 +209,13 @@ class ImpedanceControllerNode(Node):
         except MessageError as exc:
             self._reject(f'external_torque: {exc}')
             return
-        key = _ns(msg.header.stamp)
-        self._et_last_ns = max(self._et_last_ns, key)
-        self._et[key] = tau
-        if len(self._et) > 8:
-            del self._et[next(iter(self._et))]
-        if key in self._js:
-            self._cycle(key)
+        self.cyc.estimate(_ns(msg.header.stamp), tau)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_contact(self, msg: Bool) -> None:
-        self._contact = bool(msg.data)
-        self._contact_flags = np.full(self.n, self._contact)
+        self.cyc.contact(msg.data)
 
     def _on_desired_force(self, msg: Float64MultiArray) -> None:
         try:
@@ -249,15 +223,7 @@ class ImpedanceControllerNode(Node):
         except MessageError as exc:
             self._reject(str(exc))
             return
-        if np.any(fd < 0.0):
-            self._reject(f'desired_force {fd.tolist()} is negative: the contact cannot pull')
-            return
-        fd_max = self.params['fd_max']
-        if np.any(fd > fd_max):
-            self._reject(f'desired_force {fd.tolist()} above fd_max {fd_max:g} Nm: clamped')
-            fd = np.minimum(fd, fd_max)
-        self._fd = fd
-        self._fd_time = self._now()
+        self.cyc.desired_force(fd)
 
     def _on_reference(self, msg: Float64MultiArray) -> None:
         try:
@@ -265,66 +231,36 @@ class ImpedanceControllerNode(Node):
         except MessageError as exc:
             self._reject(str(exc))
             return
-        lo, hi = self.params['q_min'], self.params['q_max']
-        if np.any(q < lo) or np.any(q > hi):
-            self._reject(f'reference_position {q.tolist()} outside [{lo:g}, {hi:g}]: clamped')
-            q = np.clip(q, lo, hi)
-        self._q_ref = q
+        self.cyc.reference(q)
 
-    # ---------------------------------------------------------------- the cycle
-    def _cycle(self, key: int) -> None:
-        t, q, qd = self._js.pop(key)
-        tau = self._et.pop(key)
-        dt = 0.0 if self._t_prev is None else t - self._t_prev
-        if self._t_prev is not None and dt <= 0.0:
-            return  # a repeated or older stamp: that cycle was taken already
-        self._t_prev = t
-        fd = self._fd
-        if self._now() - self._fd_time > self.params['desired_force_timeout']:
-            fd = np.zeros(self.n)
-        if self._stale:
-            # inputs are back: keep holding until a restarted observer has settled (its
-            # residual starts from zero and needs ~0.13 s at Ka = 2000), then resume
-            if self._resume_ns is None:
-                self._resume_ns = key + int(self.params['resume_settle'] * 1e9)
-            if key < self._resume_ns:
-                self._hold(key, self._stale)
-                return
-            self._log_transition('info', f'inputs back after: {self._stale}; resuming')
-            self._stale = ''
-            self._resume_ns = None
-        if dt <= 0.0:
-            q_cmd = self.core.q_out.copy()
-            status = self.core.last_status
-        else:
-            # every input already has the core's (n,) shape: a scalar would make the core
-            # broadcast all five (30 us a cycle)
-            q_cmd, status = self.core.step(dt, q, qd, tau, self._contact_flags, fd,
-                                           self._q_ref)
-        self.cycles += 1
-        self._publish(q_cmd, status, t_stamp_ns=key)
+    # ---------------------------------------------------------------- the cycle state
+    @property
+    def _stale(self) -> str:
+        return self.cyc.stale
 
-    def _hold(self, key: Optional[int], reason: str) -> None:
-        if not self._stale:
-            self._log_transition('warning', f'holding position: {reason}')
-        if reason != self._stale:
-            self._resume_ns = None
-        self._stale = reason
-        self.holds += 1
-        q_cmd, status = self.core.hold(reason)
-        self._publish(q_cmd, status, key)
+    @property
+    def holds(self) -> int:
+        return self.cyc.holds
+
+    @property
+    def cycles(self) -> int:
+        return self.cyc.cycles
+
+    @property
+    def _fd(self) -> np.ndarray:
+        return self.cyc.fd
 
     def _on_watchdog(self) -> None:
         """Wall-time check of joint_states: report only. Without joint states there is
         nothing to command from (the drive's servo keeps holding the last command), and a
         command sent on a wall timer would advance a lockstep simulation out of turn. Off on
         simulated time, where a slow wall clock says nothing about the inputs."""
-        if self._q_ref is None or self.get_parameter('use_sim_time').value:
+        if self.cyc.q_ref is None or self.get_parameter('use_sim_time').value:
             return  # on simulated time staleness is judged on stamps only
         if time.monotonic() - self._js_wall > self.params['watchdog_timeout'] * 2 + 0.05:
-            if not self._stale:
+            if not self.cyc.stale:
                 self.get_logger().warning('joint_states stale: holding the last command')
-            self._stale = 'joint_states stale'
+            self.cyc.stale = 'joint_states stale'
 
     def _publish(self, q_cmd: np.ndarray, status: Any, t_stamp_ns: Optional[int]) -> None:
         self._cmd.data = q_cmd.tolist()
@@ -334,14 +270,7 @@ class ImpedanceControllerNode(Node):
             st.header.stamp.sec, st.header.stamp.nanosec = divmod(t_stamp_ns, 1_000_000_000)
         if not self.status_pub.get_subscription_count():
             return   # nobody listens (volatile: nobody could later): 1 us, not 20
-        stale = np.full(self.n, 1.0 if self._stale else 0.0)
-        rows = [status.phase, status.ef, status.fd_eff, status.force, status.k_env,
-                status.damping, status.phi, status.clamped, status.held, stale]
-        try:   # (fields, joints) -> joint-major: 3 us where column_stack takes 20 us
-            table = np.array(rows, dtype=float).T
-        except ValueError:   # a field of another shape: let column_stack broadcast it
-            table = np.column_stack([np.asarray(r, dtype=float) for r in rows])
-        st.position = table.ravel().tolist()
+        st.position = status_table(status, bool(self.cyc.stale), self.n).tolist()
         self.status_pub.publish(st)
 
     def _reject(self, reason: str) -> None:

@@ -1,0 +1,161 @@
+"""The impedance controller's input rules, shared by the live node and the offline replay.
+
+No rclpy: the node (:mod:`collab_joint_force.nodes.impedance_controller`) and the bag's
+controller stage (:mod:`collab_joint_force.bag.controller_stage`) decode their messages, then
+hand the values to one :class:`ControlCycle`, so the two cannot drift apart:
+
+* one cycle per (``joint_states``, ``external_torque``) pair with the same stamp, taken when the
+  second of the two arrives (the last 8 of each are kept); a stamp not after the previous
+  cycle's is dropped; the first joint state resets the core and is the reference until a
+  ``reference_position`` arrives; the first cycle (dt = 0) repeats the reset command;
+* ``dt`` = stamp difference; ``desired_force`` = the latest accepted one (negative: refused;
+  above ``fd_max``: clamped), replaced by zero once older than ``desired_force_timeout`` on the
+  caller's clock; ``reference_position`` = the latest, clipped to [q_min, q_max];
+* stamp watchdog: a joint state more than ``watchdog_timeout`` after the newest estimate holds
+  the command (``core.hold``) until the inputs are back and ``resume_settle`` has passed (a
+  restarted observer starts from r = 0 and needs ~0.13 s at Ka = 2000 to settle).
+
+Outputs go through ``publish(q_cmd, status, stamp_ns)``; rejections through
+``reject(reason)``; hold / resume transitions through ``transition(level, text)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Dict, Mapping, Optional
+
+import numpy as np
+
+Publish = Callable[[np.ndarray, Any, Optional[int]], None]
+
+
+def _quiet(*_args: Any) -> None:
+    return None
+
+
+class ControlCycle:
+    """Input pairing, watchdog and resume rules around an ``ImpedanceController`` core.
+
+    ``params`` is read at use (a mapping or the node's ``NodeParameters``), so runtime
+    parameter changes apply; ``now()`` is the caller's clock [s] for the desired force's age.
+    """
+
+    def __init__(self, core: Any, n: int, params: Mapping[str, Any], now: Callable[[], float],
+                 publish: Publish, reject: Callable[[str], None] = _quiet,
+                 transition: Callable[[str, str], None] = _quiet) -> None:
+        self.core, self.n, self.params, self.now = core, int(n), params, now
+        self.publish, self.reject, self.transition = publish, reject, transition
+        self._js: Dict[int, tuple] = {}     # stamp ns -> (t, q, qd), the last few
+        self._et: Dict[int, np.ndarray] = {}
+        self._et_last_ns = -1
+        self._t_prev: Optional[float] = None
+        self.q_ref: Optional[np.ndarray] = None
+        self.fd = np.zeros(self.n)
+        self._fd_time = -math.inf
+        self.contact_flags = np.zeros(self.n, dtype=bool)   # per joint: the core's shape
+        self.stale = ''
+        self._resume_ns: Optional[int] = None
+        self.cycles = 0
+        self.holds = 0
+
+    # ---------------------------------------------------------------- inputs
+    def joint_state(self, key: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+        """A valid joint state stamped ``key`` [ns] (``t`` [s])."""
+        if self.q_ref is None:
+            self.q_ref = q.copy()
+            self.core.reset(q)
+        self._js[key] = (t, q, qd)
+        if len(self._js) > 8:
+            del self._js[next(iter(self._js))]
+        if key in self._et:
+            self._cycle(key)
+        elif self._et_last_ns >= 0 and key - self._et_last_ns > \
+                self.params['watchdog_timeout'] * 1e9:
+            self.hold(key, 'external_torque stale')
+
+    def estimate(self, key: int, tau: np.ndarray) -> None:
+        """A valid external torque estimate stamped ``key`` [ns]."""
+        self._et_last_ns = max(self._et_last_ns, key)
+        self._et[key] = tau
+        if len(self._et) > 8:
+            del self._et[next(iter(self._et))]
+        if key in self._js:
+            self._cycle(key)
+
+    def contact(self, flag: bool) -> None:
+        """The observer's contact flag, applied to every joint."""
+        self.contact_flags = np.full(self.n, bool(flag))
+
+    def desired_force(self, fd: np.ndarray) -> None:
+        """A desired force of the right length and finite: refused if negative, clamped."""
+        if np.any(fd < 0.0):
+            self.reject(f'desired_force {fd.tolist()} is negative: the contact cannot pull')
+            return
+        fd_max = self.params['fd_max']
+        if np.any(fd > fd_max):
+            self.reject(f'desired_force {fd.tolist()} above fd_max {fd_max:g} Nm: clamped')
+            fd = np.minimum(fd, fd_max)
+        self.fd = fd
+        self._fd_time = self.now()
+
+    def reference(self, q: np.ndarray) -> None:
+        """A free-motion reference of the right length and finite, clipped to the limits."""
+        lo, hi = self.params['q_min'], self.params['q_max']
+        if np.any(q < lo) or np.any(q > hi):
+            self.reject(f'reference_position {q.tolist()} outside [{lo:g}, {hi:g}]: clamped')
+            q = np.clip(q, lo, hi)
+        self.q_ref = q
+
+    # ---------------------------------------------------------------- the cycle
+    def _cycle(self, key: int) -> None:
+        t, q, qd = self._js.pop(key)
+        tau = self._et.pop(key)
+        dt = 0.0 if self._t_prev is None else t - self._t_prev
+        if self._t_prev is not None and dt <= 0.0:
+            return  # a repeated or older stamp: that cycle was taken already
+        self._t_prev = t
+        fd = self.fd
+        if self.now() - self._fd_time > self.params['desired_force_timeout']:
+            fd = np.zeros(self.n)
+        if self.stale:
+            # inputs are back: keep holding until a restarted observer has settled
+            if self._resume_ns is None:
+                self._resume_ns = key + int(self.params['resume_settle'] * 1e9)
+            if key < self._resume_ns:
+                self.hold(key, self.stale)
+                return
+            self.transition('info', f'inputs back after: {self.stale}; resuming')
+            self.stale = ''
+            self._resume_ns = None
+        if dt <= 0.0:
+            q_cmd = self.core.q_out.copy()
+            status = self.core.last_status
+        else:
+            # every input already has the core's (n,) shape: a scalar would make the core
+            # broadcast all five (30 us a cycle)
+            q_cmd, status = self.core.step(dt, q, qd, tau, self.contact_flags, fd, self.q_ref)
+        self.cycles += 1
+        self.publish(q_cmd, status, key)
+
+    def hold(self, key: Optional[int], reason: str) -> None:
+        """Hold the last safe command because of ``reason`` and publish it."""
+        if not self.stale:
+            self.transition('warning', f'holding position: {reason}')
+        if reason != self.stale:
+            self._resume_ns = None
+        self.stale = reason
+        self.holds += 1
+        q_cmd, status = self.core.hold(reason)
+        self.publish(q_cmd, status, key)
+
+
+def status_table(status: Any, stale: bool, n: int) -> np.ndarray:
+    """The ``~/status`` values joint-major, in ``STATUS_FIELDS`` order, flattened."""
+    rows = [status.phase, status.ef, status.fd_eff, status.force, status.k_env,
+            status.damping, status.phi, status.clamped, status.held,
+            np.full(n, 1.0 if stale else 0.0)]
+    try:   # (fields, joints) -> joint-major: 3 us where column_stack takes 20 us
+        table = np.array(rows, dtype=float).T
+    except ValueError:   # a field of another shape: let column_stack broadcast it
+        table = np.column_stack([np.asarray(r, dtype=float) for r in rows])
+    return table.ravel()
