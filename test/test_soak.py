@@ -285,6 +285,7 @@ def test_soak(context: object, executor: object) -> None:
         + ', '.join(f'{per_round[r]:.4f}' for r in sorted(per_round)),
         f'peak contact force {peak[0]:.3f} Nm at {peak[1]:.1f} s (largest Fd {FD_MAX} Nm); '
         'per round: ' + ', '.join(f'{p:.2f}' for p in peaks),
+        f'force oscillations detected (stiffness raised) {int(ctl.core.osc_events.sum())}; '
         f'controller holds {ctl.holds}, rejected {ctl._bad.count}; observer resets '
         f'{obs._resets}, rejected {obs._bad.count}; bridge rejected {bridge._bad.count}, '
         f'clamped {bridge.clamped}; lockstep waits > 40 ms: {int(np.sum(wall[1:n] > 0.04))}',

@@ -44,6 +44,8 @@ impedance_controller:
     ef_max: 10.0
     # how long ef_max may be exceeded before holding [s] [0, 10], read-only at run time
     ef_max_time: 0.2
+    # having given up, the command backs away from the surface at this speed while the force exceeds Fd, then holds [rad/s] [0.0001, 1], read-only at run time
+    backoff_speed: 0.05
     # extra travel allowed after contact is lost [rad] [0, 1], read-only at run time
     release_travel: 0.02
     # inputs older than this hold the joint [s] [0.001, 10], read-only at run time

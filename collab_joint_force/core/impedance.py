@@ -57,7 +57,11 @@ value is checked against ``wc_max_ratio obs_wn`` (0.35 x 44.7 = 15.6 rad/s, the 
 ``k_hat >= k / 2`` (rho <= 2, 28 rad/s), oscillatory at rho = 3, unstable at rho = 5;
 overestimates (rho < 1) only slow it down.  Hence the gains follow a stiffer estimate at
 once and a softer one at most e-fold per ``k_fall_tau``, and the onset estimates (which read
-low) count ``est_onset_bias`` = 2 times.  Environment stiffness range: any, from ``k_min`` to
+low) count ``est_onset_bias`` = 2 times.  Should the estimate still read low (rho > 2: a
+moving surface, a noisy onset), the loop oscillates; an oscillation of the force error faster
+than 1.25 Hz (``OscillationDetector``: 4 half-cycles beyond ``osc_band``, each within
+``osc_half_max``) multiplies the scheduled stiffness by ``osc_k_gain`` = 2.5, which is the
+safe direction, until it stops.  Environment stiffness range: any, from ``k_min`` to
 ``k_max``, once the estimate is within that band.  The fixed-gain variants are checked on
 ``k_env_max``: stable only for ``k < wc_max_ratio obs_wn B / L^2`` (1.1e4 N/m).
 """
@@ -85,7 +89,10 @@ class ImpedanceController(ImpedanceBase):
     Phases per joint: free -> onset (observer contact flag: velocity zeroed, ``Fd`` ramped in
     from the predicted force) -> contact -> release (flag lost: bounded extra travel for
     ``release_timeout``) -> free; hold latches on a persistent ``|ef| > ef_max`` until
-    :meth:`reset`.  Non-finite inputs hold that joint's output for the cycle.
+    :meth:`reset` (while the measured force exceeds ``Fd`` there, the command backs away from
+    the surface at ``backoff_speed``, then stays).  Non-finite inputs hold that joint's
+    output for the cycle.  A fast oscillation of the force error (``OscillationDetector``,
+    ``osc_*``) multiplies the scheduled stiffness by ``osc_k_gain``: it means ``k_hat`` is low.
 
     ``ImpedanceController(cfg, n, link_length=0.25, side=+1)``; ``reset(q_now)``;
     ``set_config(cfg) -> list[str]`` (bumpless, rejected configurations change nothing);
@@ -205,6 +212,16 @@ class ImpedanceController(ImpedanceBase):
             ef = ef * self._force_mask
             ef_c = ef_c * self._force_mask
 
+        # an oscillating force error means the stiffness is underestimated: raise it (and
+        # forget the estimator's data, which misled it)
+        if self.scheduled and c.osc_k_gain > 1.0:
+            fired = self.osc.update(ef, dt)
+            if fired is not None:
+                k_s = np.where(fired, np.minimum(c.osc_k_gain * k_s, self.est.k_hi), k_s)
+                self.est.restart(fired, k_s)
+                self.k_sched = k_s
+                self.osc_events = self.osc_events + fired
+
         # admittance gains and reference velocity (qr' = s Fd' / k, Jung's qr = qe + Fd / k)
         if self.scheduled:
             scale = k_s * self.inv_kd
@@ -288,6 +305,14 @@ class ImpedanceController(ImpedanceBase):
             q_out = np.where(hold, self.q_out, q_out)
             v_out = np.where(hold, 0.0, v_out)
             flags = flags * ~hold
+            if self._counts[3]:
+                # given up: back away from the surface at backoff_speed while the measured
+                # force exceeds Fd, then hold (the command that gave up may be deep inside)
+                back = self._hold & (F > fd)
+                if np.count_nonzero(back):
+                    q_back = np.minimum(np.maximum(self.q_out - s * (c.backoff_speed * dt),
+                                                   self.q_min), self.q_max)
+                    q_out = np.where(back, q_back, q_out)
         self._clamped = bool(np.count_nonzero(flags))
 
         # give up (hold) on a persistent force error

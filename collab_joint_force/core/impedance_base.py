@@ -11,7 +11,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from collab_joint_force.core.impedance_estimator import Lag2, StiffnessEstimator
+from collab_joint_force.core.impedance_estimator import (
+    Lag2, OscillationDetector, StiffnessEstimator)
 from collab_joint_force.core.impedance_safety import (
     PHASE_CONTACT, PHASE_FREE, PHASE_HOLD, PHASE_ONSET, PHASE_RELEASE, ImpedanceConfig,
     ImpedanceStatus, check_params)
@@ -82,6 +83,7 @@ class ImpedanceBase:
             e.k = np.where(e.samples > 0, e.k, self.kv_j)
             self.k_sched = np.where(e.samples > 0, self.k_sched, self.kv_j)
         e.k = np.minimum(np.maximum(e.k, e.k_lo), e.k_hi)
+        self.osc.set_params(cfg.osc_band, cfg.osc_half_max, cfg.osc_count)
         if not self.adaptive:
             self.phi = np.zeros(self.n)
         return []
@@ -108,6 +110,9 @@ class ImpedanceBase:
         self._u = np.zeros((3, n))
         self.est.reset(self.kv_j)
         self.k_sched = self.est.k.copy()
+        c = self.cfg
+        self.osc = OscillationDetector((n,), c.osc_band, c.osc_half_max, c.osc_count)
+        self.osc_events = np.zeros(n, dtype=np.int64)
         self.last_status = self._status(z, z, z, z, np.zeros(n, dtype=np.int64),
                                         np.zeros(n, bool), ())
 

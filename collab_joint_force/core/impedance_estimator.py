@@ -53,10 +53,17 @@ class StiffnessEstimator:
     and of the same sign (a spring), that increment is one sample of ``dF = k dx`` (the
     unknown surface position cancels) and
 
-        num <- lam num + dF dx,   den <- lam den + dx^2,   k = num / den
+        num <- lam num + dF^2,   den <- lam den + dF dx,   k = num / den
 
-    i.e. scalar RLS with forgetting ``lam`` per informative increment (no forgetting without
-    excitation, so the estimate neither drifts nor winds up its covariance at steady state).
+    i.e. scalar least squares with forgetting ``lam`` per informative increment (no forgetting
+    without excitation, so the estimate neither drifts nor winds up at steady state), with the
+    error taken in ``dx`` (the "reverse" regression of ``dx`` on ``dF``).  A moving surface
+    adds its own displacement to ``dx`` while ``dF`` stays exact (``dF = k (dx - dx_s)``); the
+    forward regression (``dF dx / dx^2``) weighs increments by ``dx^2``, so the worst of them,
+    a long motion following the surface with a small force change, dominated it: in the
+    30-minute soak it read an 8000 N/m surface moving 4 mrad at 0.2 Hz as 400-800 N/m, and the
+    contact bounced.  Weighted by ``dF^2`` it read 1650-2850 N/m at worst there (median
+    6500-9500), and still surfaces read as before.
     The anchor is re-taken after each decided increment (used, or rejected for the wrong
     sign), after a force change ``|dF| >= df_break`` without motion or against it (a stiffness
     change or a moving surface, not information on ``k``; flagged in ``brk``), after
@@ -114,8 +121,8 @@ class StiffnessEstimator:
             ev = decided & spring & learn
             if np.count_nonzero(ev):
                 lam = self.forget
-                self.num = np.where(ev, lam * self.num + df * dx, self.num)
-                self.den = np.where(ev, lam * self.den + dx * dx, self.den)
+                self.num = np.where(ev, lam * self.num + df * df, self.num)
+                self.den = np.where(ev, lam * self.den + df * dx, self.den)
                 k = self.num / np.where(ev, self.den, 1.0)
                 self.k = np.where(ev, np.minimum(np.maximum(k, self.k_lo), self.k_hi), self.k)
                 self.samples = self.samples + ev
@@ -132,3 +139,49 @@ class StiffnessEstimator:
         self.armed = active
         self.unarmed = ~active
         return self.k
+
+
+class OscillationDetector:
+    """A self-sustained oscillation of the force error: a Schmitt trigger counting half-cycles.
+
+    The force error going from above ``+band`` to below ``-band`` (or back) is one half-cycle;
+    ``count`` half-cycles in a row, each within ``half_max`` seconds of the previous one (an
+    oscillation faster than ``1 / (2 half_max)`` Hz), fire.  The controller's contact loop is
+    an integrator whose only instability is an underestimated stiffness (``rho = k / k_hat``
+    large, module docstring of ``impedance``): an oscillation there means ``k_hat`` is low.
+    Step responses (one overshoot), a sine ``Fd`` and a moving surface (below 1 Hz) do not
+    fire, nor does a force error held at zero (free motion).  Arrays have the shape given at
+    construction.
+    """
+
+    def __init__(self, shape: tuple[int, ...], band: float, half_max: float,
+                 count: int) -> None:
+        self.set_params(band, half_max, count)
+        self.side = np.zeros(shape, dtype=np.int8)
+        self.timer = np.zeros(shape)
+        self.n = np.zeros(shape, dtype=np.int64)
+
+    def set_params(self, band: float, half_max: float, count: int) -> None:
+        self.band, self.half_max, self.count = float(band), float(half_max), int(count)
+
+    def update(self, ef: np.ndarray, dt: float) -> np.ndarray | None:
+        """Feed the force error; returns a bool array of the entries that fired, or None."""
+        self.timer += dt
+        hi = ef > self.band
+        lo = ef < -self.band
+        if not (np.count_nonzero(hi) or np.count_nonzero(lo)):
+            return None
+        side = self.side
+        flip = (hi & (side < 0)) | (lo & (side > 0))
+        self.side = np.where(hi, 1, np.where(lo, -1, side)).astype(np.int8)
+        if not np.count_nonzero(flip):
+            self.timer = np.where(side == 0, 0.0, self.timer)
+            return None
+        # a half-cycle slower than half_max starts the count over
+        self.n = np.where(flip, np.where(self.timer <= self.half_max, self.n + 1, 1), self.n)
+        self.timer = np.where(flip | (side == 0), 0.0, self.timer)
+        fired = self.n >= self.count
+        if not np.count_nonzero(fired):
+            return None
+        self.n = np.where(fired, 0, self.n)
+        return fired

@@ -61,6 +61,7 @@ class ImpedanceConfig:
     fd_max: float = 20.0           # desired force bound [Nm]
     ef_max: float = 10.0           # force error beyond which a joint gives up and holds [Nm]
     ef_max_time: float = 0.2       # ... for that long [s]
+    backoff_speed: float = 0.05    # given up, the command backs off while F > Fd [rad/s]
     release_travel: float = 0.02   # extra travel allowed after contact is lost [rad]
     release_timeout: float = 0.5   # time in release before returning to free motion [s]
     q_min: float | Sequence[float] = -math.pi   # position limits [rad]
@@ -89,6 +90,10 @@ class ImpedanceConfig:
     est_onset_bias: float = 2.0
     est_open_time: float = 0.5     # the estimate learns this long after onset / a break [s]
     est_fd_rate: float = 0.5       # ... and while |Fd'| exceeds this [Nm/s]
+    osc_band: float = 0.15         # oscillation detector: |ef| beyond this is a half-cycle [Nm]
+    osc_half_max: float = 0.4      # ... each within this of the previous one [s]
+    osc_count: int = 4             # ... this many in a row is an oscillation
+    osc_k_gain: float = 2.5        # ... which multiplies the scheduled stiffness (1: off)
     onset_stop: bool = True        # zero the admittance velocity at contact onset
     schedule: bool = True          # adaptive: scale M, B with the stiffness estimate
 
@@ -197,7 +202,8 @@ def check_params(cfg: Any, dt_nominal: float, link_length: float = 0.25) -> list
                'ef_max', 'release_travel', 'release_timeout', 'dt_max', 'dt_nominal', 'k_min',
                'k_max', 'k_env_max', 'k_fall_tau', 'fd_rate_max', 'obs_wn', 'obs_zeta',
                'wc_max_ratio', 'est_df_min', 'est_df_break', 'est_dx_min', 'est_window',
-               'est_onset_bias', 'est_fd_rate'), r)
+               'est_onset_bias', 'est_fd_rate', 'osc_band', 'osc_half_max', 'backoff_speed'),
+         r)
     _pos(cfg, ('sigma', 'phi_band', 'phi_max', 'K_free', 'ef_max_time', 'servo_delay',
                'est_f_gate', 'est_holdoff', 'est_open_time'), r, strict=False)
     for name, v in (('dt_nominal (argument)', dt_nominal), ('link_length', link_length)):
@@ -207,6 +213,10 @@ def check_params(cfg: Any, dt_nominal: float, link_length: float = 0.25) -> list
         r.append(f'est_every = {cfg.est_every!r} must be an integer >= 1')
     if not (isinstance(cfg.est_forget, (int, float)) and 0.0 < cfg.est_forget <= 1.0):
         r.append(f'est_forget = {cfg.est_forget!r} must be in (0, 1]')
+    if not (isinstance(cfg.osc_count, int) and cfg.osc_count >= 2):
+        r.append(f'osc_count = {cfg.osc_count!r} must be an integer >= 2')
+    if not (isinstance(cfg.osc_k_gain, (int, float)) and 1.0 <= cfg.osc_k_gain < math.inf):
+        r.append(f'osc_k_gain = {cfg.osc_k_gain!r} must be finite and >= 1 (1: off)')
     if r:
         return r
     t_b_m = dt_nominal * cfg.B / cfg.M

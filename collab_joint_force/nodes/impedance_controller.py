@@ -41,6 +41,7 @@ from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError
                                             decode_joint_state, float_array,
                                             joint_state_arrays)
 from collab_joint_force.core.impedance import ImpedanceConfig, ImpedanceController, PHASE_NAMES
+from collab_joint_force.core.impedance_safety import PHASE_HOLD
 from collab_joint_force.core.impedance import check_params as check_law
 from collab_joint_force.nodes.runtime import Throttle, diagnostic_array, run
 from collab_joint_force.params import Config, NodeParameters, Param
@@ -87,6 +88,9 @@ SCHEMA = [
           1e-3, 1e3, read_only=True),
     Param('ef_max_time', 0.2, 'how long ef_max may be exceeded before holding', 's', 0.0,
           10.0, read_only=True),
+    Param('backoff_speed', 0.05, 'having given up, the command backs away from the surface '
+          'at this speed while the force exceeds Fd, then holds', 'rad/s', 1e-4, 1.0,
+          read_only=True),
     Param('release_travel', 0.02, 'extra travel allowed after contact is lost', 'rad', 0.0,
           1.0, read_only=True),
     Param('watchdog_timeout', 0.01, 'inputs older than this hold the joint', 's', 1e-3,
@@ -142,6 +146,7 @@ class ImpedanceControllerNode(Node):
         self._bad = Throttle(1.0)
         self._log_gate = Throttle(1.0)     # hold / resume messages: at most one a second
         self._log_missed = 0
+        self._osc_seen = 0
         self._last_reason = ''
         self._cmd = Float64MultiArray()
         self._status = JointState()
@@ -297,14 +302,27 @@ class ImpedanceControllerNode(Node):
                                       'transitions not logged)')
             self._log_missed = 0
         st = self.core.last_status
-        level = 2 if self._stale else (1 if self._bad.count else 0)
-        message = (f'holding: {self._stale}' if self._stale
-                   else (self._last_reason or 'ok'))
+        osc = self.core.osc_events
+        if int(osc.sum()) > self._osc_seen:
+            self._osc_seen = int(osc.sum())
+            self.get_logger().warning(
+                'force oscillation: the stiffness estimate was low, raised to '
+                f'{[round(float(k)) for k in self.core.k_env]} N/m')
+        gave = [n for n, p in zip(self.params['joint_names'], st.phase) if p == PHASE_HOLD]
+        level = 2 if self._stale or gave else (1 if self._bad.count else 0)
+        if self._stale:
+            message = f'holding: {self._stale}'
+        elif gave:
+            message = (f'gave up on {gave}: |Fd - F| above ef_max for ef_max_time; backed '
+                       'off to F <= Fd and holding until restarted')
+        else:
+            message = self._last_reason or 'ok'
         values = {'cycles': self.cycles, 'holds': self.holds, 'rejected': self._bad.count,
                   'law': self.params['law'],
                   'phase': [PHASE_NAMES[int(p)] for p in st.phase],
                   'force_error': list(np.round(st.ef, 4)),
-                  'stiffness_estimate_N_per_m': list(np.round(st.k_env, 1))}
+                  'stiffness_estimate_N_per_m': list(np.round(st.k_env, 1)),
+                  'oscillations': [int(v) for v in osc]}
         self.diag_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(), f'{self.get_name()}: impedance controller',
             'collab_joint_force', level, message, values))

@@ -1,0 +1,117 @@
+"""What keeps the force controller safe when its stiffness estimate or its force error go wrong.
+
+Found by the soak (docs/robustness.md): a moving surface biases the stiffness estimate low, and
+an underestimated stiffness makes the contact loop oscillate and bounce. Two mechanisms, each
+tested here against a run without it, so that each test fails when its mechanism is gone:
+
+* an oscillating force error raises the scheduled stiffness (``OscillationDetector``);
+* having given up on a persistent force error (``ef_max``), the command backs away from the
+  surface until the force is at most Fd, instead of holding wherever it was.
+
+Closed loops use test_impedance_core's ``Loop`` (30 Hz servo, spring, observer-like filter).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from collab_joint_force.core.impedance_estimator import OscillationDetector
+from collab_joint_force.core.impedance_safety import PHASE_HOLD
+from test_impedance_core import DT, L, Loop, approach, make, run
+
+
+# ---------------------------------------------------------------------------- detector
+def _fires(ef: np.ndarray, dt: float = DT, band: float = 0.15) -> list:
+    det = OscillationDetector((1,), band, 0.4, 4)
+    return [i for i, e in enumerate(ef) if det.update(np.array([e]), dt) is not None]
+
+
+def test_detector_fires_on_a_fast_oscillation_within_two_periods():
+    t = np.arange(0.0, 3.0, DT)
+    hits = _fires(0.3 * np.sin(2 * math.pi * 4.0 * t))
+    assert hits, 'a 4 Hz, 0.3 Nm oscillation was not detected'
+    assert hits[0] * DT <= 2.0 / 4.0 + 0.05          # 4 half-cycles of 0.125 s
+    assert len(hits) >= 4                             # it keeps firing while it lasts
+
+
+@pytest.mark.parametrize('what', ['slow sine', 'small fast sine', 'one overshoot', 'noise'])
+def test_detector_quiet_on_what_tracking_does(what):
+    t = np.arange(0.0, 30.0, DT)
+    rng = np.random.default_rng(1)
+    ef = {
+        'slow sine': 1.0 * np.sin(2 * math.pi * 0.5 * t),         # a sine Fd, 1 Nm error
+        'small fast sine': 0.1 * np.sin(2 * math.pi * 6.0 * t),   # inside the band
+        'one overshoot': 2.0 * np.exp(-t / 0.05) * np.cos(2 * math.pi * 3.0 * t),
+        'noise': 0.04 * rng.standard_normal(t.size),
+    }[what]
+    assert _fires(ef) == []
+
+
+def test_detector_counts_only_consecutive_quick_half_cycles():
+    # half-cycles 0.5 s apart (1 Hz) never fire, however many there are
+    ef = np.repeat(np.tile([0.5, -0.5], 20), int(0.5 / DT))
+    assert _fires(ef) == []
+
+
+# ---------------------------------------------------------------------------- closed loop
+@pytest.mark.parametrize('kv_true,kv_prior', [(8000.0, 1000.0), (100000.0, 10000.0)])
+def test_oscillation_raises_an_underestimated_stiffness(kv_true, kv_prior):
+    """Learning frozen at a prior 8-10x too soft: unstable without the detector."""
+    def trial(gain):
+        ctl = make(kv_prior, est_open_time=0.0, est_fd_rate=1e9, osc_k_gain=gain)
+        loop = Loop(kv_true)
+        ctl.reset([loop.q])
+        t, f, _ = run(ctl, loop, 5.0, lambda t: 2.9, approach())
+        late = t > 3.5
+        return float(np.max(np.abs(f[late] - 2.9))), ctl
+    err_off, _ = trial(1.0)
+    err_on, ctl = trial(2.5)
+    assert err_off > 1.0, f'the check is moot: without the detector the error is {err_off}'
+    assert err_on < 0.05, f'still {err_on:.3f} Nm off 1.5 s after the oscillation'
+    assert ctl.osc_events[0] >= 1
+    assert ctl.k_env[0] >= 0.4 * kv_true
+
+
+def test_gave_up_backs_off_to_the_desired_force_then_holds():
+    """The surface lunges 0.1 rad into the joint (15 Nm on 2000 N/m): ef_max gives up."""
+    def trial(speed):
+        ctl = make(2000.0, ef_max=5.0, ef_max_time=0.02, backoff_speed=speed)
+        loop = Loop(2000.0)
+        ctl.reset([loop.q])
+
+        def lunge(i, t, c, lp):
+            if abs(t - 1.5) < DT / 2:
+                lp.qe -= 0.1
+        t, f, q = run(ctl, loop, 4.0, lambda t: 3.0, approach(), lunge)
+        return t, f, q, ctl
+    t, f, q, ctl = trial(0.05)
+    assert ctl.phase[0] == PHASE_HOLD, 'the scenario did not make it give up'
+    last = t > 3.5
+    assert np.max(f[last]) <= 3.0 + 0.3, f'held at {np.max(f[last]):.2f} Nm'
+    assert np.ptp(q[last]) == 0.0, 'the command still moves after backing off'
+    # without backing off (a crawl of 1e-4 rad/s) it holds deep inside, as it used to
+    _, f_old, _, _ = trial(1e-4)
+    assert np.max(f_old[last]) > 5.0, 'the check is moot: holding in place was safe here'
+
+
+# ---------------------------------------------------------------------------- estimator
+def test_estimator_not_dragged_by_an_increment_that_follows_a_moving_surface():
+    """Five spring increments (0.1 Nm each), then one long motion with the surface (1 mrad
+    of which the surface's own, 0.03 Nm): weighted by dF^2 the estimate stays near k, the
+    forward regression (dF dx / dx^2) would read 12 % of it."""
+    from collab_joint_force.core.impedance_estimator import StiffnessEstimator
+    k = 500.0                                          # 8000 N/m at the 0.25 m link end
+    est = StiffnessEstimator((1,), 2000.0 * L * L, 10.0, 1e5, 0.7, 0.03, 2e-5, 10.0)
+    on = np.array([True])
+    x, f = 0.0, 1.0
+    est.update(np.array([x]), np.array([f]), on, 0.01)
+    pts = [(0.1 / k, 0.1)] * 5 + [(0.03 / k + 1e-3, 0.03)]
+    ks = []
+    for dx, df in pts:
+        x, f = x + dx, f + df
+        est.update(np.array([x]), np.array([f]), on, 0.01)
+        ks.append(float(est.k[0]) / k)
+    assert est.samples[0] == 6
+    assert abs(ks[4] - 1.0) < 1e-6                     # exact on spring increments
+    assert ks[5] >= 0.5, f'one surface-following increment dragged k to {ks[5]:.2f} of it'
