@@ -188,7 +188,6 @@ class ImpedanceControllerNode(Node):
 
     # ---------------------------------------------------------------- inputs
     def _on_joint_state(self, msg: JointState) -> None:
-        self._js_wall = time.monotonic()
         try:
             if isinstance(msg, bytes):
                 msg = decode_joint_state(msg)
@@ -196,6 +195,7 @@ class ImpedanceControllerNode(Node):
         except MessageError as exc:
             self._reject(f'joint_states: {exc}')
             return
+        self._js_wall = time.monotonic()   # only good joint states keep the watchdog quiet
         self.cyc.joint_state(_ns(msg.header.stamp), t, q, qd)
 
     def _on_estimate(self, msg: JointState) -> None:
@@ -322,7 +322,8 @@ class ImpedanceControllerNode(Node):
                   'phase': [PHASE_NAMES[int(p)] for p in st.phase],
                   'force_error': list(np.round(st.ef, 4)),
                   'stiffness_estimate_N_per_m': list(np.round(st.k_env, 1)),
-                  'oscillations': [int(v) for v in osc]}
+                  'oscillations': [int(v) for v in osc],
+                  'last_rejected': self._last_reason}
         self.diag_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(), f'{self.get_name()}: impedance controller',
             'collab_joint_force', level, message, values))
