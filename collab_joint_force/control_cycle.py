@@ -12,8 +12,10 @@ hand the values to one :class:`ControlCycle`, so the two cannot drift apart:
   above ``fd_max``: clamped), replaced by zero once older than ``desired_force_timeout`` on the
   caller's clock; ``reference_position`` = the latest, clipped to [q_min, q_max];
 * stamp watchdog: a joint state more than ``watchdog_timeout`` after the newest estimate holds
-  the command (``core.hold``) until the inputs are back and ``resume_settle`` has passed (a
-  restarted observer starts from r = 0 and needs ~0.13 s at Ka = 2000 to settle).
+  the command (``core.hold``) until the inputs are back; after a gap of the estimates longer
+  than ``restart_gap`` (stamp time: an observer restarted, which starts from r = 0 and needs
+  ~0.13 s at Ka = 2000 to settle) it keeps holding until ``resume_settle`` has passed, after a
+  shorter one (a late or lost message of a running observer) it resumes at once.
 
 Outputs go through ``publish(q_cmd, status, stamp_ns)``; rejections through
 ``reject(reason)``; hold / resume transitions through ``transition(level, text)``.
@@ -55,6 +57,7 @@ class ControlCycle:
         self.contact_flags = np.zeros(self.n, dtype=bool)   # per joint: the core's shape
         self.stale = ''
         self._resume_ns: Optional[int] = None
+        self._gap_from_ns = -1
         self.cycles = 0
         self.holds = 0
 
@@ -120,7 +123,10 @@ class ControlCycle:
         if self.stale:
             # inputs are back: keep holding until a restarted observer has settled
             if self._resume_ns is None:
-                self._resume_ns = key + int(self.params['resume_settle'] * 1e9)
+                gap = key - self._gap_from_ns
+                settle = (self.params['resume_settle']
+                          if gap > self.params['restart_gap'] * 1e9 else 0.0)
+                self._resume_ns = key + int(settle * 1e9)
             if key < self._resume_ns:
                 self.hold(key, self.stale)
                 return
@@ -141,6 +147,7 @@ class ControlCycle:
         """Hold the last safe command because of ``reason`` and publish it."""
         if not self.stale:
             self.transition('warning', f'holding position: {reason}')
+            self._gap_from_ns = self._et_last_ns    # the gap runs from the last estimate
         if reason != self.stale:
             self._resume_ns = None
         self.stale = reason

@@ -98,11 +98,23 @@ def test_free_motion_holds_start_and_watchdog_holds(context: object, executor: o
     late = stamp_to_sec(first.header.stamp) - t_last_estimate
     assert 0.01 < late <= 0.01 + 3 * 0.002 + 1e-9, f'held {late * 1e3:.1f} ms after'
     assert abs(rig.cmds[-1][0] - 0.1) < 1e-6
-    # back: it keeps holding for resume_settle (0.3 s) so a restarted observer settles
-    rig.run(executor, 100)
+    # back after 20 ms (shorter than restart_gap, 0.1 s: a late or lost message of a running
+    # observer): it resumes at once
+    cycles = ctl.cycles
+    rig.run(executor, 5)
+    assert ctl._stale == '' and ctl.cycles >= cycles + 3, 'a short gap did not resume at once'
+    # silent for 0.2 s (an observer restart): back, it keeps holding for resume_settle
+    # (0.3 s) so the restarted observer settles
+    rig.run(executor, 100, with_estimate=False)
     assert ctl._stale == 'external_torque stale'
-    rig.run(executor, 60)
-    assert ctl._stale == '' and abs(rig.cmds[-1][0] - 0.1) < 1e-6, 'no jump on resume'
+    t_back = rig.t + 0.002
+    for _ in range(400):
+        rig.run(executor, 1)
+        if not ctl._stale:
+            break
+    assert ctl._stale == '', 'never resumed'
+    assert rig.t - t_back >= 0.3 - 1e-9, f'resumed {rig.t - t_back:.3f} s after the return'
+    assert abs(rig.cmds[-1][0] - 0.1) < 1e-6, 'no jump on resume'
 
 
 def test_bad_desired_force_rejected_and_never_nan(context: object, executor: object) -> None:

@@ -95,8 +95,12 @@ SCHEMA = [
           1.0, read_only=True),
     Param('watchdog_timeout', 0.01, 'inputs older than this hold the joint', 's', 1e-3,
           10.0, read_only=True),
-    Param('resume_settle', 0.3, 'after a stale input returns, keep holding this long (stamp '
-          'time) so a restarted observer settles first', 's', 0.0, 10.0, read_only=True),
+    Param('resume_settle', 0.3, 'after a stale input returns from a gap longer than '
+          'restart_gap, keep holding this long (stamp time) so a restarted observer settles '
+          'first', 's', 0.0, 10.0, read_only=True),
+    Param('restart_gap', 0.1, 'a gap of the estimates longer than this (stamp time) is taken '
+          'for an observer restart; after a shorter one (a late or lost message) the '
+          'controller resumes at once', 's', 0.0, 10.0, read_only=True),
     Param('desired_force_timeout', 2.0, 'a desired force older than this ramps to zero', 's',
           1e-2, 1e3, read_only=True),
     Param('expected_period', 0.002, 'nominal joint_states period, for the stability checks',
