@@ -15,7 +15,8 @@ node uses:
   replaced by zero once older than ``desired_force_timeout``; ``reference_position`` = the
   latest, clipped to [q_min, q_max];
 * stamp watchdog: a joint state more than ``watchdog_timeout`` after the newest estimate holds
-  the command (``core.hold``) until the inputs are back and ``resume_settle`` has passed.
+  the command (``core.hold``) until the inputs are back, and ``resume_settle`` longer after a
+  gap of the estimates longer than ``restart_gap``.
 
 The node's clock is the bag's: a message's log_time is its "receive time" (for the age of the
 desired force); the node's wall-time watchdog on joint states (off on simulated time) has no
