@@ -11,6 +11,9 @@ Conventions doc:
 * §6: a directory is read through its metadata.yaml (file list, topics, QoS); a directory
   without one is not a bag. A bare ``.mcap`` is described from its summary (or a scan), the
   last ``rosbag2`` record (version, distro; none = version 8) and the Channels.
+* metadata.yaml against its files (:mod:`.consistency`): the files are the truth; every
+  disagreement (counts, topics, types, times) is in ``Bag.mismatches``, a listed file that is
+  missing or not MCAP is a :class:`BagError`.
 * Pitfall 1: :func:`.recover.recover` rebuilds a bag after a crash (its own module).
 """
 
@@ -21,8 +24,9 @@ import pathlib
 from typing import Dict, Iterator, List, NamedTuple, Optional, Sequence, Tuple
 
 from . import msgdefs
-from .mcap_io import (CHUNK_SIZE, check_magic, FLUSH_PERIOD, iter_messages, McapError,
-                      McapFileWriter, read_summary)
+from .consistency import compare, files_listed, Mismatch
+from .mcap_io import (CHUNK_SIZE, check_magic, FileSummary, FLUSH_PERIOD, iter_messages,
+                      McapError, McapFileWriter, read_summary)
 from .metadata import (BagMetadata, FileInfo, INT64_MAX, metadata_yaml, MetadataError,
                        parse_metadata, parse_qos, qos_yaml, serialized_metadata, summarize,
                        TopicInfo)
@@ -187,6 +191,15 @@ class BagWriter:
 
 
 # ====================================================================================== reading
+def _load_yaml(text: str) -> object:
+    """metadata.yaml as a document; bad YAML stays text, for parse_metadata to name the error."""
+    import yaml
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
 class BagMessage(NamedTuple):
     """One stored message: the raw bytes exactly as recorded."""
 
@@ -197,9 +210,10 @@ class BagMessage(NamedTuple):
     data: bytes
 
 
-def metadata_from_file(path: str) -> Tuple[BagMetadata, bool]:
+def metadata_from_file(path: str, summary: Optional[FileSummary] = None
+                       ) -> Tuple[BagMetadata, bool]:
     """Describe a bare ``.mcap`` as rosbag2's ``MCAPStorage::get_metadata``; (md, complete)."""
-    s = read_summary(path)
+    s = read_summary(path) if summary is None else summary
     md = BagMetadata(version=8, ros_distro='')
     record = s.rosbag2_record()
     if record is not None:
@@ -234,12 +248,19 @@ def metadata_from_file(path: str) -> Tuple[BagMetadata, bool]:
 
 
 class Bag:
-    """A bag opened for reading: a directory with metadata.yaml or a bare ``.mcap`` file."""
+    """A bag opened for reading: a directory with metadata.yaml or a bare ``.mcap`` file.
+
+    ``metadata`` is what the files hold (a directory: metadata.yaml corrected from the files'
+    summaries, see :mod:`.consistency`); ``listed_metadata`` is metadata.yaml as written (None
+    for a bare file) and ``mismatches`` every way it disagrees with the files (one line each).
+    """
 
     def __init__(self, path: str) -> None:
         p = pathlib.Path(path)
         self.path = p
         self.complete = True
+        self.listed_metadata: Optional[BagMetadata] = None
+        self.mismatches: List[Mismatch] = []
         if p.is_dir():
             meta = p / METADATA_FILE
             if not meta.is_file():
@@ -248,7 +269,8 @@ class Bag:
                         if has else '')
                 raise BagError(f'{p}: not a bag directory (no {METADATA_FILE}{hint})')
             try:
-                self.metadata = parse_metadata(meta.read_text(encoding='utf-8'), str(meta))
+                doc = _load_yaml(meta.read_text(encoding='utf-8'))
+                self.metadata = parse_metadata(doc, str(meta))
             except (MetadataError, OSError, UnicodeDecodeError) as exc:
                 raise BagError(str(exc)) from None
             if self.metadata.storage_identifier not in ('mcap', ''):
@@ -259,13 +281,16 @@ class Bag:
                 if not os.path.isfile(f):
                     raise BagError(f'{f}: listed in {meta} but missing')
                 self._check(f)
+            self.summaries = [self._summary(f) for f in self.files]
+            self.listed_metadata = self.metadata
+            found = [metadata_from_file(f, s) for f, s in zip(self.files, self.summaries)]
+            self.metadata, self.mismatches = compare(self.metadata, found, str(meta),
+                                                     files_listed(doc))
         elif p.is_file():
             self._check(str(p))
             self.files = [str(p)]
-            try:
-                self.metadata, self.complete = metadata_from_file(str(p))
-            except McapError as exc:
-                raise BagError(str(exc)) from None
+            self.summaries = [self._summary(str(p))]
+            self.metadata, self.complete = metadata_from_file(str(p), self.summaries[0])
         else:
             raise BagError(f'{p}: no such file or directory')
         self.topics: Dict[str, TopicInfo] = {t.name: t for t in self.metadata.topics}
@@ -277,11 +302,18 @@ class Bag:
         except McapError as exc:
             raise BagError(str(exc)) from None
 
+    @staticmethod
+    def _summary(path: str) -> FileSummary:
+        try:
+            return read_summary(path)
+        except McapError as exc:
+            raise BagError(str(exc)) from None
+
     def messages(self, topics: Optional[Sequence[str]] = None,
                  start_time: Optional[int] = None) -> Iterator[BagMessage]:
         """Every message (of ``topics``), file by file, in log-time order within a file."""
-        for path in self.files:
-            for channel, schema, msg in iter_messages(path, topics, start_time):
+        for path, summary in zip(self.files, self.summaries):
+            for channel, schema, msg in iter_messages(path, topics, start_time, summary):
                 info = self.topics.get(channel.topic)
                 type_name = schema.name if schema is not None else (info.type if info else '')
                 yield BagMessage(channel.topic, type_name, msg.log_time, msg.publish_time,

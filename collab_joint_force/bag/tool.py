@@ -1,7 +1,9 @@
 """``bag info|recover|reprocess <bag>``: the ``ros2 bag info|reindex`` of this package.
 
 * ``info <bag>``: files, size, storage, distro, duration, start/end, per-topic counts, types,
-  QoS summary and whether each file is complete and indexed (conventions doc §6).
+  QoS summary and whether each file is complete and indexed (conventions doc §6). Counts and
+  times are what the files hold; a ``Warning:`` line per field where metadata.yaml disagrees
+  (:mod:`.consistency`), then a hint to run ``recover``, which rewrites it from the files.
 * ``recover <bag> [--no-backup]``: after a SIGKILL or power cut, rebuild every file that lacks
   its summary from what is on disk and regenerate metadata.yaml (pitfall 1), like
   ``ros2 bag reindex`` / ``mcap recover``; originals are kept as ``*.mcap.orig``.
@@ -29,7 +31,7 @@ import os
 import sys
 from typing import Any, Dict, List, Optional
 
-from .mcap_io import McapError, read_summary
+from .mcap_io import McapError
 from .metadata import INT64_MAX, MetadataError
 from .recover import recover
 from .storage import Bag, BagError
@@ -72,12 +74,15 @@ def info_text(path: str) -> str:
         lines.append(f'{head}Topic: {t.name:<{width}} | Type: {t.type} | Count: '
                      f'{t.message_count} | Serialization Format: {t.serialization_format} | '
                      f'QoS: {len(t.offered_qos_profiles)} offer(s) {"/".join(sorted(rel))}')
-    for f in bag.files:
-        s = read_summary(f)
+    for f, s in zip(bag.files, bag.summaries):
         state = ('complete, indexed' if s.complete and s.indexed else
                  'complete, no message index (file order)' if s.complete else
                  'NO SUMMARY (truncated?): run `bag recover`')
         lines.append(f'File {os.path.basename(f)}: {state}')
+    lines += [f'Warning:           {m}' for m in bag.mismatches]
+    if bag.mismatches:
+        lines.append(f'Warning:           metadata.yaml disagrees with the files (the files are '
+                     f'used): `bag recover {path}` rewrites it from them')
     return '\n'.join(lines)
 
 
@@ -164,7 +169,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             if os.path.exists(ns.out_dir):
                 raise BagError(f'{ns.out_dir}: already exists, not overwriting it')
             params = _params(ns.param, ns.params_file, ns.stages)
-            Bag(ns.bag)
+            for m in Bag(ns.bag).mismatches:
+                print(f'warning: {m}', file=sys.stderr)
             report = reprocess(ns.bag, ns.out_dir, params, ns.stages,
                                copy_inputs=not ns.no_copy, namespace=ns.namespace)
             summary = {'out_dir': report.out_dir, 'inputs': report.inputs,

@@ -16,6 +16,8 @@ with keep_last(10) when all offers agree, else keep_last(10) / reliable / volati
 * ``--clock`` publishes /clock (the bag time at the current playback position) at the given
   rate (default 40 Hz, as rosbag2), so a graph with ``use_sim_time`` runs on the bag's time.
 * A file that is not MCAP or a directory that is not a bag: one line naming it, exit code 2.
+* A metadata.yaml that disagrees with its files (counts, topics, types, times): the files are
+  played as they are (timing from their first message), one warning per mismatch, once.
 
 The timing loop runs in its own thread; the executor only serves the node's services.
 """
@@ -103,6 +105,8 @@ class PlayerNode(Node):
             self.bag = Bag(cfg['bag'])
         except BagError as exc:
             raise ConfigError(str(exc)) from None
+        for mismatch in self.bag.mismatches:
+            self.get_logger().warning(str(mismatch))
         self.rate = cfg['rate']
         self.publishers_by_topic: Dict[str, Any] = {}
         self.skipped: Dict[str, str] = {}
