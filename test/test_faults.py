@@ -112,7 +112,9 @@ def test_kill_and_restart_each_node(context: object, executor: object) -> None:
         from collab_joint_force.conversions import stamp_to_sec
         i = watch.status[-1].name.index('joint1/stale')
         marks = [(stamp_to_sec(m.header.stamp), m.position[i]) for m in watch.status]
-        first = next(k for k, (_, v) in enumerate(marks) if v == 1.0 and k > 0)
+        # the first hold after the kill (a late estimate before it may have held one cycle)
+        first = next(k for k, (t, v) in enumerate(marks)
+                     if v == 1.0 and k > 0 and t >= t_kill - 0.05)
         gap = marks[first][0] - marks[first - 1][0]
         assert gap <= 0.1, f'held {gap * 1e3:.1f} ms after the last estimate'
         assert spin_until(executor, lambda: bool(watch.q_cmd_after(t_kill + 0.6)), timeout=5.0)
