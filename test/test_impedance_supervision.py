@@ -18,7 +18,7 @@ import pytest
 
 from collab_joint_force.core.impedance_estimator import OscillationDetector
 from collab_joint_force.core.impedance_safety import PHASE_HOLD
-from test_impedance_core import DT, L, Loop, approach, make, run
+from test_impedance_core import DT, Loop, approach, make, run
 
 
 # ---------------------------------------------------------------------------- detector
@@ -96,22 +96,50 @@ def test_gave_up_backs_off_to_the_desired_force_then_holds():
 
 
 # ---------------------------------------------------------------------------- estimator
-def test_estimator_not_dragged_by_an_increment_that_follows_a_moving_surface():
-    """Five spring increments (0.1 Nm each), then one long motion with the surface (1 mrad
-    of which the surface's own, 0.03 Nm): weighted by dF^2 the estimate stays near k, the
-    forward regression (dF dx / dx^2) would read 12 % of it."""
+K_SPRING = 500.0                     # 8000 N/m at the 0.25 m link end [Nm/rad]
+CASES = {   # five spring increments (dx, dF), then a bad one
+    # a long motion following a moving surface (1 mrad of it the surface's), 0.03 Nm: reads
+    # 0.06 k
+    'follows a moving surface': [(0.1 / K_SPRING, 0.1)] * 5 + [(0.03 / K_SPRING + 1e-3, 0.03)],
+    # increments as small as they come (a sine Fd), then force noise on a short motion: 0.05
+    # Nm over 2.1e-5 rad reads 4.8 k
+    'noise on a short motion': [(0.03 / K_SPRING, 0.03)] * 5 + [(2.1e-5, 0.05)],
+}
+
+
+def _feed(increments: list) -> float:
     from collab_joint_force.core.impedance_estimator import StiffnessEstimator
-    k = 500.0                                          # 8000 N/m at the 0.25 m link end
-    est = StiffnessEstimator((1,), 2000.0 * L * L, 10.0, 1e5, 0.7, 0.03, 2e-5, 10.0)
+    est = StiffnessEstimator((1,), K_SPRING, 10.0, 1e5, 0.7, 0.03, 2e-5, 10.0)
     on = np.array([True])
     x, f = 0.0, 1.0
     est.update(np.array([x]), np.array([f]), on, 0.01)
-    pts = [(0.1 / k, 0.1)] * 5 + [(0.03 / k + 1e-3, 0.03)]
-    ks = []
-    for dx, df in pts:
+    for dx, df in increments:
         x, f = x + dx, f + df
         est.update(np.array([x]), np.array([f]), on, 0.01)
-        ks.append(float(est.k[0]) / k)
-    assert est.samples[0] == 6
-    assert abs(ks[4] - 1.0) < 1e-6                     # exact on spring increments
-    assert ks[5] >= 0.5, f'one surface-following increment dragged k to {ks[5]:.2f} of it'
+    assert est.samples[0] == len(increments)
+    return float(est.k[0]) / K_SPRING
+
+
+def _least_squares(increments: list, reverse: bool) -> float:
+    """What least squares with the same forgetting reads: dF dx / dx^2, reversed dF^2 / dF dx."""
+    num = den = 0.0
+    for dx, df in increments:
+        num = 0.7 * num + (df * df if reverse else df * dx)
+        den = 0.7 * den + (df * dx if reverse else dx * dx)
+    return num / den / K_SPRING
+
+
+@pytest.mark.parametrize('what', sorted(CASES))
+def test_estimator_not_dragged_far_by_one_bad_increment(what):
+    incs = CASES[what]
+    assert abs(_feed(incs[:5]) - 1.0) < 1e-9                # exact on spring increments
+    k = _feed(incs)
+    assert abs(k - 1.0) < 0.25, f'one increment that {what} moved k to {k:.2f} of it'
+
+
+def test_each_least_squares_is_dragged_by_one_of_the_two():
+    """Why the weights (the checks above are not moot): weighed by dx^2 the surface-following
+    increment drags the estimate far down, weighed by dF^2 the noisy one far up."""
+    a, b = CASES['follows a moving surface'], CASES['noise on a short motion']
+    assert _least_squares(a, reverse=False) < 0.5 < _least_squares(a, reverse=True)
+    assert _least_squares(b, reverse=True) > 1.5 > _least_squares(b, reverse=False)

@@ -46,24 +46,26 @@ class Lag2:
 
 
 class StiffnessEstimator:
-    """Environment stiffness from increments: recursive least squares with forgetting.
+    """Environment stiffness from increments: a weighted mean of their ratios, with forgetting.
 
     Over a window of at most ``window`` seconds the force and the (lag-matched) position move
     by ``dF`` and ``dx``; when both are significant (``|dF| >= df_min``, ``|dx| >= dx_min``)
     and of the same sign (a spring), that increment is one sample of ``dF = k dx`` (the
     unknown surface position cancels) and
 
-        num <- lam num + dF^2,   den <- lam den + dF dx,   k = num / den
+        w = min(dF^2, (k dx)^2),   num <- lam num + w dF/dx,   den <- lam den + w,
+        k = num / den
 
-    i.e. scalar least squares with forgetting ``lam`` per informative increment (no forgetting
-    without excitation, so the estimate neither drifts nor winds up at steady state), with the
-    error taken in ``dx`` (the "reverse" regression of ``dx`` on ``dF``).  A moving surface
-    adds its own displacement to ``dx`` while ``dF`` stays exact (``dF = k (dx - dx_s)``); the
-    forward regression (``dF dx / dx^2``) weighs increments by ``dx^2``, so the worst of them,
-    a long motion following the surface with a small force change, dominated it: in the
-    30-minute soak it read an 8000 N/m surface moving 4 mrad at 0.2 Hz as 400-800 N/m, and the
-    contact bounced.  Weighted by ``dF^2`` it read 1650-2850 N/m at worst there (median
-    6500-9500), and still surfaces read as before.
+    i.e. a weighted mean of the increments' ratios with forgetting ``lam`` per informative
+    increment (no forgetting without excitation, so the estimate neither drifts nor winds up
+    at steady state).  Each increment weighs by its weaker side: least squares weighs by
+    ``dx^2`` (``dF dx / dx^2``) or, the reverse regression, by ``dF^2``, and each of them is
+    dominated by one kind of bad increment.  A moving surface adds its own displacement to
+    ``dx`` (``dF = k (dx - dx_s)``): a long motion following it with a small force change
+    reads far too soft, and weighed by ``dx^2`` it dominated: in the 30-minute soak an 8000
+    N/m surface moving 4 mrad at 0.2 Hz read 400-800 N/m and the contact bounced.  Force
+    noise on a short motion reads too stiff, and weighed by ``dF^2`` it slowed the tracking of
+    a sine ``Fd`` (paper 4.2: RMS 0.034 -> 0.043 Nm).  With the weaker side both count little.
     The anchor is re-taken after each decided increment (used, or rejected for the wrong
     sign), after a force change ``|dF| >= df_break`` without motion or against it (a stiffness
     change or a moving surface, not information on ``k``; flagged in ``brk``), after
@@ -121,8 +123,11 @@ class StiffnessEstimator:
             ev = decided & spring & learn
             if np.count_nonzero(ev):
                 lam = self.forget
-                self.num = np.where(ev, lam * self.num + df * df, self.num)
-                self.den = np.where(ev, lam * self.den + df * dx, self.den)
+                # an increment weighs by its weaker side, the force or k dx (both in Nm)
+                w = np.minimum(df * df, (self.k * dx) ** 2)
+                r = df / np.where(ev, dx, 1.0)
+                self.num = np.where(ev, lam * self.num + w * r, self.num)
+                self.den = np.where(ev, lam * self.den + w, self.den)
                 k = self.num / np.where(ev, self.den, 1.0)
                 self.k = np.where(ev, np.minimum(np.maximum(k, self.k_lo), self.k_hi), self.k)
                 self.samples = self.samples + ev
