@@ -143,3 +143,25 @@ def test_each_least_squares_is_dragged_by_one_of_the_two():
     a, b = CASES['follows a moving surface'], CASES['noise on a short motion']
     assert _least_squares(a, reverse=False) < 0.5 < _least_squares(a, reverse=True)
     assert _least_squares(b, reverse=True) > 1.5 > _least_squares(b, reverse=False)
+
+
+def test_gave_up_backs_off_only_on_good_input():
+    """Backing off follows the measured force: with a bad estimate it stays (not blind)."""
+    ctl = make(2000.0, ef_max=5.0, ef_max_time=0.02)
+    loop = Loop(2000.0)
+    ctl.reset([loop.q])
+
+    def lunge(i, t, c, lp):
+        if abs(t - 1.5) < DT / 2:
+            lp.qe -= 0.1
+    run(ctl, loop, 1.7, lambda t: 3.0, approach(), lunge)
+    assert ctl.phase[0] == PHASE_HOLD
+    q0 = float(ctl.q_out[0])
+    tau_big = -20.0      # the surface at +q pushes back: measured force 20 Nm > Fd
+    for tau, moves in ((math.nan, False), (tau_big, True)):
+        before = float(ctl.q_out[0])
+        for _ in range(10):
+            out, _ = ctl.step(DT, [loop.q], [0.0], [tau], [True], [3.0], [loop.q])
+        assert np.all(np.isfinite(out))
+        assert (float(ctl.q_out[0]) < before - 1e-6) == moves, (tau, before, ctl.q_out)
+    assert float(ctl.q_out[0]) < q0

@@ -307,8 +307,11 @@ class ImpedanceController(ImpedanceBase):
             flags = flags * ~hold
             if self._counts[3]:
                 # given up: back away from the surface at backoff_speed while the measured
-                # force exceeds Fd, then hold (the command that gave up may be deep inside)
+                # force exceeds Fd, then hold (the command that gave up may be deep inside);
+                # not blind: a joint whose input is bad this cycle stays
                 back = self._hold & (F > fd)
+                if nbad:
+                    back = back & np.isfinite(total)
                 if np.count_nonzero(back):
                     q_back = np.minimum(np.maximum(self.q_out - s * (c.backoff_speed * dt),
                                                    self.q_min), self.q_max)
