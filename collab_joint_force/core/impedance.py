@@ -214,7 +214,7 @@ class ImpedanceController(ImpedanceBase):
 
         # an oscillating force error means the stiffness is underestimated: raise it (and
         # forget the estimator's data, which misled it)
-        if self.scheduled and c.osc_k_gain > 1.0:
+        if self.scheduled and c.osc_k_gain > 1.0 and n_free < self.n:
             fired = self.osc.update(ef, dt)
             if fired is not None:
                 k_s = np.where(fired, np.minimum(c.osc_k_gain * k_s, self.est.k_hi), k_s)

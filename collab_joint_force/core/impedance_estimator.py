@@ -172,19 +172,21 @@ class OscillationDetector:
     def update(self, ef: np.ndarray, dt: float) -> np.ndarray | None:
         """Feed the force error; returns a bool array of the entries that fired, or None."""
         self.timer += dt
-        hi = ef > self.band
-        lo = ef < -self.band
-        if not (np.count_nonzero(hi) or np.count_nonzero(lo)):
+        # the common cases cost two comparisons: inside the band, or beyond it on the side
+        # already seen (sign: +1 above the band, -1 below, 0 inside)
+        sign = (ef > self.band).view(np.int8) - (ef < -self.band).view(np.int8)
+        if not np.count_nonzero(sign - self.side * (sign != 0)):
             return None
         side = self.side
-        flip = (hi & (side < 0)) | (lo & (side > 0))
-        self.side = np.where(hi, 1, np.where(lo, -1, side)).astype(np.int8)
+        flip = sign * side < 0
+        fresh = (sign != 0) & (side == 0)
+        self.side = np.where(sign != 0, sign, side).astype(np.int8)
         if not np.count_nonzero(flip):
-            self.timer = np.where(side == 0, 0.0, self.timer)
+            self.timer = np.where(fresh, 0.0, self.timer)
             return None
         # a half-cycle slower than half_max starts the count over
         self.n = np.where(flip, np.where(self.timer <= self.half_max, self.n + 1, 1), self.n)
-        self.timer = np.where(flip | (side == 0), 0.0, self.timer)
+        self.timer = np.where(flip | fresh, 0.0, self.timer)
         fired = self.n >= self.count
         if not np.count_nonzero(fired):
             return None
