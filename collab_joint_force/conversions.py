@@ -188,17 +188,17 @@ def _align(pos: int, n: int) -> int:
     return pos + (-(pos - 4) % n)          # CDR aligns from the end of the 4-byte header
 
 
-def decode_joint_state(data: bytes) -> Any:
-    """Serialized sensor_msgs/JointState (as a raw subscription hands it) -> its fields.
+Floats = Tuple[float, ...]
 
-    Little-endian plain CDR (what Fast DDS and Cyclone DDS send) is decoded here, the same
-    values as rclpy's ``deserialize_message``; any other encapsulation goes to rclpy.
-    Malformed data raises :class:`MessageError`.
+
+def parse_joint_state_cdr(data: bytes) -> Tuple[int, int, str, List[str], Floats, Floats,
+                                                Floats]:
+    """Little-endian plain CDR of a sensor_msgs/JointState -> ``(sec, nanosec, frame_id,
+    names, position, velocity, effort)``, the values rclpy's ``deserialize_message`` gives
+    (arrays as tuples). The one JointState decoder of the package: the nodes' raw
+    subscriptions (:func:`decode_joint_state`) and the bag code (``bag.cdr``) use it.
+    Malformed or truncated data raises :class:`MessageError` (a ``ValueError``).
     """
-    if data[:2] != b'\x00\x01':
-        from rclpy.serialization import deserialize_message
-        from sensor_msgs.msg import JointState
-        return deserialize_message(data, JointState)
     unpack = _U32.unpack_from
     try:
         sec, nanosec, n = _HEAD.unpack_from(data, 4)
@@ -212,7 +212,7 @@ def decode_joint_state(data: bytes) -> Any:
             (n,) = unpack(data, pos)
             names.append(data[pos + 4:pos + 3 + n].decode('utf-8'))
             pos += 4 + n
-        arrays = []
+        arrays: List[Floats] = []
         for _ in range(3):
             pos = _align(pos, 4)
             (n,) = unpack(data, pos)
@@ -227,8 +227,23 @@ def decode_joint_state(data: bytes) -> Any:
         raise MessageError(f'malformed JointState ({len(data)} bytes): {exc}') from None
     if pos > len(data):
         raise MessageError(f'truncated JointState ({len(data)} bytes)')
-    return JointStateView(Header(Stamp(sec, nanosec), frame_id), names, arrays[0], arrays[1],
-                          arrays[2])
+    return sec, nanosec, frame_id, names, arrays[0], arrays[1], arrays[2]
+
+
+def decode_joint_state(data: bytes) -> Any:
+    """Serialized sensor_msgs/JointState (as a raw subscription hands it) -> its fields.
+
+    Little-endian plain CDR (what Fast DDS and Cyclone DDS send) is decoded here
+    (:func:`parse_joint_state_cdr`), the same values as rclpy's ``deserialize_message``; any
+    other encapsulation goes to rclpy. Malformed data raises :class:`MessageError`.
+    """
+    if data[:2] != b'\x00\x01':
+        from rclpy.serialization import deserialize_message
+        from sensor_msgs.msg import JointState
+        return deserialize_message(data, JointState)
+    sec, nanosec, frame_id, names, position, velocity, effort = parse_joint_state_cdr(data)
+    return JointStateView(Header(Stamp(sec, nanosec), frame_id), names, position, velocity,
+                          effort)
 
 
 def stamp_key(stamp: Any) -> int:

@@ -14,6 +14,8 @@ from typing import List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
+from collab_joint_force.conversions import parse_joint_state_cdr
+
 CDR_LE = b'\x00\x01\x00\x00'
 _U32 = struct.Struct('<I')
 _TIME = struct.Struct('<iI')
@@ -103,41 +105,14 @@ def _aligned(pos: int, n: int) -> int:
 def decode_joint_state(data: bytes) -> JointStateView:
     """CDR bytes of a sensor_msgs/msg/JointState -> its fields; ValueError when malformed.
 
-    Arrays come back as lists of floats, the values ``deserialize_message`` gives.
+    Arrays come back as lists of floats, the values ``deserialize_message`` gives. The
+    decoding is ``conversions.parse_joint_state_cdr``, the nodes' own.
     """
     if data[:2] != b'\x00\x01':
         raise ValueError('not little-endian CDR')
-    unpack = struct.unpack_from
-    try:
-        sec, nanosec, n = unpack('<iII', data, 4)
-        pos = 16 + n
-        frame_id = data[16:pos - 1].decode('utf-8')
-        pos = _aligned(pos, 4)
-        (count,) = unpack('<I', data, pos)
-        pos += 4
-        names = []
-        for _ in range(count):
-            pos = _aligned(pos, 4)
-            (n,) = unpack('<I', data, pos)
-            names.append(data[pos + 4:pos + 3 + n].decode('utf-8'))
-            pos += 4 + n
-        arrays = []
-        for _ in range(3):
-            pos = _aligned(pos, 4)
-            (n,) = unpack('<I', data, pos)
-            pos += 4
-            if n:
-                pos = _aligned(pos, 8)
-                arrays.append(list(unpack(f'<{n}d', data, pos)))
-                pos += 8 * n
-            else:
-                arrays.append([])
-        if pos > len(data):
-            raise ValueError('truncated')
-    except (struct.error, UnicodeDecodeError) as exc:
-        raise ValueError(f'malformed JointState CDR: {exc}') from None
-    return JointStateView(Header(Stamp(sec, nanosec), frame_id), names, arrays[0], arrays[1],
-                          arrays[2])
+    sec, nanosec, frame_id, names, position, velocity, effort = parse_joint_state_cdr(data)
+    return JointStateView(Header(Stamp(sec, nanosec), frame_id), names, list(position),
+                          list(velocity), list(effort))
 
 
 # ------------------------------------------------------------------------------- batches

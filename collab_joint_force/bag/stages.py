@@ -62,10 +62,7 @@ def decode_js(data: bytes) -> Any:
     CDR by the fast decoder, anything else by rclpy; MessageError when it cannot be read."""
     from collab_joint_force.conversions import MessageError
     if data[:2] == b'\x00\x01':
-        try:
-            return cdr.decode_joint_state(data)
-        except ValueError as exc:
-            raise MessageError(f'malformed JointState ({len(data)} bytes): {exc}') from None
+        return cdr.decode_joint_state(data)    # MessageError (a ValueError) if malformed
     try:
         return slow_decode_joint_state(data)
     except Exception as exc:  # noqa: BLE001 - rclpy raises several kinds on garbage
