@@ -61,9 +61,9 @@ def _init_worker(counter: Any, base: int, queue: Any) -> None:
 
 def run_one(task: Tuple[str, str, str, bool, str]) -> Dict[str, Any]:
     """Run, then score from the bag (also what a worker process does)."""
-    from collab_joint_force.scenarios import runner, score, spec
+    from collab_joint_force.scenarios import library, runner, score
     path, variant, bag, processes, work = task
-    sc = spec.load(path)
+    sc = library.load(path)
     key = f'{sc.name}__{variant}'
 
     def progress(t: float, duration: float) -> None:
@@ -212,10 +212,10 @@ def main(argv: Optional[List[str]] = None) -> int:
         from collab_joint_force.scenarios.score import main as score_main
         return score_main(argv[1:], prog='python -m collab_joint_force.demo score')
     a = _parser().parse_args(argv)
-    from collab_joint_force.scenarios import spec
-    names = a.scenarios or (QUICK if a.quick else spec.available())
+    from collab_joint_force.scenarios import library, spec
+    names = a.scenarios or (QUICK if a.quick else library.available())
     try:
-        scenarios = [spec.load(n) for n in names]
+        scenarios = [library.load(n) for n in names]
     except spec.ScenarioError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
@@ -265,9 +265,9 @@ def _collect(scenarios: List[Any], tasks: List[Tuple], res: List[Dict[str, Any]]
 
 def plot_one(item: Tuple[str, Dict[str, Any], str]) -> str:
     """Draw one scenario's figure (also in a worker process); returns the file name."""
-    from collab_joint_force.scenarios import plots, spec
+    from collab_joint_force.scenarios import library, plots
     path, runs, png = item
-    sc = spec.load(path)
+    sc = library.load(path)
     thr = float(sc.node_params(sc.ours)['observer'].get('collision_threshold', 0.3))
     plots.plot(sc, runs, pathlib.Path(png), thr)
     return pathlib.Path(png).name

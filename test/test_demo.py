@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from collab_joint_force.scenarios import spec
+from collab_joint_force.scenarios import library, spec
 from collab_joint_force.scenarios.score import clean, score_bag
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -46,7 +46,7 @@ def test_quick_run_writes_report_metrics_bags_and_plots(quick: pathlib.Path) -> 
     doc = json.loads((quick / 'metrics.json').read_text())
     assert set(doc) == {'scenarios', 'targets', 'versions'}
     for name in ('still_medium_0.8', 'paper_4_1', 'collision_5_1'):
-        sc = spec.load(name)
+        sc = library.load(name)
         assert set(doc['scenarios'][name]) == set(sc.variants)
         for metrics in doc['scenarios'][name].values():
             assert set(metrics) == set(sc.metrics)
@@ -142,9 +142,9 @@ def test_out_folder_of_something_else_is_refused(tmp_path: pathlib.Path) -> None
 
 # ------------------------------------------------------------------ scenario files
 def test_every_issue_scenario_ships_and_loads() -> None:
-    assert set(ISSUE_SCENARIOS) <= set(spec.available())
+    assert set(ISSUE_SCENARIOS) <= set(library.available())
     for name in ISSUE_SCENARIOS:
-        sc = spec.load(name)
+        sc = library.load(name)
         assert sc.name == name and sc.ours in sc.variants and sc.baseline in sc.variants
         if name == 'paper_4_1':
             assert {v: p['observer']['order'] for v, p in sc.variants.items()} == \
@@ -155,7 +155,7 @@ def test_every_issue_scenario_ships_and_loads() -> None:
     # the controller's Kv wrong by x5 against the simulated surface, the same other gains
     gains = set()
     for name in ISSUE_SCENARIOS[5:]:
-        sc = spec.load(name)
+        sc = library.load(name)
         ctl = sc.node_params('adaptive')['impedance_controller']
         assert ctl['Kv'] == pytest.approx(5.0 * sc.environment['stiffness'])
         gains.add(tuple(sorted((k, v) for k, v in ctl.items() if k != 'Kv')))
@@ -206,9 +206,9 @@ def test_file_errors_are_one_line(tmp_path: pathlib.Path) -> None:
     bad = tmp_path / 'broken.yaml'
     bad.write_text('name: broken\nduration: [1\n')
     with pytest.raises(spec.ScenarioError, match='broken.yaml: not valid YAML'):
-        spec.load(str(bad))
+        library.load(str(bad))
     with pytest.raises(spec.ScenarioError, match='no such scenario; known: '):
-        spec.load('no_such_scenario')
+        library.load('no_such_scenario')
     res = _demo('--scenarios', str(bad), '--out', str(tmp_path / 'o'), timeout=60)
     assert res.returncode == 2 and 'not valid YAML' in res.stderr
 

@@ -22,7 +22,8 @@ import sys
 from typing import Any, Dict, List, Optional, Tuple
 
 from collab_joint_force.scenarios.score import clean, fmt
-from collab_joint_force.scenarios.spec import FILES, Scenario, read_yaml
+from collab_joint_force.scenarios.library import read_yaml
+from collab_joint_force.scenarios.spec import FILES, Scenario
 
 Results = Dict[str, Dict[str, Dict[str, Any]]]   # scenario -> variant -> {'metrics', 'run'}
 
