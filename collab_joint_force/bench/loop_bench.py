@@ -206,6 +206,9 @@ def replay_speed(bag: pathlib.Path, work: pathlib.Path, env: Dict[str, str]
     if not tool.exists():
         return None, 'collab_joint_force/bag/tool.py not present'
     out = work / 'reprocessed'
+    if out.exists():    # the bench's own output of an earlier run (the tool never overwrites)
+        import shutil
+        shutil.rmtree(out)
     p = subprocess.run([sys.executable, '-m', 'collab_joint_force.bag.tool', 'reprocess',
                         str(bag), str(out), '--json'], capture_output=True, text=True,
                        env=env, timeout=600)
