@@ -119,6 +119,21 @@ def joint_state_arrays(msg: Any, matcher: JointMatcher,
     return t, q, qd, tau
 
 
+def estimate_array(msg: Any, matcher: JointMatcher) -> np.ndarray:
+    """An external torque estimate (JointState, ``effort``) -> torques in configured joint
+    order, all finite, or MessageError (names missing or duplicated, lengths, non-finite)."""
+    names, effort = msg.name, msg.effort
+    idx = matcher.index(names)
+    if len(effort) != len(names):
+        raise MessageError(f'{len(effort)} efforts for {len(names)} names')
+    tau = np.array(effort, dtype=float)
+    if not matcher.identity:
+        tau = tau[idx]
+    if not np.isfinite(tau).all():
+        raise MessageError(f'non-finite estimate {tau.tolist()}')
+    return tau
+
+
 def float_array(msg: Any, n: int, what: str) -> np.ndarray:
     """std_msgs/Float64MultiArray -> array of length ``n``, all finite, or MessageError."""
     data = msg.data

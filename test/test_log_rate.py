@@ -26,6 +26,18 @@ def _diag_reports(diags: list, name_part: str, count: int) -> bool:
     return False
 
 
+def _with_diagnostics(executor: object, node: object, feed_node: object) -> list:
+    """Spin ``node`` beside ``feed_node``; the /diagnostics the feed receives."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from collab_joint_force import qos
+    executor.add_node(node)
+    executor.add_node(feed_node)
+    diags: list = []
+    feed_node.create_subscription(DiagnosticArray, '/diagnostics', diags.append,
+                                  qos.DIAGNOSTICS)
+    return diags
+
+
 def _flood(executor: object, node: object, send: object) -> float:
     n0, t0 = node._bad.count, time.monotonic()
     for _ in range(N):
@@ -37,16 +49,10 @@ def _flood(executor: object, node: object, send: object) -> float:
 
 
 def test_observer_flood_of_bad_joint_states(context: object, executor: object) -> None:
-    from diagnostic_msgs.msg import DiagnosticArray
-    from collab_joint_force import qos
     from test_observer_node import _Feed, _observer, _run
     obs = _observer(context)
     feed = _Feed(context)
-    executor.add_node(obs)
-    executor.add_node(feed.node)
-    diags: list = []
-    feed.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append,
-                                  qos.DIAGNOSTICS)
+    diags = _with_diagnostics(executor, obs, feed.node)
     assert spin_until(executor, lambda: feed.pub.get_subscription_count() > 0, timeout=5.0)
     _run(executor, feed, 0.0, 5)
     log = _Log()
@@ -61,17 +67,11 @@ def test_observer_flood_of_bad_joint_states(context: object, executor: object) -
 
 
 def test_bridge_flood_of_bad_commands(context: object, executor: object) -> None:
-    from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import Float64MultiArray
-    from collab_joint_force import qos
     from test_sim_bridge_node import _bridge, _Probe
     bridge = _bridge(context)
     probe = _Probe(context)
-    executor.add_node(bridge)
-    executor.add_node(probe.node)
-    diags: list = []
-    probe.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append,
-                                   qos.DIAGNOSTICS)
+    diags = _with_diagnostics(executor, bridge, probe.node)
     assert spin_until(executor, lambda: probe.cmd.get_subscription_count() > 0, timeout=5.0)
     probe.command(0.1)
     assert spin_until(executor, lambda: bridge.q_cmd == 0.1, timeout=5.0)

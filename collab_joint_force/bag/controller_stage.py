@@ -95,33 +95,24 @@ class ControllerStage:
         return self._out
 
     def _on_joint_state(self, data: bytes) -> None:
-        from collab_joint_force.conversions import joint_state_arrays, MessageError
+        from collab_joint_force.conversions import joint_state_arrays, MessageError, stamp_key
         try:
             msg = decode_js(data)
             t, q, qd, _ = joint_state_arrays(msg, self.matcher, need=('position',))
         except MessageError:
             self.rejected += 1
             return
-        self.cyc.joint_state(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                             t, q, qd)
+        self.cyc.joint_state(stamp_key(msg.header.stamp), t, q, qd)
 
     def _on_estimate(self, data: bytes) -> None:
-        from collab_joint_force.conversions import MessageError
+        from collab_joint_force.conversions import estimate_array, MessageError, stamp_key
         try:
             msg = decode_js(data)
-            names, effort = msg.name, msg.effort
-            idx = self.et_matcher.index(names)
-            if len(effort) != len(names):
-                raise MessageError(f'{len(effort)} efforts for {len(names)} names')
-            tau = np.array(effort, dtype=float)
-            if not self.et_matcher.identity:
-                tau = tau[idx]
-            if not np.isfinite(tau).all():
-                raise MessageError(f'non-finite estimate {tau.tolist()}')
+            tau = estimate_array(msg, self.et_matcher)
         except MessageError:
             self.rejected += 1
             return
-        self.cyc.estimate(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, tau)
+        self.cyc.estimate(stamp_key(msg.header.stamp), tau)
 
     def _on_contact(self, data: bytes) -> None:
         try:

@@ -38,8 +38,8 @@ from std_msgs.msg import Bool, Float64MultiArray
 from collab_joint_force import qos
 from collab_joint_force.control_cycle import ControlCycle, status_table
 from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
-                                            decode_joint_state, float_array,
-                                            joint_state_arrays)
+                                            decode_joint_state, estimate_array, float_array,
+                                            joint_state_arrays, stamp_key)
 from collab_joint_force.core.impedance import ImpedanceConfig, ImpedanceController, PHASE_NAMES
 from collab_joint_force.core.impedance_safety import PHASE_HOLD
 from collab_joint_force.core.impedance import check_params as check_law
@@ -127,10 +127,6 @@ def validate(cfg: Config) -> List[str]:
     return reasons + check_law(law_config(cfg), cfg['expected_period'], cfg['link_length'])
 
 
-def _ns(stamp: Any) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
 class ImpedanceControllerNode(Node):
     """The controller node; ``node_kwargs`` go to rclpy's Node (context, parameter_overrides)."""
 
@@ -200,25 +196,17 @@ class ImpedanceControllerNode(Node):
             self._reject(f'joint_states: {exc}')
             return
         self._js_wall = time.monotonic()   # only good joint states keep the watchdog quiet
-        self.cyc.joint_state(_ns(msg.header.stamp), t, q, qd)
+        self.cyc.joint_state(stamp_key(msg.header.stamp), t, q, qd)
 
     def _on_estimate(self, msg: JointState) -> None:
         try:
             if isinstance(msg, bytes):
                 msg = decode_joint_state(msg)
-            names, effort = msg.name, msg.effort
-            idx = self.et_matcher.index(names)
-            if len(effort) != len(names):
-                raise MessageError(f'{len(effort)} efforts for {len(names)} names')
-            tau = np.array(effort, dtype=float)
-            if not self.et_matcher.identity:
-                tau = tau[idx]
-            if not np.isfinite(tau).all():
-                raise MessageError(f'non-finite estimate {tau.tolist()}')
+            tau = estimate_array(msg, self.et_matcher)
         except MessageError as exc:
             self._reject(f'external_torque: {exc}')
             return
-        self.cyc.estimate(_ns(msg.header.stamp), tau)
+        self.cyc.estimate(stamp_key(msg.header.stamp), tau)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
