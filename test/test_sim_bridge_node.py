@@ -140,3 +140,59 @@ def test_bad_position_commands_never_reach_the_servo(context: object, executor: 
     n = len(probe.states)
     assert spin_until(executor, lambda: len(probe.states) > n + 20, timeout=5.0)
     assert all(math.isfinite(m.position[0]) for m in probe.states)
+
+
+def test_paused_lockstep_publishes_nothing_until_unpaused(context: object,
+                                                          executor: object) -> None:
+    """Started paused (as the demo's --processes starts it): no state, no step, until
+    ``paused:=false`` arrives through the parameter service; then it steps from t = 0."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from collab_joint_force.conversions import stamp_to_sec
+    bridge = _bridge(context, mode='lockstep', lockstep_timeout=0.01, paused=True)
+    probe = _Probe(context)
+    client_node = Node('param_client', context=context)
+    for n in (bridge, probe.node, client_node):
+        executor.add_node(n)
+    client = AsyncParameterClient(client_node, 'sim_bridge')
+    assert spin_until(executor, lambda: client.services_are_ready(), timeout=10.0)
+    spin_until(executor, lambda: bool(probe.states), timeout=0.5)
+    assert not probe.states and bridge.steps == 0 and bridge.plant.t == 0.0
+    res = spin_future(executor, client.set_parameters([Parameter('paused', value=False)]))
+    assert res.results[0].successful
+    assert spin_until(executor, lambda: len(probe.states) >= 20, timeout=10.0)
+    assert stamp_to_sec(probe.states[0].header.stamp) == 0.002, 'the first step is lost'
+    # paused again mid-run: the plant stops even though commands keep coming
+    res = spin_future(executor, client.set_parameters([Parameter('paused', value=True)]))
+    assert res.results[0].successful
+    steps = bridge.steps
+
+    def commanding() -> bool:
+        probe.command(0.01)
+        return False
+    spin_until(executor, commanding, timeout=0.3)
+    assert bridge.steps == steps
+
+
+def test_paused_wall_mode_keeps_publishing_the_frozen_state(context: object,
+                                                            executor: object) -> None:
+    import time
+    from rclpy.parameter import Parameter
+    bridge = _bridge(context, rate=200.0)
+    probe = _Probe(context)
+    executor.add_node(bridge)
+    executor.add_node(probe.node)
+    assert spin_until(executor, lambda: len(probe.states) >= 10, timeout=10.0)
+    bridge.set_parameters([Parameter('paused', value=True)])
+    frozen = bridge.plant.t
+    n = len(probe.states)
+    assert spin_until(executor, lambda: len(probe.states) >= n + 40, timeout=10.0)
+    assert bridge.plant.t == frozen, 'the plant advanced while paused'
+    t0 = time.monotonic()
+    bridge.set_parameters([Parameter('paused', value=False)])
+    n = len(probe.states)
+    assert spin_until(executor, lambda: len(probe.states) >= n + 20, timeout=10.0)
+    # unpaused it follows the wall clock from the unpause on: no catch-up step for the 0.2 s
+    # it was frozen (that step would be 10 periods, 0.05 s)
+    assert frozen < bridge.plant.t <= frozen + time.monotonic() - t0 + 0.01

@@ -10,6 +10,8 @@ sim_bridge:
     rate: 500.0
     # lockstep: wall time to wait for a command before stepping anyway [s] [0.0001, 10]
     lockstep_timeout: 0.05
+    # the plant does not advance: lockstep publishes nothing (start paused, unpause once every listener is connected); wall keeps publishing the frozen state
+    paused: false
     # initial link angle (0 = horizontal) [rad] [-3.14159, 3.14159], read-only at run time
     q0: 0.0
     # seed of the sensor noise [0, 2.14748e+09], read-only at run time

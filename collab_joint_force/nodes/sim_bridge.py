@@ -15,6 +15,10 @@ Two clock modes (``mode``, fixed at startup):
   ``lockstep_timeout`` of wall time when nobody answers), so a closed loop runs as fast as its
   consumers allow and repeats exactly.
 
+``paused`` (runtime, as Gazebo's pause) freezes the plant. A lockstep bridge started with
+``-p paused:=true`` publishes nothing until it is unpaused (``ros2 param set /sim_bridge paused
+false``), so a recorder or a driver in another process can connect first and miss nothing.
+
 The physics is :mod:`collab_joint_force.core.plant`; this node only declares parameters,
 converts messages and publishes.
 """
@@ -57,6 +61,9 @@ SCHEMA = [
           read_only=True),
     Param('lockstep_timeout', 0.05, 'lockstep: wall time to wait for a command before '
           'stepping anyway', 's', 1e-4, 10.0),
+    Param('paused', False, 'the plant does not advance: lockstep publishes nothing (start '
+          'paused, unpause once every listener is connected); wall keeps publishing the '
+          'frozen state'),
     Param('q0', 0.0, 'initial link angle (0 = horizontal)', 'rad', -math.pi, math.pi,
           read_only=True),
     Param('seed', 0, 'seed of the sensor noise', '', 0, 2 ** 31 - 1, read_only=True),
@@ -235,12 +242,18 @@ class SimBridge(Node):
         self._publish_state(self.plant.t)
 
     def _on_lockstep_timer(self) -> None:
+        if self.params['paused']:
+            return
         waited = time.monotonic() - self._published_wall
         if not self._awaiting or waited >= self.params['lockstep_timeout']:
             self._lockstep_step()
 
     def _on_wall_tick(self) -> None:
         now = self.get_clock().now().nanoseconds * 1e-9
+        if self.params['paused']:
+            self._wall_last = now            # frozen: no catch-up step once unpaused
+            self._publish_state(now)
+            return
         if self._wall_last is not None:
             # a late tick advances by the real elapsed time, bounded so a stall cannot
             # produce one giant integration step
@@ -263,7 +276,7 @@ class SimBridge(Node):
         self.q_cmd = q
         self.commands += 1
         self._cmd_time = self.plant.t
-        if self.lockstep and self._awaiting:
+        if self.lockstep and self._awaiting and not self.params['paused']:
             self._lockstep_step()
 
     def _reject(self, reason: str) -> None:

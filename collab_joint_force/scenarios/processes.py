@@ -1,12 +1,15 @@
 """``--processes``: the nodes of a run as separate processes over DDS (see :mod:`.runner`).
 
-The observer and the controller are started first (``python -m
-collab_joint_force.nodes.<node> --ros-args --params-file <work>/params/<node>.yaml -p
-use_sim_time:=true``, output in ``<work>/logs/``); once they subscribe and the recorder has
-subscribed to their topics, the bridge is started in lockstep. The driver and the recorder run
-here; parameter changes go through the target node's parameter services, as ``ros2 param set``
-does. A run that makes no progress for ``STALL_S`` seconds of wall time is stopped and
-reported.
+The bridge, observer and controller are started at once (``python -m
+collab_joint_force.nodes.<node> --ros-args --params-file <work>/params/<node>.yaml``, the
+consumers with ``-p use_sim_time:=true``, output in ``<work>/logs/``), the bridge with
+``paused: true``. Once the consumers subscribe, the recorder has subscribed to every topic and
+this process has matched the bridge's publishers (:data:`BRIDGE_TOPICS`), the bridge is unpaused
+through its parameter service and steps in lockstep. (Unpaused from the start, a bridge
+discovered here seconds after the others ran its first seconds with no reference, no desired
+force and nothing recorded.) The driver and the recorder run here; parameter changes go through
+the target node's parameter services, as ``ros2 param set`` does. A run that makes no progress
+for ``STALL_S`` seconds of wall time is stopped and reported.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import signal
 import subprocess
 import sys
 import time
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional
 
 from collab_joint_force.scenarios.runner import (
     close_recorder, make_driver, make_recorder, PERIOD, Progress, record_change, RunResult,
@@ -62,6 +65,39 @@ def _stop(procs: Dict[str, subprocess.Popen]) -> None:
             p.wait()
 
 
+#: topics of the bridge that this process subscribes (recorder) and how many publishers each
+#: must have matched before the bridge is unpaused (/clock: the driver's pre-roll + the bridge)
+BRIDGE_TOPICS = {'/joint_states': 1, '/sim_bridge/ground_truth': 1, '/clock': 2}
+
+
+def unmatched(rec: Any, driver: Any) -> List[str]:
+    """The bridge topics this process has not matched yet, as 'topic (n of m)'."""
+    out = []
+    for topic, need in BRIDGE_TOPICS.items():
+        sub = rec.subscriptions_by_topic.get(topic)
+        if topic == '/clock':
+            sub = driver.clock_sub
+        n = sub.get_publisher_count() if sub is not None else 0
+        if n < need:
+            out.append(f'{topic} ({n} of {need} publishers)')
+    return out
+
+
+def bridge_matched(rec: Any, driver: Any) -> bool:
+    return not unmatched(rec, driver)
+
+
+def unpause(ex: Any, client: Any) -> bool:
+    """``paused:=false`` through the bridge's parameter service (``ros2 param set``)."""
+    from rclpy.parameter import Parameter
+    if not spin_until(ex, lambda: client.services_are_ready(), 10.0):
+        return False
+    fut = client.set_parameters([Parameter('paused', value=False)])
+    if not spin_until(ex, fut.done, 10.0):
+        return False
+    return all(r.successful for r in fut.result().results)
+
+
 def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathlib.Path,
                   progress: Optional[Progress] = None) -> RunResult:
     """One variant with the nodes as separate processes over DDS (module docstring)."""
@@ -100,9 +136,14 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
         ex.add_node(rec)
         ex.add_node(driver)
         consumers = [n for n in sc.node_list if n != 'sim_bridge']
-        for node in consumers:
-            f = _params_file(work / 'params' / f'{node}.yaml', node, params[node])
-            procs[node] = _spawn(node, f, work / 'logs' / f'{node}.log', True)
+        # all at once, the bridge paused: a participant started later took up to 3.5 s to be
+        # discovered here, and a bridge stepping meanwhile ran without the driver (no
+        # reference, no desired force) and without the recorder (no ground truth)
+        for node in sc.node_list:
+            node_params = dict(params[node], paused=True) if node == 'sim_bridge' else \
+                params[node]
+            f = _params_file(work / 'params' / f'{node}.yaml', node, node_params)
+            procs[node] = _spawn(node, f, work / 'logs' / f'{node}.log', node != 'sim_bridge')
         for node in sc.node_list:
             clients[node] = AsyncParameterClient(driver, node)
 
@@ -117,15 +158,20 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
             return result
         driver.preroll()
         wanted = {'/external_torque', '/contact', '/reference_position', SCENARIO_TOPIC,
-                  '/position_command'}
+                  '/position_command'} | (set(BRIDGE_TOPICS) - {'/clock'})
         if sc.controller:
             wanted |= {'/desired_force', '/impedance_controller/status'}
-        if not spin_until(ex, lambda: wanted <= set(rec.subscriptions_by_topic), 10.0):
-            result.error = 'recorder did not subscribe within 10 s'
+        if not spin_until(ex, lambda: dead() or (wanted <= set(rec.subscriptions_by_topic)
+                                                 and bridge_matched(rec, driver)), 30.0) \
+                or dead():
+            missing = sorted(wanted - set(rec.subscriptions_by_topic))
+            result.error = (f'nodes exited at startup {dead()} (logs in {work / "logs"})'
+                            if dead() else 'within 30 s the recorder did not subscribe to '
+                            f'{missing} or did not match {unmatched(rec, driver)}')
             return result
-        f = _params_file(work / 'params' / 'sim_bridge.yaml', 'sim_bridge',
-                         params['sim_bridge'])
-        procs['sim_bridge'] = _spawn('sim_bridge', f, work / 'logs' / 'sim_bridge.log', False)
+        if not unpause(ex, clients['sim_bridge']):
+            result.error = 'sim_bridge did not accept paused:=false within 10 s'
+            return result
         last = [driver.t, time.monotonic()]
 
         def finished() -> bool:

@@ -22,7 +22,8 @@ applies the scenario's parameter changes once their time has come.
 
 Startup makes sure nothing is lost: the bridge only starts stepping once the recorder has
 subscribed to every topic (the recorder waits for a non-zero ``/clock`` under sim time, so the
-driver publishes one pre-roll ``/clock`` of 1 ns), and ``/scenario`` (std_msgs/String, latched)
+driver publishes one pre-roll ``/clock`` of 1 ns; with ``processes=True`` the bridge starts
+``paused`` and is unpaused once this process has matched its publishers), and ``/scenario`` (std_msgs/String, latched)
 carries the scenario and variant into the bag, so :mod:`.score` can score a bag on its own.
 """
 
@@ -110,7 +111,8 @@ def make_driver(sc: Scenario, variant: str, context: Any, setter: Callable,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
             self.sc_pub = self.create_publisher(String, SCENARIO_TOPIC, latched)
             self.clock_pub = self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
-            self.create_subscription(ClockMsg, '/clock', self._on_clock, qos.CLOCK)
+            self.clock_sub = self.create_subscription(ClockMsg, '/clock', self._on_clock,
+                                                      qos.CLOCK)
             self.create_timer(0.25, self._progress, clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.sc_pub.publish(String(data=scenario_message(sc, variant)))
 
