@@ -35,6 +35,7 @@ class _Watch:
     def __init__(self, context: object) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
         from collab_joint_force import qos
@@ -45,10 +46,14 @@ class _Watch:
         self.stamps: List[float] = []
         self.status: List[object] = []
         self.diag: Dict[str, object] = {}
+        # a deep reader queue: DDS keeps receiving while this busy process is blocked (a
+        # kill, a spawn), so no sample is lost to the 10-deep queue of qos.STATE
+        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                          reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(JointState, 'sim_bridge/ground_truth', self._on_truth,
-                                      qos.STATE)
+                                      deep)
         self.node.create_subscription(JointState, 'impedance_controller/status',
-                                      self.status.append, qos.STATE)
+                                      self.status.append, deep)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag,
                                       qos.DIAGNOSTICS)
         self.fd = self.node.create_publisher(Float64MultiArray, 'desired_force', qos.COMMAND)
@@ -147,6 +152,8 @@ def test_kill_and_restart_each_node(context: object, executor: object) -> None:
             st = watch.diag.get('sim_bridge')
             return st is not None and 'stale' in st.message
         assert spin_until(executor, bridge_says_stale, timeout=5.0)
+        # the 1 Hz diagnostics may say so 0.1 s after the kill: wait for samples past 0.6 s
+        assert spin_until(executor, lambda: bool(watch.q_cmd_after(t_kill + 0.6)), timeout=5.0)
         assert len(set(watch.q_cmd_after(t_kill + 0.2))) == 1, 'servo command moved'
         assert abs(watch.get('contact_force') - 2.9) < 0.3, 'servo did not hold'
 
