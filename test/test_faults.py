@@ -94,11 +94,9 @@ def _kill(proc: subprocess.Popen) -> None:
         proc.wait(timeout=5)
 
 
-# Three processes over DDS on a 2-core machine: about 1 run in 8 fails, on this code and on
-# the code before issue 8's changes alike (A/B, 2026-12-15), with the watch missing about a
-# second of the nodes' messages around a kill (a 1 s gap in the status stamps, or no ground
-# truth after it). Rerun twice: a real regression fails all three runs.
-@pytest.mark.flaky(reruns=2)
+# Until 2026-12-15 about 1 run in 6 failed here: the watch lost samples (10-deep reader queues
+# while this process was blocked) or asserted on ground truth not yet received. With deep
+# queues and the waits below: 32 of 32 runs passed, 10 of them with the other core loaded.
 def test_kill_and_restart_each_node(context: object, executor: object) -> None:
     procs = {'sim_bridge': _start('sim_bridge', *SURFACE),
              'observer': _start('observer'),

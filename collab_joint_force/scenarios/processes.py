@@ -149,8 +149,12 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
 
         def dead() -> Dict[str, int]:
             return {n: p.returncode for n, p in procs.items() if p.poll() is not None}
-        up = spin_until(ex, lambda: dead() or driver.count_subscribers('/joint_states')
-                        >= len(consumers), 30.0)
+
+        def subscribed() -> bool:   # by name: the recorder subscribes /joint_states too
+            names = {i.node_name for i in driver.get_subscriptions_info_by_topic(
+                '/joint_states')}
+            return set(consumers) <= names
+        up = spin_until(ex, lambda: dead() or subscribed(), 30.0)
         exited = dead()
         if not up or exited:
             result.error = (f'nodes exited at startup {exited} (logs in {work / "logs"})'

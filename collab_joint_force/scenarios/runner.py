@@ -23,8 +23,9 @@ applies the scenario's parameter changes once their time has come.
 Startup makes sure nothing is lost: the bridge only starts stepping once the recorder has
 subscribed to every topic (the recorder waits for a non-zero ``/clock`` under sim time, so the
 driver publishes one pre-roll ``/clock`` of 1 ns; with ``processes=True`` the bridge starts
-``paused`` and is unpaused once this process has matched its publishers), and ``/scenario`` (std_msgs/String, latched)
-carries the scenario and variant into the bag, so :mod:`.score` can score a bag on its own.
+``paused`` and is unpaused once this process has matched its publishers), and ``/scenario``
+(std_msgs/String, latched) carries the scenario and variant into the bag, so :mod:`.score` can
+score a bag on its own.
 """
 
 from __future__ import annotations
