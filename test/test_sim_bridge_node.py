@@ -159,6 +159,12 @@ def test_paused_lockstep_publishes_nothing_until_unpaused(context: object,
     assert spin_until(executor, lambda: client.services_are_ready(), timeout=10.0)
     spin_until(executor, lambda: bool(probe.states), timeout=0.5)
     assert not probe.states and bridge.steps == 0 and bridge.plant.t == 0.0
+    # its diagnostics say it is paused and who it has matched (what --processes waits for)
+    from collab_joint_force.scenarios.processes import BridgeDiagnostics
+    diag = BridgeDiagnostics(client_node)
+    assert spin_until(executor, lambda: bool(diag.values), timeout=5.0)
+    assert diag.values['paused'] == 'True' and diag.values['joint_states_subscribers'] == '1'
+    assert diag.missing(0) == [] and diag.missing(1) == ['joint_states has 1 of 2 subscribers']
     res = spin_future(executor, client.set_parameters([Parameter('paused', value=False)]))
     assert res.results[0].successful
     assert spin_until(executor, lambda: len(probe.states) >= 20, timeout=10.0)

@@ -187,8 +187,8 @@ class SimBridge(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
                           if self.lockstep else None)
-        self.create_subscription(Float64MultiArray, 'position_command', self._on_command,
-                                 qos.CONTROL_SUB)
+        self.cmd_sub = self.create_subscription(Float64MultiArray, 'position_command',
+                                                self._on_command, qos.CONTROL_SUB)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.lockstep:
             self.create_timer(min(cfg['lockstep_timeout'], 0.05), self._on_lockstep_timer,
@@ -289,15 +289,19 @@ class SimBridge(Node):
         return self.plant.t - self._cmd_time > self.params['command_timeout']
 
     def _publish_diagnostics(self) -> None:
-        stale = self.command_stale()
+        stale = self.command_stale() and not self.params['paused']
         level = 1 if (stale or self._bad.count) else 0
         message = 'command stale: servo holds the last command' if stale else (
-            self._last_reason or 'ok')
+            self._last_reason or ('paused' if self.params['paused'] else 'ok'))
         g = self.plant.truth()
         values = {'steps': self.steps, 'sim_time': f'{self.plant.t:.4f}',
                   'commands': self.commands, 'rejected': self._bad.count,
                   'clamped': self.clamped, 'q_cmd': f'{self.q_cmd:.6f}',
-                  'in_contact': g.in_contact, 'contact_force': f'{g.contact_force:.4f}'}
+                  'in_contact': g.in_contact, 'contact_force': f'{g.contact_force:.4f}',
+                  'paused': self.params['paused'],
+                  # matched endpoints: who is connected (a late-discovered node shows here)
+                  'joint_states_subscribers': self.js_pub.get_subscription_count(),
+                  'command_publishers': self.cmd_sub.get_publisher_count()}
         self.diag_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(), f'{self.get_name()}: sim joint',
             'collab_joint_force/sim', level, message, values))

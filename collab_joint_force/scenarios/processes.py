@@ -4,7 +4,8 @@ The bridge, observer and controller are started at once (``python -m
 collab_joint_force.nodes.<node> --ros-args --params-file <work>/params/<node>.yaml``, the
 consumers with ``-p use_sim_time:=true``, output in ``<work>/logs/``), the bridge with
 ``paused: true``. Once the consumers subscribe, the recorder has subscribed to every topic and
-this process has matched the bridge's publishers (:data:`BRIDGE_TOPICS`), the bridge is unpaused
+this process has matched the bridge's publishers (:data:`BRIDGE_TOPICS`) and the bridge's
+diagnostics show the consumers matched on its side (:class:`BridgeDiagnostics`), it is unpaused
 through its parameter service and steps in lockstep. (Unpaused from the start, a bridge
 discovered here seconds after the others ran its first seconds with no reference, no desired
 force and nothing recorded.) The driver and the recorder run here; parameter changes go through
@@ -87,6 +88,40 @@ def bridge_matched(rec: Any, driver: Any) -> bool:
     return not unmatched(rec, driver)
 
 
+class BridgeDiagnostics:
+    """The latest values of the bridge's ``/diagnostics`` status, read by ``node``.
+
+    The bridge reports how many subscribers its ``joint_states`` and how many publishers its
+    ``position_command`` have matched: the other side of the discovery this process can
+    not see (bridge <-> observer and controller)."""
+
+    def __init__(self, node: Any) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from collab_joint_force import qos
+        self.values: Dict[str, str] = {}
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag,
+                                 qos.DIAGNOSTICS)
+
+    def _on_diag(self, msg: Any) -> None:
+        for st in msg.status:
+            if st.name.startswith('sim_bridge:'):
+                self.values = {kv.key: kv.value for kv in st.values}
+
+    def missing(self, consumers: int) -> List[str]:
+        """What the bridge has not matched yet: ``consumers`` + the recorder subscribing its
+        joint states, one publisher of its position command."""
+        if not self.values:
+            return ['no /diagnostics from sim_bridge']
+        out = []
+        subs = int(self.values.get('joint_states_subscribers', 0))
+        if subs < consumers + 1:
+            out.append(f'joint_states has {subs} of {consumers + 1} subscribers')
+        if int(self.values.get('command_publishers', 0)) < 1:
+            out.append('position_command has no publisher')
+        return out
+
+
 def unpause(ex: Any, client: Any) -> bool:
     """``paused:=false`` through the bridge's parameter service (``ros2 param set``)."""
     from rclpy.parameter import Parameter
@@ -135,6 +170,7 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
         driver = make_driver(sc, variant, ctx, setter, result, progress)
         ex.add_node(rec)
         ex.add_node(driver)
+        bridge_diag = BridgeDiagnostics(driver)
         consumers = [n for n in sc.node_list if n != 'sim_bridge']
         # all at once, the bridge paused: a participant started later took up to 3.5 s to be
         # discovered here, and a bridge stepping meanwhile ran without the driver (no
@@ -165,13 +201,16 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
                   '/position_command'} | (set(BRIDGE_TOPICS) - {'/clock'})
         if sc.controller:
             wanted |= {'/desired_force', '/impedance_controller/status'}
-        if not spin_until(ex, lambda: dead() or (wanted <= set(rec.subscriptions_by_topic)
-                                                 and bridge_matched(rec, driver)), 30.0) \
-                or dead():
+
+        def connected() -> bool:
+            return (wanted <= set(rec.subscriptions_by_topic) and bridge_matched(rec, driver)
+                    and not bridge_diag.missing(len(consumers)))
+        if not spin_until(ex, lambda: dead() or connected(), 30.0) or dead():
             missing = sorted(wanted - set(rec.subscriptions_by_topic))
             result.error = (f'nodes exited at startup {dead()} (logs in {work / "logs"})'
-                            if dead() else 'within 30 s the recorder did not subscribe to '
-                            f'{missing} or did not match {unmatched(rec, driver)}')
+                            if dead() else 'not connected within 30 s: recorder not subscribed '
+                            f'to {missing}, not matched here {unmatched(rec, driver)}, bridge: '
+                            f'{bridge_diag.missing(len(consumers))}')
             return result
         if not unpause(ex, clients['sim_bridge']):
             result.error = 'sim_bridge did not accept paused:=false within 10 s'
