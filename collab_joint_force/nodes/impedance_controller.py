@@ -40,8 +40,8 @@ from collab_joint_force.control_cycle import ControlCycle, status_table
 from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
                                             decode_joint_state, estimate_array, float_array,
                                             joint_state_arrays, stamp_key)
-from collab_joint_force.core.impedance import ImpedanceConfig, ImpedanceController, PHASE_NAMES
-from collab_joint_force.core.impedance_safety import PHASE_HOLD
+from collab_joint_force.core.impedance import (ImpedanceConfig, ImpedanceController,
+                                               PHASE_HOLD, PHASE_NAMES)
 from collab_joint_force.core.impedance import check_params as check_law
 from collab_joint_force.nodes.runtime import Throttle, diagnostic_array, run
 from collab_joint_force.params import Config, NodeParameters, Param

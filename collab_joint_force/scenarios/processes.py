@@ -75,17 +75,11 @@ def unmatched(rec: Any, driver: Any) -> List[str]:
     """The bridge topics this process has not matched yet, as 'topic (n of m)'."""
     out = []
     for topic, need in BRIDGE_TOPICS.items():
-        sub = rec.subscriptions_by_topic.get(topic)
-        if topic == '/clock':
-            sub = driver.clock_sub
+        sub = driver.clock_sub if topic == '/clock' else rec.subscriptions_by_topic.get(topic)
         n = sub.get_publisher_count() if sub is not None else 0
         if n < need:
             out.append(f'{topic} ({n} of {need} publishers)')
     return out
-
-
-def bridge_matched(rec: Any, driver: Any) -> bool:
-    return not unmatched(rec, driver)
 
 
 class BridgeDiagnostics:
@@ -203,7 +197,7 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
             wanted |= {'/desired_force', '/impedance_controller/status'}
 
         def connected() -> bool:
-            return (wanted <= set(rec.subscriptions_by_topic) and bridge_matched(rec, driver)
+            return (wanted <= set(rec.subscriptions_by_topic) and not unmatched(rec, driver)
                     and not bridge_diag.missing(len(consumers)))
         if not spin_until(ex, lambda: dead() or connected(), 30.0) or dead():
             missing = sorted(wanted - set(rec.subscriptions_by_topic))
