@@ -16,7 +16,7 @@ from typing import Callable, List, Tuple
 import pytest
 import yaml
 
-from conftest import SHARED, spin_until
+from conftest import spin_until
 
 from collab_joint_force.bag import cdr
 from collab_joint_force.bag.mcap_io import read_summary, scan, ScanResult
@@ -30,13 +30,15 @@ Msg = Tuple[str, int, bytes]
 
 
 @pytest.fixture
-def rosbag2_root() -> pathlib.Path:
-    """../shared/fixtures/rosbag2 with the four rosbag2 bags, else a failure naming what lacks."""
-    root = SHARED / 'fixtures' / 'rosbag2'
+def rosbag2_root(shared_dir: pathlib.Path) -> pathlib.Path:
+    """../shared/fixtures/rosbag2 with the four rosbag2 bags. Without ../shared at all: the
+    ``shared_dir`` skip (as every fixture test); ../shared without them: a failure naming what
+    lacks."""
+    root = shared_dir / 'fixtures' / 'rosbag2'
     missing = [n for n in FIXTURES if not (root / n).is_dir()]
     if missing:
         pytest.fail(f'rosbag2 fixtures missing: {", ".join(str(root / n) for n in missing)} '
-                    f'(the team shared folder {SHARED} must hold fixtures/rosbag2/)')
+                    f'(the team shared folder {shared_dir} must hold fixtures/rosbag2/)')
     return root
 
 
