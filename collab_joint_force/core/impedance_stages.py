@@ -1,0 +1,252 @@
+"""The law's cycle, first half: inputs, Fd ramp, phases, lag model, stiffness, force errors.
+
+Each stage is a function of the constants ``p`` (:class:`LawConstants`), the state ``st``
+(:class:`ImpedanceState`, updated in place) and the cycle record ``cy`` (:class:`Cycle`);
+``ImpedanceController.step`` (``impedance.py``, where the law is derived) calls them in the
+order of this module, then those of ``impedance_output``.  Symbols: ``s`` the side, ``F`` the
+measured force ``Fc = -s tau_ext_hat``, ``k_hat`` the stiffness estimate, ``H`` the observer
+lag model.  Pure numpy, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from collab_joint_force.core.impedance_safety import PHASE_CONTACT, PHASE_FREE, \
+    PHASE_ONSET, PHASE_RELEASE
+from collab_joint_force.core.impedance_state import Cycle, ImpedanceState, LawConstants
+
+
+def vec(x: Any, n: int) -> np.ndarray:
+    """``x`` as a float array of shape ``(n,)`` (broadcast, not copied)."""
+    a = np.asarray(x, dtype=float)
+    return a if a.shape == (n,) else np.broadcast_to(a, (n,))
+
+
+def read_inputs(p: LawConstants, st: ImpedanceState, q_meas: Any, qd_meas: Any,
+                tau_ext_hat: Any, contact_flag: Any, Fd: Any, q_ref: Any) -> Cycle:
+    """Broadcast the inputs to ``(n,)``; a joint with a non-finite input is held this cycle
+    on its previous inputs (``hold``, ``rejected = ('nonfinite',)``).
+
+    ``F = -s tau_ext_hat``, ``xq = s q``, ``fd`` clamped to ``[0, fd_max]``; the first
+    reference seen is also the previous one (no reference velocity on the first cycle).
+    """
+    c, sh = p.cfg, p.shape
+    cy = Cycle()
+    q, tau = np.asarray(q_meas, dtype=float), np.asarray(tau_ext_hat, dtype=float)
+    fd, qr = np.asarray(Fd, dtype=float), np.asarray(q_ref, dtype=float)
+    flag = np.asarray(contact_flag, dtype=bool)
+    if q.shape != sh or tau.shape != sh or fd.shape != sh or qr.shape != sh \
+            or flag.shape != sh:
+        q, tau, fd, qr, flag = (np.broadcast_to(a, sh) for a in (q, tau, fd, qr, flag))
+    total = q + tau + fd + qr
+    if qd_meas is not None:
+        total = total + vec(qd_meas, p.n)
+    nbad = p.n - np.count_nonzero(np.isfinite(total))
+    rejected: tuple[str, ...] = ()
+    hold = st.in_hold
+    if nbad:
+        rejected = ('nonfinite',)
+        bad = ~np.isfinite(total)
+        hold = hold | bad
+        q = np.where(bad, st.q_prev, q)
+        tau = np.where(bad, st.tau_prev, tau)
+        fd = np.where(bad, st.fd_prev, fd)
+        qr = np.where(bad, st.qr_prev, qr)
+    if not st.has_ref:
+        st.qr_prev = qr
+        st.has_ref = True
+    st.q_prev, st.tau_prev = q, tau
+    cy.q, cy.tau, cy.qr, cy.flag, cy.total = q, tau, qr, flag, total
+    cy.nbad, cy.hold, cy.rejected = nbad, hold, rejected
+    cy.F = p.neg_side * tau
+    cy.xq = p.side * q
+    cy.fd = np.minimum(np.maximum(fd, 0.0), c.fd_max)
+    return cy
+
+
+def fd_ramp(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
+    """Desired force: the rate-limited part passes, the excess (a step) is ramped in.
+
+        dFd_ok = clip(Fd(k) - Fd(k-1), +-fd_rate_max dt)
+        d_pre = delta(k-1) + (dFd - dFd_ok),   delta(k) = d_pre exp(-dt / ramp_tau)
+
+    and the law tracks ``Fd_eff = Fd - delta`` (``phases``).
+    """
+    c = p.cfg
+    dfd = cy.fd - st.fd_prev
+    lim = c.fd_rate_max * dt
+    cy.dfd_ok = np.minimum(np.maximum(dfd, -lim), lim)
+    d_pre = st.delta + (dfd - cy.dfd_ok)
+    cy.delta = d_pre * math.exp(-dt / c.ramp_tau)
+
+
+def contact_onset_and_loss(p: LawConstants, st: ImpedanceState, cy: Cycle,
+                           ph: np.ndarray) -> np.ndarray:
+    """Contact onset (bumpless, ramped ``Fd``) and loss (-> release), per joint; returns the
+    new phase array (``ph`` itself when nothing changed).
+
+    Onset (flag set, not tracking, not held): the predictor's row of ``H`` restarts
+    consistent with the measured force, which is still catching up at rate ``F'``:
+    ``y = x - lead F' / k``, ``y' = F' / k``; ``Fd`` is ramped in from the force predicted at
+    onset, ``delta = Fd - clip(F + k (s qc - y), 0, Fd)`` (so ``ef_c`` starts near 0);
+    ``vc = 0`` (``onset_stop``), ``Phi = 0``, the estimator's windows open.  Loss (flag
+    cleared while tracking): release, its timer at 0.
+    """
+    c, lag = p.cfg, st.lag
+    start = cy.flag & ~st.tracking & ~cy.hold
+    lost = ~cy.flag & st.tracking & ~cy.hold
+    if np.count_nonzero(start):
+        fdot = lag.yd[0]
+        kk = st.k_sched
+        lag.y[2] = np.where(start, cy.xq - p.lead * fdot / kk, lag.y[2])
+        lag.yd[2] = np.where(start, fdot / kk, lag.yd[2])
+        F = cy.F
+        f_pred = F + kk * (p.side * st.q_out - lag.y[2]) if p.predict else F
+        f0 = np.minimum(np.maximum(f_pred, 0.0), cy.fd)
+        cy.delta = np.where(start, cy.fd - f0, cy.delta)
+        if c.onset_stop:
+            st.vc = np.where(start, 0.0, st.vc)
+        st.phi = np.where(start, 0.0, st.phi)
+        st.est_hold = np.where(start, c.est_holdoff, st.est_hold)
+        st.est_open = np.where(start, c.est_open_time, st.est_open)
+        st.n_onset = np.where(start, st.est.samples, st.n_onset)
+        st.est_holding = c.est_holdoff > 0.0
+        ph = np.where(start, PHASE_ONSET, ph).astype(np.int8)
+    if np.count_nonzero(lost):
+        ph = np.where(lost, PHASE_RELEASE, ph).astype(np.int8)
+        st.rel_timer = np.where(lost, 0.0, st.rel_timer)
+    return ph
+
+
+def phases(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
+    """Phase transitions: onset / loss (:func:`contact_onset_and_loss`), release -> free after
+    ``release_timeout``, onset -> contact once the ramp is done (``|delta| < 1e-3 + 0.01 Fd``).
+
+    Sets ``changed``, ``n_free``, ``n_rel`` and ``Fd_eff = Fd - delta``.
+    """
+    c = p.cfg
+    ph = st.phase
+    if np.count_nonzero(cy.flag ^ st.tracking):
+        ph = contact_onset_and_loss(p, st, cy, ph)
+    if st.counts[1]:   # release: back to free motion after release_timeout
+        st.rel_timer = st.rel_timer + dt
+        ph = np.where(st.in_release & (st.rel_timer >= c.release_timeout), PHASE_FREE,
+                      ph).astype(np.int8)
+    if st.counts[2]:   # onset -> contact once the ramp is done
+        ph = np.where(st.in_onset & (np.abs(cy.delta) < 1e-3 + 0.01 * cy.fd), PHASE_CONTACT,
+                      ph).astype(np.int8)
+    changed = None
+    if ph is not st.phase:
+        changed = ph != st.phase
+        st.set_phase(ph)
+        if not np.count_nonzero(changed):
+            changed = None
+    cy.changed = changed
+    cy.n_free, cy.n_rel = st.counts[0], st.counts[1]
+    cy.fd_eff = cy.fd - cy.delta
+
+
+def lag_model(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
+    """Observer-lag model ``H`` (``Lag2``, ``obs_wn``, ``obs_zeta``): row 0 the measured force
+    (its ``yd``: a filtered ``F'``), row 1 the link angle (estimator input, lagged like the
+    force), row 2 the same restarted at onset (the predictor's ``H x_link``)."""
+    u = st.u
+    u[0] = cy.F
+    u[1] = cy.xq
+    u[2] = cy.xq
+    cy.y = st.lag.update(u, dt)
+
+
+def estimator_update(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
+    """Stiffness estimator update (every ``est_every`` cycles) and its learning windows.
+
+    The estimate learns for ``est_open_time`` after an onset, after a stiffness change
+    (force change without motion) and while ``Fd`` moves (``|dFd_ok| > est_fd_rate dt``);
+    otherwise it is frozen, so a surface moving under a constant force cannot drag it.  The
+    observer's lag around the touch is nonlinear (the pre-touch motion is in the lagged
+    position): estimates of the first ``est_holdoff`` seconds read low, count
+    ``est_onset_bias`` times (:func:`stiffness_schedule`) and are then forgotten.  Only
+    tracking joints with ``F > est_f_gate`` and good input are active.
+    """
+    c, e = p.cfg, st.est
+    edt = st.est_dt
+    act = st.tracking & (cy.F > c.est_f_gate)
+    if cy.nbad:
+        act = act & ~cy.hold
+    st.est_open = np.where(np.abs(cy.dfd_ok) > c.est_fd_rate * dt, c.est_open_time,
+                           st.est_open - edt)
+    e.update(cy.y[1], cy.F, act, edt, st.est_open > 0.0)
+    if e.brk is not None:
+        st.est_open = np.where(e.brk, c.est_open_time, st.est_open)
+    if st.est_holding:
+        st.est_hold = st.est_hold - edt
+        ended = (st.est_hold <= 0.0) & (st.est_hold > -edt)
+        if np.count_nonzero(ended):
+            e.restart(ended, e.k)
+        st.est_holding = bool(np.count_nonzero(st.est_hold > 0.0))
+    st.est_dt, st.est_count = 0.0, 0
+
+
+def stiffness_schedule(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
+    """The stiffness the gains use: learnt online (:func:`estimator_update`); the schedule
+    follows a stiffer estimate at once and a softer one at most e-fold per ``k_fall_tau``:
+
+        k_s(k) = max(k_hat, k_s(k-1) exp(-dt / k_fall_tau))
+
+    and during the onset hold-off, once the estimator has a fresh sample,
+    ``k_s = est_onset_bias k_hat`` (the onset estimates read low).
+    """
+    c = p.cfg
+    st.est_dt += dt
+    st.est_count += 1
+    if st.est_count >= c.est_every:
+        estimator_update(p, st, cy, dt)
+    k_est = st.est.k
+    k_s = np.maximum(k_est, st.k_sched * math.exp(-dt / c.k_fall_tau))
+    if st.est_holding:
+        fresh = (st.est_hold > 0.0) & (st.est.samples > st.n_onset)
+        k_s = np.where(fresh, c.est_onset_bias * k_est, k_s)
+    st.k_sched = cy.k_s = k_s
+
+
+def force_errors(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
+    """Force errors (paper eq. 8 and the predictor): ``ef = Fd_eff - F`` against the measured
+    force; the one the law integrates adds the force the observer has not shown yet and the
+    servo will still add, compared ``servo_delay`` (T_s) ahead (``lag_comp='predict'``):
+
+        ef_c = ef - k_s (s qc - H x_link) + T_s g,     g = dFd_ok / dt
+        g_ff = g + (T_s / dt) (g(k) - g(k-1))          (Fd'(t + T_s), the feedforward)
+
+    else ``ef_c = ef``, ``g_ff = g``.  Both errors are 0 in free motion.
+    """
+    c = p.cfg
+    g = cy.dfd_ok / dt
+    ef = cy.fd_eff - cy.F
+    if p.predict:
+        ef_c = ef - cy.k_s * (p.side * st.q_out - cy.y[2]) + c.servo_delay * g
+        g_ff = g + (c.servo_delay / dt) * (g - st.g_prev)
+    else:
+        ef_c, g_ff = ef, g
+    st.g_prev = g
+    if cy.n_free:
+        ef = ef * st.force_mask
+        ef_c = ef_c * st.force_mask
+    cy.ef, cy.ef_c, cy.g_ff = ef, ef_c, g_ff
+
+
+def oscillation_guard(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
+    """An oscillating force error (``OscillationDetector`` on ``ef``) means the stiffness is
+    underestimated: ``k_s <- min(osc_k_gain k_s, k_max)`` and the estimator's data, which
+    misled it, is forgotten (scheduled law, ``osc_k_gain > 1``, some joint not free)."""
+    c = p.cfg
+    if p.scheduled and c.osc_k_gain > 1.0 and cy.n_free < p.n:
+        fired = st.osc.update(cy.ef, dt)
+        if fired is not None:
+            k_s = np.where(fired, np.minimum(c.osc_k_gain * cy.k_s, st.est.k_hi), cy.k_s)
+            st.est.restart(fired, k_s)
+            st.k_sched = cy.k_s = k_s
+            st.osc_events = st.osc_events + fired
