@@ -45,7 +45,9 @@ surface moving under a constant force cannot drag the estimate.  ``Phi`` grows o
 target in the contact phase (it unwinds always): it is for moving surfaces, not transients.
 
 Phases, safety and bumpless switching: see :class:`ImpedanceController`; limits and
-``check_params`` in ``impedance_safety``.
+``check_params`` in ``impedance_safety``.  The cycle is a sequence of stages, one rule each,
+in ``impedance_stages`` and ``impedance_output``, over the state record of
+``impedance_state`` (``ImpedanceState``); ``step`` lists them in order.
 
 Stability condition relied on.  Contact loop with ideal servo and sensor, ``rho = k / k_hat``:
 characteristic polynomial ``T M s^3 + T B s^2 + rho k_d T s + rho k_d sigma`` (k_d =
@@ -101,7 +103,8 @@ class ImpedanceController(ImpedanceBase):
 
     ``ImpedanceController(cfg, n, link_length=0.25, side=+1)``; ``reset(q_now)``;
     ``set_config(cfg) -> list[str]`` (bumpless, rejected configurations change nothing);
-    ``step(...) -> (q_cmd, status)``; ``k_env``: the stiffness estimate [N/m].
+    ``step(...) -> (q_cmd, status)``; ``k_env``: the stiffness estimate [N/m]; ``state``
+    (``ImpedanceState``) and ``consts`` (``LawConstants``) what the stages work on.
     """
 
     # ------------------------------------------------------------------ the cycle

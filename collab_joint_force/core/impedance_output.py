@@ -50,7 +50,8 @@ def gains_and_reference(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: floa
 
 
 def adaptive_damping(p: LawConstants, st: ImpedanceState, cy: Cycle) -> None:
-    """Adaptive damping (Duan et al. 2018; paper eq. 14), conditional integration:
+    """Adaptive damping Phi (Duan et al. 2018; Jung, Hsia, Bonitz 2004, paper ref. [15]),
+    integrated conditionally:
 
         Phi(k) = clip(Phi(k-1) + grow sigma ef_c(k-1) / B_s, +-phi_max)
 
@@ -80,8 +81,8 @@ def adaptive_damping(p: LawConstants, st: ImpedanceState, cy: Cycle) -> None:
 
 
 def integrate(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
-    """The admittance (paper eqs. 11-13 with K = 0 in contact; eq. 12 in free motion),
-    explicit (semi-implicit) Euler:
+    """The admittance: paper eq. 11 with K = 0 (eq. 13) in contact, eq. 12 in free motion,
+    solved for qc'' and integrated by semi-implicit Euler:
 
         M_s (qc'' - qr'') + B_s (qc' - qr' - s Phi) + K (qc - qr) = s ef_c   (K only free)
         qc'(k) = qc'(k-1) + qc'' dt,   qc(k) = qc(k-1) + qc'(k) dt

@@ -214,9 +214,10 @@ def stiffness_schedule(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float
 
 
 def force_errors(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
-    """Force errors (paper eq. 8 and the predictor): ``ef = Fd_eff - F`` against the measured
-    force; the one the law integrates adds the force the observer has not shown yet and the
-    servo will still add, compared ``servo_delay`` (T_s) ahead (``lag_comp='predict'``):
+    """Force errors: ``ef = Fd_eff - Fc`` against the measured force; ``ef_c``, the one the
+    law integrates, adds the force the observer has not shown yet and the servo will still
+    add (a Smith predictor, ``F + k (x_cmd - H x_link)``), compared ``servo_delay`` (T_s)
+    ahead (``lag_comp='predict'``):
 
         ef_c = ef - k_s (s qc - H x_link) + T_s g,     g = dFd_ok / dt
         g_ff = g + (T_s / dt) (g(k) - g(k-1))          (Fd'(t + T_s), the feedforward)
