@@ -31,8 +31,9 @@ def read_inputs(p: LawConstants, st: ImpedanceState, q_meas: Any, qd_meas: Any,
     """Broadcast the inputs to ``(n,)``; a joint with a non-finite input is held this cycle
     on its previous inputs (``hold``, ``rejected = ('nonfinite',)``).
 
-    ``F = -s tau_ext_hat``, ``xq = s q``, ``fd`` clamped to ``[0, fd_max]``; the first
-    reference seen is also the previous one (no reference velocity on the first cycle).
+    ``F = -s tau_ext_hat``, ``xq = s q``, ``fd`` clamped to ``[0, fd_max]``; ``q``, ``tau``
+    become the state's previous inputs; the first reference seen is also the previous one
+    (no reference velocity on the first cycle).
     """
     c, sh = p.cfg, p.shape
     cy = Cycle()
