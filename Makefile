@@ -14,7 +14,7 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONUNBUFFERED := 1
 
-.PHONY: demo test test-slow bench lint setup clean
+.PHONY: demo test test-slow bench sweep lint setup clean
 
 $(STAMP): requirements.txt constraints.txt
 	@tools/check_platform.sh $(PYTHON)
@@ -36,6 +36,9 @@ test-slow: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m collab_joint_force.bench $(ARGS)
+
+sweep: $(STAMP)
+	$(PY) -m collab_joint_force.sweep $(ARGS)
 
 lint: $(STAMP)
 	$(PY) -m flake8 collab_joint_force test setup.py

@@ -160,7 +160,8 @@ def status_table(status: Any, stale: bool, n: int) -> np.ndarray:
     """The ``~/status`` values joint-major, in ``STATUS_FIELDS`` order, flattened."""
     rows = [status.phase, status.ef, status.fd_eff, status.force, status.k_env,
             status.damping, status.phi, status.clamped, status.held,
-            np.full(n, 1.0 if stale else 0.0)]
+            np.full(n, 1.0 if stale else 0.0),
+            status.approach if status.approach is not None else np.zeros(n)]
     try:   # (fields, joints) -> joint-major: 3 us where column_stack takes 20 us
         table = np.array(rows, dtype=float).T
     except ValueError:   # a field of another shape: let column_stack broadcast it

@@ -82,8 +82,8 @@ def test_free_motion_tracks_reference_exactly_and_converges_from_offset():
     ctl.reset([0.1])
     ref = lambda t: 0.1 + 0.2 * math.sin(2 * math.pi * 0.5 * t)   # noqa: E731
     err = []
-    for i in range(1000):
-        q_cmd, st = ctl.step(DT, [0.0], [0.0], [0.0], [False], [1.0], [ref(i * DT)])
+    for i in range(1000):     # no desired force: no guarded approach, the reference is free
+        q_cmd, st = ctl.step(DT, [0.0], [0.0], [0.0], [False], [0.0], [ref(i * DT)])
         err.append(abs(q_cmd[0] - ref(i * DT)))
         assert st.phase[0] == PHASE_FREE and st.ef[0] == 0.0
     assert max(err) < 1e-9          # started on the reference: exact (consistent differences)
@@ -92,6 +92,33 @@ def test_free_motion_tracks_reference_exactly_and_converges_from_offset():
             for _ in range(500)]
     assert abs(cmds[-1] - 0.05) < 1e-4 and max(cmds) <= 0.05 + 1e-9
     assert np.all(np.diff(cmds) >= -1e-12)
+
+
+@pytest.mark.parametrize('side', [1.0, -1.0])
+def test_guarded_approach_limits_motion_toward_the_surface_only(side):
+    """With a desired force and no contact flag, a reference step toward the surface is
+    followed at approach_speed at most (and the status says so); away from it, and without
+    a desired force, it is not limited."""
+    v = 0.02
+    ctl = make(10000.0, approach_speed=v, side=side)
+    ctl.reset([0.0])
+    ctl.step(DT, [0.0], [0.0], [0.0], [False], [2.0], [0.0])   # the first reference: here
+    qs, st = [], None
+    for _ in range(500):                                  # 1 s, step of 0.25 rad toward
+        q, st = ctl.step(DT, [0.0], [0.0], [0.0], [False], [2.0], [side * 0.25])
+        qs.append(q[0])
+    speed = np.abs(np.diff(qs)) / DT
+    assert speed.max() <= v * (1 + 1e-9)
+    assert side * qs[-1] > 0.01                           # it does move, slowly
+    assert st.approach[0] == v
+    q_far = qs[-1]
+    for _ in range(100):                                  # away from the surface: free
+        q, st = ctl.step(DT, [0.0], [0.0], [0.0], [False], [2.0], [-side * 0.25])
+    assert side * (q[0] - q_far) < -0.05
+    ctl.reset([0.0])
+    for _ in range(100):                                  # no desired force: not guarded
+        q, st = ctl.step(DT, [0.0], [0.0], [0.0], [False], [0.0], [side * 0.25])
+    assert side * q[0] > 0.05 and st.approach[0] == 0.0
 
 
 # ---------------------------------------------------------------------------- force tracking

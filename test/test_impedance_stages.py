@@ -18,8 +18,8 @@ from collab_joint_force.core.impedance_safety import (
     CLAMP_STEP, CLAMP_TRAVEL, PHASE_CONTACT, PHASE_FREE, PHASE_HOLD, PHASE_ONSET,
     PHASE_RELEASE)
 from collab_joint_force.core.impedance_stages import (
-    estimator_update, fd_ramp, force_errors, lag_model, oscillation_guard, phases,
-    read_inputs, stiffness_schedule)
+    estimator_update, fd_ramp, force_errors, guarded_approach, lag_model, oscillation_guard,
+    phases, read_inputs, stiffness_schedule, surface_velocity)
 from collab_joint_force.core.impedance_state import Cycle
 
 DT = 0.002
@@ -37,6 +37,7 @@ def law(n=2, side=SIDE, q0=0.1, phase=None, **kw):
 
 
 def cycle(**fields):
+    fields.setdefault('ve', None)           # no surface velocity unless a test sets one
     cy = Cycle()
     for k, v in fields.items():
         setattr(cy, k, np.asarray(v) if isinstance(v, list) else v)
@@ -154,9 +155,10 @@ def test_lag_model_rows_follow_force_and_angle_at_their_bandwidths():
     np.testing.assert_allclose(cy.y[0], (4 * wn) ** 2 * DT ** 2 * cy.F, rtol=1e-12)
     np.testing.assert_allclose(cy.y[1], wn ** 2 * DT ** 2 * cy.xq, rtol=1e-12)
     np.testing.assert_array_equal(cy.y[1], cy.y[2])
+    np.testing.assert_array_equal(cy.y[3], 0.0)       # row 3 filters row 1 one cycle late
     for _ in range(2000):
         lag_model(p, st, cy, DT)
-    np.testing.assert_allclose(cy.y, [cy.F, cy.xq, cy.xq], rtol=1e-6)
+    np.testing.assert_allclose(cy.y, [cy.F, cy.xq, cy.xq, cy.xq], rtol=1e-6)
 
 
 # ------------------------------------------------------------------------------ stiffness
@@ -234,6 +236,23 @@ def test_force_errors_predict_the_pending_force_servo_delay_ahead():
     np.testing.assert_array_equal(st.g_prev, g)
 
 
+def test_force_errors_predict_a_moving_surface_where_the_command_will_meet_it():
+    p, st = law(q0=[0.1, 0.1], phase=[PHASE_CONTACT, PHASE_CONTACT])
+    c = p.cfg
+    y = np.zeros((4, 2))
+    y[2] = [0.1, -0.1]
+    k_s = np.array([600.0, 600.0])
+    base = dict(dfd_ok=np.zeros(2), fd_eff=np.full(2, 2.0), F=np.full(2, 2.0), k_s=k_s, y=y,
+                n_free=0)
+    cy0 = cycle(**base)
+    force_errors(p, st, cy0, DT)
+    cy = cycle(ve=np.array([0.01, -0.02]), **base)
+    force_errors(p, st, cy, DT)
+    tau_h = p.lead + c.servo_delay + 0.125 / c.obs_wn + c.ve_tau
+    np.testing.assert_allclose(cy.ef_c - cy0.ef_c, k_s * tau_h * cy.ve, rtol=1e-12)
+    np.testing.assert_array_equal(cy.ef, cy0.ef)          # the measured error is unchanged
+
+
 def test_force_errors_without_predictor_and_zero_in_free_motion():
     p, st = law(phase=[PHASE_FREE, PHASE_CONTACT], lag_comp='none', k_env_max=1.0e4)
     cy = cycle(dfd_ok=np.zeros(2), fd_eff=np.array([2.0, 2.0]), F=np.array([0.0, 1.5]),
@@ -287,6 +306,15 @@ def test_gains_scale_with_stiffness_in_contact_unscaled_free_and_reference_veloc
     np.testing.assert_allclose(cy.b_s, [c.B * scale, c.B, c.B * scale], rtol=1e-12)
     np.testing.assert_allclose(cy.vr, [3.0 / 1200.0, 0.001 / DT, 0.0], rtol=1e-12)
     np.testing.assert_allclose(cy.ar, (cy.vr - st.vr_prev) / DT, rtol=1e-12)
+
+
+def test_gains_feed_the_surface_velocity_forward_in_contact():
+    p, st = law(phase=[PHASE_CONTACT, PHASE_CONTACT])
+    st.vr_prev = np.zeros(2)
+    cy = cycle(k_s=np.full(2, 600.0), g_ff=np.zeros(2), qr=np.zeros(2), n_free=0, n_rel=0,
+               changed=None, ve=np.array([0.01, 0.02]))
+    gains_and_reference(p, st, cy, DT)
+    np.testing.assert_allclose(cy.vr, SIDE * cy.ve, rtol=1e-12)   # qr' = s ve (x -> q)
 
 
 def test_gains_reference_step_has_no_feedforward_and_phase_change_no_acceleration():
@@ -466,3 +494,104 @@ def test_commit_stores_the_cycle_and_drops_the_ramp_off_tracking_joints():
     commit(p, st, cy)
     np.testing.assert_array_equal(st.delta, [0.5, 0.0])
     assert st.q_out is cy.q_out and st.vc is cy.v_out and st.ef_prev is cy.ef_c
+
+
+# ------------------------------------------------------------------------------ approach
+def test_guarded_approach_limits_the_reference_toward_the_surface_with_fd_set():
+    p, st = law(n=3, side=[1.0, -1.0, 1.0], phase=[PHASE_FREE, PHASE_FREE, PHASE_FREE],
+                approach_speed=0.02)
+    st.qr_prev = np.array([0.1, 0.1, 0.1])
+    lim = 0.02 * DT
+    cy = cycle(fd=np.array([1.0, 1.0, 0.0]), qr=np.array([0.3, 0.3, 0.3]), n_free=3)
+    guarded_approach(p, st, cy, DT)
+    # joint 0: toward its surface (+q), limited; joint 1: away from its (-q side), free;
+    # joint 2: no desired force, free
+    np.testing.assert_allclose(cy.qr, [0.1 + lim, 0.3, 0.3], rtol=1e-12)
+    np.testing.assert_array_equal(st.approach, [0.02, 0.02, 0.0])
+    cy = cycle(fd=np.array([1.0, 1.0, 0.0]), qr=np.array([0.1, 0.1 - 0.5 * lim, 0.1]),
+               n_free=3)
+    guarded_approach(p, st, cy, DT)                       # within the limit: untouched
+    np.testing.assert_array_equal(cy.qr, [0.1, 0.1 - 0.5 * lim, 0.1])
+    st.set_phase(np.array([PHASE_CONTACT] * 3, dtype=np.int8))
+    guarded_approach(p, st, cycle(fd=np.ones(3), qr=np.full(3, 0.3), n_free=0), DT)
+    assert not st.guarding and not st.approach.any()
+
+
+# ------------------------------------------------------------------------------ surface velocity
+def _lag_rates(st, xdot, fdot):
+    st.lag.yd[3] = xdot
+    st.lag.yd[0] = fdot
+
+
+def test_surface_velocity_is_link_rate_minus_force_rate_over_k_once_settled():
+    p, st = law(phase=[PHASE_CONTACT, PHASE_CONTACT], ve_dead=0.0, ve_noise_k=0.0,
+                ve_acc=1e6)
+    c = p.cfg
+    k_s = np.array([600.0, 600.0])
+    _lag_rates(st, np.array([0.02, 0.02]), np.array([6.0, 0.0]))
+    st.since_onset = np.array([0.0, c.est_open_time + 0.1])   # joint 0 is still settling
+    cy = cycle(k_s=k_s)
+    surface_velocity(p, st, cy, DT)
+    a = DT / (c.ve_tau + DT)
+    np.testing.assert_allclose(cy.ve, [0.0, a * 0.02], rtol=1e-12)
+    for _ in range(400):
+        surface_velocity(p, st, cy := cycle(k_s=k_s), DT)
+    # joint 1: the link moves 0.02 rad/s with no force change: the surface moves with it
+    np.testing.assert_allclose(cy.ve[1], 0.02, rtol=1e-6)
+    assert st.learnt[0] and st.learnt[1]                   # both contacts have lasted
+    np.testing.assert_allclose(st.ve[0], 0.02 - 6.0 / 600.0, rtol=1e-6)   # x' - F'/k
+
+
+def test_surface_velocity_dead_band_rate_limit_and_release():
+    p, st = law(phase=[PHASE_CONTACT, PHASE_CONTACT], ve_dead=0.003, ve_noise_k=0.0,
+                ve_acc=0.4)
+    k_s = np.full(2, 600.0)
+    st.since_onset = np.full(2, 10.0)
+    _lag_rates(st, np.array([0.002, 0.05]), np.zeros(2))
+    cy = cycle(k_s=k_s)
+    surface_velocity(p, st, cy, DT)
+    assert st.ve[1] == pytest.approx(0.4 * DT)              # slew-limited
+    for _ in range(400):
+        surface_velocity(p, st, cy := cycle(k_s=k_s), DT)
+    assert cy.ve[0] == 0.0                                  # 2 mm/s-ish: inside the band
+    assert cy.ve[1] == pytest.approx(0.05 - 0.003, rel=1e-6)
+    st.set_phase(np.array([PHASE_RELEASE, PHASE_FREE], dtype=np.int8))
+    surface_velocity(p, st, cy := cycle(k_s=k_s), DT)
+    np.testing.assert_array_equal(cy.ve, 0.0)
+    np.testing.assert_array_equal(st.ve, 0.0)
+
+
+def test_surface_velocity_noise_widens_the_dead_band():
+    p, st = law(phase=[PHASE_CONTACT, PHASE_CONTACT], ve_dead=0.0, ve_noise_k=4.0,
+                ve_acc=1e6)
+    rng = np.random.default_rng(1)
+    k_s = np.full(2, 600.0)
+    st.since_onset = np.full(2, 10.0)
+    out = []
+    for _ in range(2000):                                   # zero-mean noise on joint 0
+        _lag_rates(st, np.array([0.02 * rng.standard_normal(), 0.0]), np.zeros(2))
+        surface_velocity(p, st, cy := cycle(k_s=k_s), DT)
+        out.append(cy.ve[0])
+    assert np.mean(np.abs(out[500:])) < 1e-3 * 0.02         # noise is not motion
+    assert st.ve_var[0] > 0.0 and st.ve_var[1] == 0.0
+
+
+def test_surface_velocity_off_and_for_the_constant_law():
+    for kw in ({'ve_ff': 0.0}, {'law': 'constant', 'lag_comp': 'none', 'k_env_max': 1.0e4}):
+        p, st = law(phase=[PHASE_CONTACT, PHASE_CONTACT], **kw)
+        cy = cycle(k_s=np.full(2, 600.0))
+        surface_velocity(p, st, cy, DT)
+        assert cy.ve is None
+
+
+def test_recontact_keeps_the_estimate_near_what_was_learnt():
+    p, st = law(phase=[PHASE_CONTACT, PHASE_CONTACT], est_recontact=2.0)
+    st.recontact = np.array([True, False])
+    st.since_onset = np.zeros(2)
+    st.k_onset = np.array([600.0, 600.0])
+    st.est.k = np.array([6000.0, 6000.0])                   # read 10x stiff at the onset
+    st.est_dt = DT
+    cy = cycle(F=np.ones(2), dfd_ok=np.zeros(2), hold=np.zeros(2, bool), nbad=0,
+               y=np.zeros((4, 2)))
+    estimator_update(p, st, cy, DT)
+    np.testing.assert_allclose(st.est.k, [1200.0, 6000.0])

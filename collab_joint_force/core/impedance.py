@@ -82,8 +82,8 @@ from collab_joint_force.core.impedance_output import (
 from collab_joint_force.core.impedance_safety import (
     PHASE_HOLD, PHASE_NAMES, ImpedanceConfig, ImpedanceStatus, check_params)
 from collab_joint_force.core.impedance_stages import (
-    fd_ramp, force_errors, lag_model, oscillation_guard, phases, read_inputs,
-    stiffness_schedule)
+    fd_ramp, force_errors, guarded_approach, lag_model, oscillation_guard, phases,
+    read_inputs, stiffness_schedule, surface_velocity)
 
 __all__ = ['ImpedanceConfig', 'ImpedanceController', 'ImpedanceStatus', 'check_params',
            'PHASE_HOLD', 'PHASE_NAMES']
@@ -119,9 +119,10 @@ class ImpedanceController(ImpedanceBase):
         A non-finite input holds that joint's last output; ``dt <= 0`` holds all.
 
         The stages, in order (``impedance_stages``, ``impedance_output``; each documents its
-        equation): inputs, Fd ramp, phases, lag model, stiffness schedule (and estimator),
-        force errors (predictor), oscillation guard, gains and reference velocity, Phi,
-        integration, release travel bound, clamps and back-off, give-up, commit.
+        equation): inputs, Fd ramp, phases, guarded approach, lag model, stiffness schedule
+        (and estimator), surface velocity, force errors (predictor), oscillation guard, gains
+        and reference velocity, Phi, integration, release travel bound, clamps and back-off,
+        give-up, commit.
         """
         try:
             dt = float(dt)
@@ -134,8 +135,10 @@ class ImpedanceController(ImpedanceBase):
         cy = read_inputs(p, st, q_meas, qd_meas, tau_ext_hat, contact_flag, Fd, q_ref)
         fd_ramp(p, st, cy, dt)
         phases(p, st, cy, dt)
+        guarded_approach(p, st, cy, dt)
         lag_model(p, st, cy, dt)
         stiffness_schedule(p, st, cy, dt)
+        surface_velocity(p, st, cy, dt)
         force_errors(p, st, cy, dt)
         oscillation_guard(p, st, cy, dt)
         gains_and_reference(p, st, cy, dt)

@@ -117,7 +117,7 @@ class ImpedanceBase:
         c, p, st = self.cfg, self.consts, self.state
         return ImpedanceStatus(st.phase, ef, ef_c, fd_eff, force, st.phi, clamped, held,
                                rejected, st.est.k, st.k_sched, self.L2,
-                               c.B * p.inv_kd if p.scheduled else 0.0, c.B)
+                               c.B * p.inv_kd if p.scheduled else 0.0, c.B, st.approach)
 
     def hold(self, reason: str) -> tuple[np.ndarray, ImpedanceStatus]:
         """Hold the last safe command on every joint (a watchdog: an input went stale).

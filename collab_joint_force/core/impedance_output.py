@@ -17,7 +17,8 @@ from collab_joint_force.core.impedance_state import Cycle, ImpedanceState, LawCo
 def gains_and_reference(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
     """Admittance gains and the reference velocity (Jung's ``qr = qe + Fd / k``):
 
-        scheduled:  M_s = M k_s / k_design,  B_s = B k_s / k_design,  qr' = s g_ff / k_s
+        scheduled:  M_s = M k_s / k_design,  B_s = B k_s / k_design,
+                    qr' = s (g_ff / k_s + ve)      (ve: the surface's velocity, or 0)
         otherwise:  M_s = M,  B_s = B,  qr' = s g_ff / Kv
 
     (unscaled gains in free motion).  Free joints follow the reference ``qd``:
@@ -35,6 +36,8 @@ def gains_and_reference(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: floa
             scale = np.where(free, 1.0, scale)
         cy.m_s, cy.b_s = c.M * scale, c.B * scale
         vr = s * cy.g_ff / cy.k_s
+        if cy.ve is not None:
+            vr = vr + s * cy.ve
     else:
         cy.m_s, cy.b_s = c.M, c.B
         vr = s * cy.g_ff * (1.0 / p.kv_j)

@@ -67,6 +67,7 @@ class ImpedanceConfig:
     q_min: float | Sequence[float] = -math.pi   # position limits [rad]
     q_max: float | Sequence[float] = math.pi
     v_max: float = 1.0             # command velocity limit [rad/s]
+    approach_speed: float = 0.01   # guarded approach: toward the surface with Fd set [rad/s]
     step_max: float = 0.004        # command step limit per cycle [rad]
     dt_max: float = 0.02           # longer periods are integrated as dt_max [s]
     dt_nominal: float = 0.002      # period the parameters are checked at [s]
@@ -90,10 +91,17 @@ class ImpedanceConfig:
     est_onset_bias: float = 2.0
     est_open_time: float = 0.5     # the estimate learns this long after onset / a break [s]
     est_fd_rate: float = 0.5       # ... and while |Fd'| exceeds this [Nm/s]
+    est_recontact: float = 2.0     # a re-contact's estimate stays within this factor of the
+    #                                stiffness learnt before it (a surface moving in biases it)
     osc_band: float = 0.15         # oscillation detector: |ef| beyond this is a half-cycle [Nm]
     osc_half_max: float = 0.4      # ... each within this of the previous one [s]
     osc_count: int = 4             # ... this many in a row is an oscillation
     osc_k_gain: float = 2.5        # ... which multiplies the scheduled stiffness (1: off)
+    ve_ff: float = 1.0             # surface velocity feedforward and prediction (0: off)
+    ve_tau: float = 0.005          # ... low-pass time constant of the estimate [s]
+    ve_dead: float = 0.003         # ... dead band: slower is taken as still [rad/s]
+    ve_acc: float = 0.4            # ... slew limit: a surface accelerates at most this [rad/s^2]
+    ve_noise_k: float = 4.0        # ... the dead band grows by this many noise std of the estimate
     onset_stop: bool = True        # zero the admittance velocity at contact onset
     schedule: bool = True          # adaptive: scale M, B with the stiffness estimate
 
@@ -109,7 +117,9 @@ class ImpedanceStatus(NamedTuple):
     lag compensation), ``fd_eff`` the ramped desired force, ``force`` the measured force
     ``Fc``, ``phi`` the adaptive term [rad/s], ``clamped`` a bit mask of ``CLAMP_*``, ``held``
     the joints whose output was frozen this cycle, ``rejected`` the reasons (``'dt'``,
-    ``'nonfinite'``, ``'ef_max'``).  Properties: ``k_env`` the online environment stiffness
+    ``'nonfinite'``, ``'ef_max'``), ``approach`` the guarded approach's speed limit in force
+    (``approach_speed`` while a joint in free motion has a desired force, else 0).
+    Properties: ``k_env`` the online environment stiffness
     estimate (force vs. link angle) and ``k_gain`` the stiffness the gains are scheduled on
     [N/m at the link end], ``damping`` the damping in use [Nm s/rad], ``gave_up`` joints
     latched in hold by the force-error limit.
@@ -129,6 +139,7 @@ class ImpedanceStatus(NamedTuple):
     length2: float
     damping_per_k: float         # B / k_design (adaptive) or 0 (constant: damping = B)
     B: float
+    approach: Any = None         # guarded approach: the speed limit in force [rad/s] or 0
 
     @property
     def k_env(self) -> np.ndarray:
@@ -202,10 +213,14 @@ def check_params(cfg: Any, dt_nominal: float, link_length: float = 0.25) -> list
                'ef_max', 'release_travel', 'release_timeout', 'dt_max', 'dt_nominal', 'k_min',
                'k_max', 'k_env_max', 'k_fall_tau', 'fd_rate_max', 'obs_wn', 'obs_zeta',
                'wc_max_ratio', 'est_df_min', 'est_df_break', 'est_dx_min', 'est_window',
-               'est_onset_bias', 'est_fd_rate', 'osc_band', 'osc_half_max', 'backoff_speed'),
+               'est_onset_bias', 'est_fd_rate', 'osc_band', 'osc_half_max', 'backoff_speed',
+               'approach_speed', 've_tau', 've_acc'),
+         r)
+    _pos(cfg, ('est_recontact',),
          r)
     _pos(cfg, ('sigma', 'phi_band', 'phi_max', 'K_free', 'ef_max_time', 'servo_delay',
-               'est_f_gate', 'est_holdoff', 'est_open_time'), r, strict=False)
+               'est_f_gate', 'est_holdoff', 'est_open_time', 've_ff', 've_dead', 've_noise_k'), r,
+         strict=False)
     for name, v in (('dt_nominal (argument)', dt_nominal), ('link_length', link_length)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             r.append(f'{name} = {v!r} must be finite and > 0')

@@ -20,6 +20,12 @@ from collab_joint_force.core.impedance_safety import PHASE_CONTACT, PHASE_FREE, 
 from collab_joint_force.core.impedance_state import Cycle, ImpedanceState, LawConstants
 
 
+#: a guarded reference is limited only when it runs ahead of the limit by more than this [rad]
+GUARD_TOL = 1e-12
+#: time constant of the surface velocity's noise estimate [s]
+VE_NOISE_TAU = 0.5
+
+
 def vec(x: Any, n: int) -> np.ndarray:
     """``x`` as a float array of shape ``(n,)`` (broadcast, not copied)."""
     a = np.asarray(x, dtype=float)
@@ -33,7 +39,8 @@ def read_inputs(p: LawConstants, st: ImpedanceState, q_meas: Any, qd_meas: Any,
 
     ``F = -s tau_ext_hat``, ``xq = s q``, ``fd`` clamped to ``[0, fd_max]``; ``q``, ``tau``
     become the state's previous inputs; the first reference seen is also the previous one
-    (no reference velocity on the first cycle).
+    (no reference velocity on the first cycle; the node's first reference is the measured
+    position, so a guarded approach starts from where the joint is).
     """
     c, sh = p.cfg, p.shape
     cy = Cycle()
@@ -57,6 +64,7 @@ def read_inputs(p: LawConstants, st: ImpedanceState, q_meas: Any, qd_meas: Any,
         tau = np.where(bad, st.tau_prev, tau)
         fd = np.where(bad, st.fd_prev, fd)
         qr = np.where(bad, st.qr_prev, qr)
+    fd = np.minimum(np.maximum(fd, 0.0), c.fd_max)
     if not st.has_ref:
         st.qr_prev = qr
         st.has_ref = True
@@ -65,7 +73,7 @@ def read_inputs(p: LawConstants, st: ImpedanceState, q_meas: Any, qd_meas: Any,
     cy.nbad, cy.hold, cy.rejected = nbad, hold, rejected
     cy.F = p.neg_side * tau
     cy.xq = p.side * q
-    cy.fd = np.minimum(np.maximum(fd, 0.0), c.fd_max)
+    cy.fd = fd
     return cy
 
 
@@ -115,6 +123,9 @@ def contact_onset_and_loss(p: LawConstants, st: ImpedanceState, cy: Cycle,
         st.est_hold = np.where(start, c.est_holdoff, st.est_hold)
         st.est_open = np.where(start, c.est_open_time, st.est_open)
         st.n_onset = np.where(start, st.est.samples, st.n_onset)
+        st.k_onset = np.where(start, st.k_sched, st.k_onset)
+        st.since_onset = np.where(start, 0.0, st.since_onset)
+        st.recontact = np.where(start, st.learnt, st.recontact)
         st.est_holding = c.est_holdoff > 0.0
         ph = np.where(start, PHASE_ONSET, ph).astype(np.int8)
     if np.count_nonzero(lost):
@@ -151,14 +162,37 @@ def phases(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
     cy.fd_eff = cy.fd - cy.delta
 
 
+def guarded_approach(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
+    """A guarded approach: a joint in free motion with a desired force set (``Fd > 0``, no
+    contact flagged) has its reference move toward the surface (``+s``) at most at
+    ``approach_speed`` from the previous one, ``s qr <= s qr(k-1) + approach_speed dt``
+    (away from the surface: unlimited), so a step of the reference makes contact gently;
+    ``st.approach`` the limit in force per joint (0 elsewhere)."""
+    guard = st.in_free & (cy.fd > 0.0) if cy.n_free else None
+    if guard is None or not np.count_nonzero(guard):
+        if st.guarding:
+            st.guarding = False
+            st.approach = np.zeros(p.n)
+        return
+    st.guarding = True
+    v = p.cfg.approach_speed
+    st.approach = np.where(guard, v, 0.0)
+    s = p.side
+    lim = st.qr_prev + s * (v * dt)
+    # (a reference moving at exactly approach_speed passes untouched, rounding aside)
+    cy.qr = np.where(guard & (s * (cy.qr - lim) > GUARD_TOL), lim, cy.qr)
+
+
 def lag_model(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
     """Observer-lag model ``H`` (``Lag2``, ``obs_wn``, ``obs_zeta``): row 0 the measured force
     (its ``yd``: a filtered ``F'``), row 1 the link angle (estimator input, lagged like the
-    force), row 2 the same restarted at onset (the predictor's ``H x_link``)."""
+    force), row 2 the same restarted at onset (the predictor's ``H x_link``), row 3 row 1
+    (one cycle old) filtered like row 0, so that its ``yd`` and row 0's match in lag."""
     u = st.u
     u[0] = cy.F
     u[1] = cy.xq
     u[2] = cy.xq
+    u[3] = st.lag.y[1]
     cy.y = st.lag.update(u, dt)
 
 
@@ -171,7 +205,11 @@ def estimator_update(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
     observer's lag around the touch is nonlinear (the pre-touch motion is in the lagged
     position): estimates of the first ``est_holdoff`` seconds read low, count
     ``est_onset_bias`` times (:func:`stiffness_schedule`) and are then forgotten.  Only
-    tracking joints with ``F > est_f_gate`` and good input are active.
+    tracking joints with ``F > est_f_gate`` and good input are active.  After a re-contact
+    (the estimator learnt in an earlier contact) the estimate stays within a factor
+    ``est_recontact`` of the stiffness scheduled at that onset: a surface coming back at
+    the joint reads stiff (``dF = k (dx - dx_e)``, ``dx`` small), and an overestimate by 10
+    slows the loop tenfold while the surface presses in.
     """
     c, e = p.cfg, st.est
     edt = st.est_dt
@@ -181,6 +219,14 @@ def estimator_update(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
     st.est_open = np.where(np.abs(cy.dfd_ok) > c.est_fd_rate * dt, c.est_open_time,
                            st.est_open - edt)
     e.update(cy.y[1], cy.F, act, edt, st.est_open > 0.0)
+    known = st.recontact & (st.since_onset <= c.est_open_time)
+    if np.count_nonzero(known):
+        # a re-contact: the surface was learnt before it; an onset on a surface moving in
+        # reads many times stiffer (the force rises with no motion of the joint), so its
+        # estimate stays within est_recontact of what was learnt
+        r = c.est_recontact
+        e.k = np.where(known, np.minimum(np.maximum(e.k, st.k_onset / r), st.k_onset * r),
+                       e.k)
     if e.brk is not None:
         st.est_open = np.where(e.brk, c.est_open_time, st.est_open)
     if st.est_holding:
@@ -214,6 +260,49 @@ def stiffness_schedule(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float
     st.k_sched = cy.k_s = k_s
 
 
+def surface_velocity(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
+    """The surface's velocity in contact (x = s q coordinates), from the spring law
+    ``F = k (x - x_e)``: ``x_e' = x' - F' / k``, on the lag model's matched derivatives
+
+        ve_raw = (H4 H x)' - (H4 F_obs)' / k_s,    ve' = (ve_raw - ve) / ve_tau
+
+    its rate limited to ``ve_acc`` (a surface accelerates smoothly; a stiffness step, which
+    also moves ``F``, does not pass as motion) and a dead band of ``ve_dead`` plus
+    ``ve_noise_k`` times the estimate's own noise (its input's variance about it, over
+    ``VE_NOISE_TAU``, scaled by the filter's ``a / (2 - a)``) removed: a still surface
+    reads still, whatever the torque sensor's noise.  0 outside contact, and for
+    ``est_open_time`` after the first onset (the stiffness is still being learnt from the
+    prior there: with ``rho`` far from 1 the estimate would be
+    the joint's own motion, fed back); from a later onset on, on the stiffness learnt in the
+    earlier contact, it is on at once (a surface coming back).
+    ``ve_ff`` scales it (0: off, ``cy.ve = None``).  With ``k_s = k / rho`` this is ``(1 -
+    rho) H x' + rho H x_e'``: fed forward (:func:`force_errors`, ``gains_and_reference``)
+    it makes the contact loop's crossover ``k_s / B_s = k_design L^2 / B`` whatever the
+    estimate's error rho (ideal servo and sensor), and a moving surface is followed instead
+    of being corrected after the fact.
+    """
+    c = p.cfg
+    st.since_onset = st.since_onset + dt
+    settled = st.in_contact & (st.since_onset > c.est_open_time)
+    st.learnt = st.learnt | settled
+    if c.ve_ff <= 0.0 or not p.scheduled:
+        cy.ve = None
+        return
+    lag = st.lag
+    raw = lag.yd[3] - lag.yd[0] / cy.k_s
+    a = dt / (c.ve_tau + dt)
+    # it acts once settled, or at once on a re-contact (a stiffness learnt before); its
+    # noise is measured through the whole contact, so it starts with a wide dead band
+    act = settled | (st.tracking & st.recontact)
+    dev = raw - st.ve
+    lim = c.ve_acc * dt
+    st.ve = np.where(act, st.ve + np.minimum(np.maximum(a * dev, -lim), lim), 0.0)
+    b = dt / (VE_NOISE_TAU + dt)
+    st.ve_var = np.where(st.tracking, st.ve_var + b * (dev * dev - st.ve_var), 0.0)
+    dead = c.ve_dead + c.ve_noise_k * np.sqrt(st.ve_var * (a / (2.0 - a)))
+    cy.ve = np.sign(st.ve) * np.maximum(np.abs(st.ve) - dead, 0.0) * c.ve_ff
+
+
 def force_errors(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
     """Force errors: ``ef = Fd_eff - Fc`` against the measured force; ``ef_c``, the one the
     law integrates, adds the force the observer has not shown yet and the servo will still
@@ -223,7 +312,10 @@ def force_errors(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> N
         ef_c = ef - k_s (s qc - H x_link) + T_s g,     g = dFd_ok / dt
         g_ff = g + (T_s / dt) (g(k) - g(k-1))          (Fd'(t + T_s), the feedforward)
 
-    else ``ef_c = ef``, ``g_ff = g``.  Both errors are 0 in free motion.
+    else ``ef_c = ef``, ``g_ff = g``.  Both errors are 0 in free motion.  With a surface
+    velocity ``ve`` (:func:`surface_velocity`) the surface is predicted where it will be
+    when the command takes effect, ``tau_h = lead + T_s + 1 / (8 obs_wn) + ve_tau`` (the lag
+    model's, the servo's and the estimate's delays) ahead: ``ef_c += k_s tau_h ve``.
     """
     c = p.cfg
     g = cy.dfd_ok / dt
@@ -231,6 +323,9 @@ def force_errors(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> N
     if p.predict:
         ef_c = ef - cy.k_s * (p.side * st.q_out - cy.y[2]) + c.servo_delay * g
         g_ff = g + (c.servo_delay / dt) * (g - st.g_prev)
+        if cy.ve is not None:
+            tau_h = p.lead + c.servo_delay + 0.125 / c.obs_wn + c.ve_tau
+            ef_c = ef_c + (cy.k_s * tau_h) * cy.ve
     else:
         ef_c, g_ff = ef, g
     st.g_prev = g

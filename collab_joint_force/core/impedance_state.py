@@ -30,7 +30,8 @@ class LawConstants:
     """Derived once per configuration: ``cfg`` and what follows from it, ``n`` and ``side``.
 
     ``kv_j = Kv L^2`` (nominal stiffness, joint space), ``inv_kd = 1 / (k_design L^2)``,
-    ``lag_wn`` the lag model's bandwidths per row (``4 obs_wn``, ``obs_wn``, ``obs_wn``),
+    ``lag_wn`` the lag model's bandwidths per row (``4 obs_wn``, ``obs_wn``, ``obs_wn``,
+    ``4 obs_wn``),
     ``lead = 2 obs_zeta / obs_wn`` (the lag model's delay), ``b_over_m = B / M`` (M_s and B_s
     scale together), ``q_mid``, ``q_half`` the position range's centre and half width.
     """
@@ -69,7 +70,7 @@ def derive(cfg: ImpedanceConfig, n: int, L2: float, side: np.ndarray) -> LawCons
         q_mid=0.5 * (q_max + q_min), q_half=0.5 * (q_max - q_min), no_flags=no_flags,
         kv_j=cfg.Kv * L2, inv_kd=1.0 / (cfg.k_design * L2), adaptive=adaptive,
         scheduled=adaptive and cfg.schedule, predict=cfg.lag_comp == 'predict' and cfg.obs_wn > 0,
-        lag_wn=np.array([[4.0 * wn], [wn], [wn]]), lead=2.0 * cfg.obs_zeta / wn,
+        lag_wn=np.array([[4.0 * wn], [wn], [wn], [4.0 * wn]]), lead=2.0 * cfg.obs_zeta / wn,
         b_over_m=cfg.B / cfg.M)
 
 
@@ -91,9 +92,15 @@ class ImpedanceState:
     ``k_sched`` the stiffness the gains use [Nm/rad], ``est_dt``, ``est_count`` time and
     cycles since the estimator's last update, ``est_open`` its learning window, ``est_hold``
     the onset hold-off (``est_holding``: any running), ``n_onset`` the estimator's sample
-    count at onset.  Lag model: ``lag`` (rows: force, link angle, link angle restarted at
-    onset) and its input buffer ``u`` (3, n).  Guard: ``osc`` the oscillation detector,
-    ``osc_events`` its firings per joint.
+    count at onset, ``k_onset`` the scheduled stiffness then, ``learnt`` a contact has lasted
+    ``est_open_time`` (its stiffness was learnt), ``recontact`` one had when this contact
+    began.  Lag model: ``lag`` (rows: force, link angle, link angle restarted at
+    onset, the lagged link angle filtered like the force) and its input buffer ``u`` (4, n).
+    Guard: ``osc`` the oscillation detector, ``osc_events`` its firings per joint.  Surface
+    velocity: ``ve`` the estimate [rad/s, +side], 0 outside contact, ``ve_var`` the variance
+    of its input about it [(rad/s)^2], ``since_onset`` the
+    time since the last onset [s].  Guarded approach:
+    ``approach`` the speed limit in force per joint (0: none), ``guarding`` any.
     """
 
     q_out: np.ndarray
@@ -126,6 +133,14 @@ class ImpedanceState:
     u: np.ndarray
     osc: OscillationDetector
     osc_events: np.ndarray
+    ve: np.ndarray
+    ve_var: np.ndarray
+    since_onset: np.ndarray
+    learnt: np.ndarray
+    recontact: np.ndarray
+    k_onset: np.ndarray
+    approach: np.ndarray
+    guarding: bool
     phase: np.ndarray = None  # type: ignore[assignment]
     in_free: np.ndarray = None  # type: ignore[assignment]
     in_release: np.ndarray = None  # type: ignore[assignment]
@@ -160,7 +175,7 @@ def initial_state(p: LawConstants, est: StiffnessEstimator, q_now: Any) -> Imped
     q0 = np.where(np.isfinite(q0), q0, 0.0)
     q_out = np.minimum(np.maximum(q0, p.q_min), p.q_max)
     z = np.zeros(n)
-    lag = Lag2((3, n), p.lag_wn, c.obs_zeta)
+    lag = Lag2((4, n), p.lag_wn, c.obs_zeta)
     lag.y[1:] = p.side * q_out
     est.reset(p.kv_j)
     st = ImpedanceState(
@@ -168,9 +183,11 @@ def initial_state(p: LawConstants, est: StiffnessEstimator, q_now: Any) -> Imped
         fd_prev=z, delta=z, g_prev=z, q_prev=q_out, tau_prev=z, qr_prev=q_out, has_ref=False,
         vr_prev=z, ef_prev=z, rel_timer=z, rel_origin=q_out, ef_timer=z, ef_timing=False,
         est=est, k_sched=est.k.copy(), est_dt=0.0, est_count=0, est_open=z, est_hold=z,
-        est_holding=False, n_onset=np.zeros(n, dtype=np.int64), lag=lag, u=np.zeros((3, n)),
+        est_holding=False, n_onset=np.zeros(n, dtype=np.int64), lag=lag, u=np.zeros((4, n)),
         osc=OscillationDetector((n,), c.osc_band, c.osc_half_max, c.osc_count),
-        osc_events=np.zeros(n, dtype=np.int64))
+        osc_events=np.zeros(n, dtype=np.int64), ve=z, ve_var=z, since_onset=z,
+        learnt=np.zeros(n, bool), recontact=np.zeros(n, bool), k_onset=z,
+        approach=z, guarding=False)
     st.set_phase(np.full(n, PHASE_FREE, dtype=np.int8))
     return st
 
@@ -184,7 +201,8 @@ class Cycle:
     ``F = -s tau`` (measured force), ``xq = s q``.  Fd ramp: ``dfd_ok`` the rate-limited Fd
     increment, ``delta`` the part still ramped in.  Phases:
     ``changed`` (mask of joints whose phase changed, or None), ``n_free``, ``n_rel``,
-    ``fd_eff = fd - delta``.  Lag model: ``y`` (rows of ``H``).  Stiffness: ``k_s``.
+    ``fd_eff = fd - delta``; the guarded approach may lower ``qr``.  Lag model: ``y`` (rows
+    of ``H``).  Stiffness: ``k_s``.  Surface velocity: ``ve`` (x coordinates, or None: off).
     Force errors: ``ef``, ``ef_c``, ``g_ff``.  Gains: ``m_s``, ``b_s``, ``vr``, ``vr_prev``,
     ``qr_prev``, ``ar``.  Phi: ``phi``, ``sp = s Phi``.  Integration: ``qc``, ``vc``.  Release
     travel: ``over`` (mask or None).  Clamps: ``q_out``, ``v_out``, ``flags``.
@@ -192,5 +210,5 @@ class Cycle:
 
     __slots__ = ('q', 'tau', 'fd', 'qr', 'flag', 'total', 'nbad', 'hold', 'rejected', 'F',
                  'xq', 'dfd_ok', 'delta', 'changed', 'n_free', 'n_rel', 'fd_eff',
-                 'y', 'k_s', 'ef', 'ef_c', 'g_ff', 'm_s', 'b_s', 'vr', 'vr_prev', 'qr_prev',
+                 'y', 'k_s', 've', 'ef', 'ef_c', 'g_ff', 'm_s', 'b_s', 'vr', 'vr_prev', 'qr_prev',
                  'ar', 'phi', 'sp', 'qc', 'vc', 'over', 'q_out', 'v_out', 'flags')

@@ -29,6 +29,9 @@ sample times; ``dt`` the sample period, taken as the median spacing of ``t``):
 * :func:`contact_lost` the number of contact-loss events (``F > 0`` then ``F <= 0``) after
   ``t_from``.
 * :func:`peak` ``max x`` over a window; :func:`std` the standard deviation over windows.
+* :func:`ripple_rms` the RMS of the part of ``x`` above ``f_min`` in a window (Hann-windowed
+  spectrum, the window's mean and slope removed first): a limit cycle of the contact loop
+  (several Hz) apart from a surface moving at 1 Hz or slower.
 * :func:`hold` a sample-and-hold of event samples (``times``, ``values``) onto ``t``.
 """
 
@@ -44,8 +47,8 @@ Window = Optional[Tuple[float, float]]
 
 __all__ = ['band', 'contact_lost', 'crossing_time', 'detection_latency', 'false_contacts',
            'hold', 'mask', 'mean_abs', 'overshoot', 'overshoot_ratio', 'peak',
-           'recovery_times', 'response_time', 'rising_edges', 'rms', 'sample_period',
-           'settling_time', 'std']
+           'recovery_times', 'response_time', 'ripple_rms', 'rising_edges', 'rms',
+           'sample_period', 'settling_time', 'std']
 
 
 def _a(x: ArrayLike) -> np.ndarray:
@@ -100,6 +103,29 @@ def std(t: ArrayLike, x: ArrayLike,
     t = _a(t)
     sel = _a(x)[_masks(t, windows)]
     return float(np.std(sel)) if len(sel) else math.nan
+
+
+def ripple_rms(t: ArrayLike, x: ArrayLike, window: Window = None,
+               f_min: float = 2.5) -> float:
+    """RMS of the content of ``x`` above ``f_min`` [Hz] over the window (nan if < 16 samples).
+
+    ``x`` is detrended (least-squares line), Hann-windowed and transformed; the power of the
+    bins at or above ``f_min`` is summed (Parseval) and rescaled by the window's mean square.
+    """
+    t = _a(t)
+    m = mask(t, window)
+    y = _a(x)[m]
+    if len(y) < 16 or not np.all(np.isfinite(y)):
+        return math.nan
+    tt = t[m] - t[m][0]
+    y = y - np.polyval(np.polyfit(tt, y, 1), tt)
+    w = np.hanning(len(y))
+    spec = np.fft.rfft(y * w)
+    f = np.fft.rfftfreq(len(y), sample_period(t))
+    power = np.abs(spec) ** 2
+    power[1:] *= 2.0          # one-sided spectrum (the Nyquist bin counted twice: negligible)
+    sel = power[f >= f_min].sum()
+    return float(math.sqrt(sel / (len(y) ** 2 * np.mean(w ** 2))))
 
 
 def band(fd: ArrayLike, rel: float = 0.05, floor: float = 0.05) -> np.ndarray:

@@ -47,7 +47,7 @@ from collab_joint_force.nodes.runtime import Throttle, diagnostic_array, run
 from collab_joint_force.params import Config, NodeParameters, Param
 
 STATUS_FIELDS = ('phase', 'ef', 'fd_eff', 'force', 'k_env', 'damping', 'phi', 'clamped',
-                 'held', 'stale')
+                 'held', 'stale', 'approach_speed')
 _LAW_FIELDS = {f.name for f in dataclasses.fields(ImpedanceConfig)}
 
 SCHEMA = [
@@ -65,6 +65,9 @@ SCHEMA = [
     Param('sigma', 0.01, 'adaptive damping update rate', '1/sample', 0.0, 10.0),
     Param('k_design', 10000.0, 'stiffness at which M and B apply unscaled', 'N/m', 10.0, 1e7),
     Param('K_free', 300.0, 'free-motion stiffness toward the reference', 'Nm/rad', 0.0, 1e5),
+    Param('approach_speed', 0.01, 'guarded approach: with a desired force set and no contact '
+          'flagged, the command moves toward the surface at most this fast (0.01 rad/s = '
+          '2.5 mm/s at 0.25 m)', 'rad/s', 1e-4, 1.0),
     Param('ramp_tau', 0.05, 'time constant of the desired-force ramp at onset and on steps',
           's', 1e-3, 10.0),
     Param('obs_wn', 44.7, 'observer bandwidth sqrt(Ka) the law compensates', 'rad/s',

@@ -36,6 +36,8 @@ false_contacts      flag onsets with the true ``|tau| < threshold`` over the pre
                     ``lookback`` (0.1 s), in ``windows`` (default all)    windows, threshold,
                                                                           lookback
 noise_std           std of ``tau_hat - tau`` over ``windows``             windows
+ripple_rms          RMS of ``ef`` above ``f_min`` (2.5 Hz) over ``window`` (default the last
+                    2 s): a limit cycle of the contact loop                window, f_min
 ==================  ====================================================  =================
 
 ``inf`` means "never" (not settled, never detected); ``nan`` "undefined" (no contact, no
@@ -61,6 +63,7 @@ METRIC_TYPES: Dict[str, tuple] = {
     'peak_force': ('window',), 'resume_s': (), 'overshoot_ratio': ('window', 'y0', 'y1'),
     'plateau_abs_err': ('window',), 'detect_ms': ('window', 'threshold'),
     'false_contacts': ('windows', 'threshold', 'lookback'), 'noise_std': ('windows',),
+    'ripple_rms': ('window', 'f_min'),
 }
 #: types that need the ground-truth external torque (observer metrics)
 NEEDS_TRUTH = ('overshoot_ratio', 'plateau_abs_err', 'detect_ms', 'false_contacts',
@@ -165,6 +168,9 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
     if mtype == 'contact_lost':
         w = _window(p, (-math.inf, math.inf))
         return float(cm.contact_lost(s.t, s.force, tc + float(p.get('grace', 0.2)), w))
+    if mtype == 'ripple_rms':
+        return cm.ripple_rms(s.t, ef, _window(p, (s.end - 2.0, s.end)),
+                             float(p.get('f_min', 2.5)))
     if mtype == 'peak_force':
         return cm.peak(s.t, s.force, _window(p, (0.0, s.end)))
     if mtype == 'resume_s':

@@ -17,6 +17,10 @@ nodes:
     collision_threshold: 0.2   # Nm, the paper's value for the hand (5.1)
   impedance_controller:
     Kv: 10000.0
+    # the paper's free motion at 0.1 rad/s with a desired force set: above the guarded
+    # approach's 0.01 rad/s default, which would crawl toward the hand (the experiment is the
+    # collision at speed, not a gentle approach)
+    approach_speed: 0.12
 metrics:
   peak_force: {}
   detect_ms: {window: [0.0, 4.0]}

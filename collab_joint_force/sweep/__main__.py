@@ -1,0 +1,96 @@
+"""``python -m collab_joint_force.sweep [--quick] [--jobs N] [--out DIR] [--cells TEXT ...]``.
+
+Runs the force law over the envelope of :mod:`.grid` (126 cells; ``--quick``: 12), ours and
+the constant-impedance baseline on identical inputs and noise seeds, through the nodes' cores
+and input rules without DDS (:mod:`.offline`), and writes ``DIR/sweep.json``, the heatmaps
+(``heatmap_mean_abs_ef.png``, ``heatmap_overshoot.png``) and ``DIR/report.md``; the targets
+and the worst cells are printed. ``-p node.param:=value`` sets a node parameter on our
+variant only (trying a tuning on the grid). Exit code 0 when every target holds, 1 when one
+fails, 2 on bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import sys
+import time
+from typing import Any, Dict, List, Optional
+
+
+def _parse_set(items: List[str]) -> Dict[str, Dict[str, Any]]:
+    import yaml
+    out: Dict[str, Dict[str, Any]] = {}
+    for item in items:
+        key, sep, value = item.partition(':=')
+        node, dot, param = key.partition('.')
+        if not sep or not dot or not param:
+            raise ValueError(f'-p {item!r}: expected node.param:=value, e.g. '
+                             'impedance_controller.approach_speed:=0.02')
+        out.setdefault(node, {})[param] = yaml.safe_load(value)
+    return out
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    ap = argparse.ArgumentParser(prog='python -m collab_joint_force.sweep',
+                                 description='Sweep the force law over the envelope.')
+    ap.add_argument('--quick', action='store_true', help='12 cells instead of the whole grid')
+    ap.add_argument('--jobs', type=int, default=None,
+                    help='cells at once in worker processes (default 2 with >= 2 cores)')
+    ap.add_argument('--out', default='out/sweep', help='output folder (default out/sweep)')
+    ap.add_argument('--cells', nargs='+', metavar='TEXT',
+                    help='only the cells whose name contains one of these')
+    ap.add_argument('--no-plots', action='store_true', help='skip the heatmaps')
+    ap.add_argument('-p', dest='set', action='append', default=[], metavar='NODE.P:=V',
+                    help='a node parameter of our variant, e.g. '
+                         'impedance_controller.approach_speed:=0.02')
+    a = ap.parse_args(argv)
+    from collab_joint_force.scenarios.spec import ScenarioError
+    from collab_joint_force.sweep import grid, report
+    from collab_joint_force.sweep.run import run_cells
+    try:
+        ours = _parse_set(a.set)
+        cells = grid.quick_cells() if a.quick else grid.cells()
+        if a.cells:
+            cells = [c for c in cells if any(t in c.name for t in a.cells)]
+            if not cells:
+                raise ValueError(f'--cells {a.cells}: no cell name contains any of them')
+        for c in cells[:1]:
+            grid.scenario(c, ours)          # bad parameters: refused here, in one line
+    except (ValueError, ScenarioError) as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    jobs = a.jobs if a.jobs else min(2, os.cpu_count() or 1)
+    if jobs < 1:
+        print('error: --jobs must be >= 1', file=sys.stderr)
+        return 2
+    out = pathlib.Path(a.out)
+    tty = sys.stdout.isatty()
+    print(f'{len(cells)} cells x 2 laws, {jobs} at once; output in {out}/', flush=True)
+
+    def progress(done: int, total: int, elapsed: float) -> None:
+        if tty or done == total or done % 10 == 0:
+            eta = elapsed / done * (total - done)
+            lead = '\r' if tty else ''
+            print(f'{lead}cell {done}/{total}, {elapsed:.0f} s, about {eta:.0f} s left',
+                  end='' if tty and done < total else '\n', flush=True)
+
+    t0 = time.monotonic()
+    try:
+        results = run_cells(cells, jobs, progress, ours)
+    except KeyboardInterrupt:
+        print('\ninterrupted: nothing written', file=sys.stderr)
+        return 130
+    from collab_joint_force.scenarios.report import versions
+    cmd = 'python -m collab_joint_force.sweep ' + ' '.join(sys.argv[1:] if argv is None
+                                                           else argv)
+    doc = report.write(out, results, cmd.strip(), versions(), plots=not a.no_plots)
+    print(doc.pop('_terminal'))
+    print(f'wrote {out}/sweep.json, report.md' + ('' if a.no_plots else ', 2 heatmaps')
+          + f' ({time.monotonic() - t0:.0f} s)')
+    return 0 if all(t['passed'] for t in doc['targets']) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

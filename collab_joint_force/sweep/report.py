@@ -1,0 +1,181 @@
+"""The sweep's outputs: ``sweep.json``, the heatmaps, ``report.md`` and the terminal table.
+
+``sweep.json``: ``{'command', 'cells': [{cell, metrics: {law: {...}}, info, verdict}],
+'targets': [{target, passed, detail, worst}], 'versions'}``. Heatmaps: one panel per desired
+force and approach, rows the surface motions (and the stiffness ramp), columns the stiffness;
+the colour is ours / baseline (log scale, green below 1), the number in each square the ratio.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+from typing import Any, Dict, List, Optional
+
+from collab_joint_force.sweep.grid import APPROACH, FORCES, MOTIONS, STIFFNESS
+from collab_joint_force.sweep.run import finite
+from collab_joint_force.sweep.verdict import judge_cell, targets
+
+WORST = 12
+
+
+def document(results: List[Dict[str, Any]], command: str,
+             versions: Optional[Dict[str, str]] = None) -> Dict[str, Any]:
+    """The ``sweep.json`` document (metrics as JSON numbers: nan and inf become null)."""
+    cells = []
+    for r in results:
+        v = judge_cell(r)
+        cells.append({'cell': r['cell'], 'wall_s': round(r['wall_s'], 3),
+                      'metrics': {law: {k: finite(x) for k, x in m.items()}
+                                  for law, m in r['metrics'].items()},
+                      'info': r['info'],
+                      'verdict': {k: (finite(x) if isinstance(x, float) else x)
+                                  for k, x in v.items()}})
+    return {'command': command, 'cells': cells, 'targets': targets(results),
+            'versions': versions or {}}
+
+
+def worst_cells(results: List[Dict[str, Any]], n: int = WORST) -> List[Dict[str, Any]]:
+    """The cells that fail a target, worst first (unstable, then by ratio), at most ``n``."""
+    rows = []
+    for r in results:
+        v = judge_cell(r)
+        fails = []
+        if not v['stable']:
+            fails.append('unstable: ' + v['why_unstable'])
+        if v['ratio_ok'] is False:
+            fails.append(f"worse than the baseline ({v['ratio']:.2f}x)")
+        if v['onset_ok'] is False:
+            fails.append(f"onset overshoot {v['onset_overshoot']:.3f} Nm")
+        if not fails:
+            continue
+        m = r['metrics']
+        rows.append({'cell': r['cell']['name'], 'ours': m['adaptive'].get('mean_abs_ef'),
+                     'baseline': m['constant'].get('mean_abs_ef'), 'ratio': v['ratio'],
+                     'stable': v['stable'], 'fails': '; '.join(fails)})
+    rows.sort(key=lambda x: (x['stable'], -(x['ratio'] if math.isfinite(x['ratio']) else 1e9)))
+    return rows[:n]
+
+
+def _f(x: Any, spec: str = '.3f') -> str:
+    return format(x, spec) if isinstance(x, (int, float)) and math.isfinite(x) else '-'
+
+
+def terminal(doc: Dict[str, Any], worst: List[Dict[str, Any]]) -> str:
+    """The targets and the worst cells, for people."""
+    lines = ['targets (ours, every cell of the grid):']
+    for t in doc['targets']:
+        lines.append(f"  {'PASS' if t['passed'] else 'FAIL'}  {t['target']}: {t['detail']}"
+                     + (f"  (worst: {t['worst']})" if t['worst'] else ''))
+    lines.append('  target 4 (shipped demo scenarios keep their results): make demo')
+    if worst:
+        lines.append(f'worst cells ({len(worst)} shown): mean |ef| ours / baseline [Nm]')
+        w = max(len(r['cell']) for r in worst)
+        for r in worst:
+            lines.append(f"  {r['cell']:<{w}}  {_f(r['ours'])} / {_f(r['baseline'])}  "
+                         f"{r['fails']}")
+    else:
+        lines.append('no cell fails a target')
+    return '\n'.join(lines)
+
+
+def markdown(doc: Dict[str, Any], worst: List[Dict[str, Any]], images: List[str]) -> str:
+    out = ['# Force-law sweep', '', f"`{doc['command']}`: {len(doc['cells'])} cells, ours "
+           '(adaptive) and the constant-impedance baseline on identical inputs and seeds.', '',
+           '| target | verdict | detail | worst cell |', '|---|---|---|---|']
+    for t in doc['targets']:
+        out.append(f"| {t['target']} | {'PASS' if t['passed'] else 'FAIL'} | {t['detail']} | "
+                   f"{t['worst'] or '-'} |")
+    out += ['', 'Target 4 (the shipped demo scenarios keep their results) is judged by '
+            '`make demo`, not here.', '']
+    for img in images:
+        out += [f'![{img}]({img})', '']
+    out += ['## Worst cells', '']
+    if worst:
+        out += ['| cell | ours mean abs(ef) | baseline | fails |', '|---|---|---|---|']
+        out += [f"| {r['cell']} | {_f(r['ours'])} | {_f(r['baseline'])} | {r['fails']} |"
+                for r in worst]
+    else:
+        out.append('No cell fails a target.')
+    out += ['', '## Every cell', '',
+            '| cell | ours mean abs(ef) | baseline | ratio | onset overshoot | stable |',
+            '|---|---|---|---|---|---|']
+    for c in doc['cells']:
+        m, v = c['metrics'], c['verdict']
+        out.append(f"| {c['cell']['name']} | {_f(m['adaptive'].get('mean_abs_ef'))} | "
+                   f"{_f(m['constant'].get('mean_abs_ef'))} | {_f(v['ratio'], '.2f')} | "
+                   f"{_f(m['adaptive'].get('onset_overshoot'))} | "
+                   f"{'yes' if v['stable'] else 'no: ' + v['why_unstable']} |")
+    return '\n'.join(out) + '\n'
+
+
+def heatmap(results: List[Dict[str, Any]], metric: str, path: pathlib.Path) -> bool:
+    """Ours / baseline of ``metric`` per cell as a grid of panels; False without matplotlib."""
+    try:
+        import matplotlib
+        matplotlib.use('Agg')
+        import matplotlib.pyplot as plt
+        from matplotlib.colors import LogNorm
+    except ImportError:
+        return False
+    import numpy as np
+    rows = [m for m in MOTIONS]
+    cols = [f'{int(k)}' for k in STIFFNESS]
+    by = {(r['cell']['motion'], r['cell']['stiffness'], r['cell']['force'],
+           r['cell']['approach']): r for r in results}
+    fig, axes = plt.subplots(len(APPROACH), len(FORCES), figsize=(4.2 * len(FORCES),
+                             2.6 * len(APPROACH) + 0.6), squeeze=False)
+    norm = LogNorm(vmin=0.05, vmax=20.0)
+    im = None
+    for i, app in enumerate(APPROACH):
+        for j, force in enumerate(FORCES):
+            ax = axes[i][j]
+            z = np.full((len(rows), len(cols)), np.nan)
+            for a, motion in enumerate(rows):
+                for b, k in enumerate(STIFFNESS):
+                    key = (motion, None if motion == 'ramp' else k, force, app)
+                    r = by.get(key)
+                    if r is None or (motion == 'ramp' and b != 0):
+                        continue
+                    o = r['metrics']['adaptive'].get(metric)
+                    c = r['metrics']['constant'].get(metric)
+                    if o is None or c is None or not (math.isfinite(o) and math.isfinite(c)):
+                        continue
+                    ratio = max(o, 1e-6) / max(c, 1e-6)
+                    z[a, b] = ratio
+                    ok = judge_cell(r)['stable']
+                    ax.text(b, a, f'{ratio:.2f}' + ('' if ok else '*'), ha='center',
+                            va='center', fontsize=7)
+            im = ax.imshow(z, cmap='RdYlGn_r', norm=norm, aspect='auto')
+            ax.set_xticks(range(len(cols)), cols, fontsize=7)
+            ax.set_yticks(range(len(rows)),
+                          [m if m != 'ramp' else 'ramp 3k-30k' for m in rows], fontsize=7)
+            ax.set_title(f'{force}, approach {app}', fontsize=9)
+            if i == len(APPROACH) - 1:
+                ax.set_xlabel('stiffness [N/m] (ramp row: first column)', fontsize=7)
+    fig.suptitle(f'{metric}: ours / baseline (green < 1; * = ours unstable)', fontsize=10)
+    if im is not None:
+        fig.colorbar(im, ax=axes, shrink=0.8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def write(out: pathlib.Path, results: List[Dict[str, Any]], command: str,
+          versions: Optional[Dict[str, str]] = None,
+          plots: bool = True) -> Dict[str, Any]:
+    """Write everything into ``out``; returns the document."""
+    out.mkdir(parents=True, exist_ok=True)
+    doc = document(results, command, versions)
+    (out / 'sweep.json').write_text(json.dumps(doc, indent=1, sort_keys=True) + '\n')
+    images = []
+    if plots:
+        for metric, name in (('mean_abs_ef', 'heatmap_mean_abs_ef.png'),
+                             ('overshoot', 'heatmap_overshoot.png')):
+            if heatmap(results, metric, out / name):
+                images.append(name)
+    worst = worst_cells(results)
+    (out / 'report.md').write_text(markdown(doc, worst, images))
+    doc['_terminal'] = terminal(doc, worst)
+    return doc
