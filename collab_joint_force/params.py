@@ -124,6 +124,8 @@ def descriptor(spec: Param) -> Any:
     if spec.kind is list:
         first = spec.default[0] if spec.default else ''
         ptype = (ParameterType.PARAMETER_DOUBLE_ARRAY if isinstance(first, float)
+                 else ParameterType.PARAMETER_INTEGER_ARRAY
+                 if isinstance(first, int) and not isinstance(first, bool)
                  else ParameterType.PARAMETER_STRING_ARRAY)
     else:
         ptype = types[spec.kind]

@@ -7,4 +7,5 @@ NODE_MODULES = {
     'impedance_controller': 'collab_joint_force.nodes.impedance_controller',
     'recorder': 'collab_joint_force.nodes.recorder',
     'player': 'collab_joint_force.nodes.player',
+    'drive_bridge': 'collab_joint_force.nodes.drive_bridge',
 }

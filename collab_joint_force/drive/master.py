@@ -1,0 +1,416 @@
+"""CANopen master for CiA 402 joints over python-canopen (NMT, SDO, PDO, SYNC, EMCY, heartbeat).
+
+No ROS here: ``drive_bridge`` wraps it. The per-joint logic (state machine, no-jump enable,
+envelope, command timeout) is :class:`collab_joint_force.core.cia402.Axis`, which knows nothing
+of CAN, so an EtherCAT (CoE) master could drive the same objects.
+
+Bring-up of each node (:meth:`DriveMaster.bring_up`): NMT pre-operational; SDO read of 0x1000
+(a node that does not answer fails here) and of every object used (a drive lacking one fails);
+0x6060 = 8 and 0x6061 read back (a drive refusing cyclic synchronous position fails); 0x60C2
+interpolation period = the SYNC period; 0x1017 heartbeat producer time; PDO mapping (RPDO1:
+controlword 0x6040 + target position 0x607A; TPDO1: statusword 0x6041 + position actual 0x6064
++ torque actual 0x6077; TPDO2: velocity actual 0x606C + link position 0x60E4:1; all
+synchronous, type 1, the other PDOs disabled); NMT operational. Each failure raises
+:class:`DriveError`, one line naming the node id and the object. BaseNode402 of python-canopen is
+not used for the state machine: its transitions block the caller for up to 0.8 s, a cycle is 2 ms.
+
+The cycle thread, every ``sync_period``: heartbeat check, per joint ``Axis.output`` -> RPDO1,
+then SYNC. The drives answer with their TPDOs; once a joint's TPDOs of this SYNC are in,
+:attr:`on_state` is called with the samples (from python-canopen's notifier thread).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import threading
+import time
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+from collab_joint_force.core import cia402
+from collab_joint_force.core.cia402 import Axis, Envelope, Sample, Scaling
+
+#: (index, subindex, name) every drive must have.
+REQUIRED = ((0x6040, 0, 'controlword'), (0x6041, 0, 'statusword'),
+            (0x6060, 0, 'modes of operation'), (0x6061, 0, 'modes of operation display'),
+            (0x6064, 0, 'position actual value'), (0x606C, 0, 'velocity actual value'),
+            (0x6077, 0, 'torque actual value'), (0x607A, 0, 'target position'),
+            (0x60C2, 1, 'interpolation time period'),
+            (0x60E4, 1, 'additional position actual value (link encoder)'),
+            (0x1017, 0, 'producer heartbeat time'))
+RPDO1 = ((0x6040, 0), (0x607A, 0))
+TPDOS = (((0x6041, 0), (0x6064, 0), (0x6077, 0)), ((0x606C, 0), (0x60E4, 1)))
+EFFORT_SOURCES = ('dual_encoder', 'torque_actual')
+
+
+class DriveError(RuntimeError):
+    """Bring-up failed; the message is one line naming the node and the object."""
+
+
+@dataclass
+class MasterConfig:
+    interface: str = 'virtual'
+    channel: str = 'can0'
+    bitrate: int = 1000000
+    node_ids: Sequence[int] = (1,)
+    eds: str = ''
+    sync_period: float = 0.002
+    heartbeat_period: float = 0.05       # s, written to 0x1017 of each drive
+    heartbeat_timeout: float = 0.2       # s without a heartbeat: the joint is lost
+    sdo_timeout: float = 0.3
+    scaling: Scaling = field(default_factory=Scaling)
+    envelope: Envelope = field(default_factory=Envelope)
+    command_timeout: float = 0.1
+    effort_source: str = 'dual_encoder'
+
+
+def interpolation_period(period: float) -> Tuple[int, int]:
+    """0x60C2 (value, index) with value x 10^index = period, value <= 255."""
+    for index in (-3, -4, -5, -6):
+        value = period / 10.0 ** index
+        if round(value) <= 255 and abs(value - round(value)) < 1e-6:
+            return int(round(value)), index
+    raise ValueError(f'sync_period {period} s has no exact 0x60C2 value')
+
+
+class Joint:
+    """What the master keeps of one drive."""
+
+    def __init__(self, node: Any, axis: Axis) -> None:
+        self.node = node
+        self.axis = axis
+        self.raw: Dict[Tuple[int, int], int] = {}
+        self.rx = 0                  # TPDOs received since the last SYNC
+        self.fresh = False
+        self.heartbeat = time.monotonic()
+        self.nmt_state = 0
+        self.lost = False
+        self.error = ''              # 'code meaning' of the last fault, '' when none
+        self.emcy_count = 0
+        self.missed = 0              # SYNCs whose TPDOs were not all in before the next one
+
+    @property
+    def id(self) -> int:
+        return self.node.id
+
+
+class DriveMaster:
+    """Drives ``config.node_ids`` over one CAN bus. ``on_state(stamp, samples)`` is called each
+    cycle with ``[(joint index, Sample)]`` of the joints that reported and are not lost."""
+
+    def __init__(self, config: MasterConfig,
+                 on_state: Optional[Callable[[float, List[Tuple[int, Sample]]], None]] = None
+                 ) -> None:
+        self.cfg = config
+        self.on_state = on_state
+        self.network: Any = None
+        self.joints: List[Joint] = []
+        self.events: List[Tuple[float, str]] = []      # (monotonic time, what)
+        self.sync_times: List[float] = []              # monotonic time of each SYNC sent
+        self.sync_stamp = 0.0                          # wall time of the last SYNC
+        self.sync_mono = 0.0
+        self.syncs = 0
+        self.late = 0
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+
+    # ------------------------------------------------------------ bring-up
+    def open(self) -> None:
+        import canopen
+        if not self.cfg.interface or not self.cfg.channel:
+            raise DriveError('interface and channel must be set (e.g. socketcan / can0)')
+        self.network = canopen.Network()
+        try:
+            self.network.connect(interface=self.cfg.interface, channel=self.cfg.channel,
+                                 bitrate=self.cfg.bitrate)
+        except Exception as exc:   # python-can: CanError, ValueError, OSError, ImportError
+            self.network = None
+            raise DriveError(f'cannot open CAN interface {self.cfg.interface!r} channel '
+                             f'{self.cfg.channel!r}: {exc}'.splitlines()[0]) from None
+
+    def bring_up(self) -> None:
+        """Configure every drive and make it operational (see the module docstring)."""
+        import canopen
+        try:
+            ods = {nid: canopen.import_od(self.cfg.eds, nid) for nid in self.cfg.node_ids}
+        except Exception as exc:
+            raise DriveError(f'eds {self.cfg.eds!r} does not parse: {exc}'.splitlines()[0]
+                             ) from None
+        for nid in self.cfg.node_ids:
+            node = canopen.RemoteNode(nid, ods[nid])
+            self.network.add_node(node)
+            node.sdo.RESPONSE_TIMEOUT = self.cfg.sdo_timeout
+            joint = Joint(node, Axis(self.cfg.envelope, self.cfg.command_timeout))
+            self._configure(joint)
+            self.joints.append(joint)
+        for joint in self.joints:
+            joint.heartbeat = time.monotonic()
+            joint.node.nmt.state = 'OPERATIONAL'
+        self._event('NMT operational')
+
+    def _sdo(self, node: Any, index: int, sub: int, what: str, value: Optional[int] = None
+             ) -> int:
+        from canopen.sdo import SdoAbortedError, SdoCommunicationError
+        where = f'node {node.id}: object 0x{index:04X}:{sub} ({what})'
+        try:
+            obj = node.sdo[index]
+            var = obj[sub] if sub or not hasattr(obj, 'raw') else obj
+            if value is None:
+                return var.raw
+            var.raw = value
+            return value
+        except KeyError:
+            raise DriveError(f'{where} missing from the EDS {self.cfg.eds}') from None
+        except SdoAbortedError as exc:
+            verb = 'refused' if value is not None else 'missing on the drive'
+            raise DriveError(f'{where} {verb}: SDO abort 0x{exc.code:08X}') from None
+        except SdoCommunicationError:
+            raise DriveError(f'{where}: no answer within {self.cfg.sdo_timeout:g} s '
+                             '(SDO timeout): is the node id right and the drive powered?'
+                             ) from None
+
+    def _configure(self, joint: Joint) -> None:
+        node, nid = joint.node, joint.id
+        node.nmt.state = 'PRE-OPERATIONAL'
+        self._sdo(node, 0x1000, 0, 'device type')
+        for index, sub, what in REQUIRED:
+            self._sdo(node, index, sub, what)
+        try:
+            self._sdo(node, 0x6060, 0, 'modes of operation', cia402.MODE_CSP)
+        except DriveError as exc:
+            raise DriveError(f'{exc} (the drive refuses mode 8, cyclic synchronous '
+                             'position)') from None
+        shown = self._sdo(node, 0x6061, 0, 'modes of operation display')
+        if shown != cia402.MODE_CSP:
+            raise DriveError(f'node {nid}: object 0x6061:0 (modes of operation display) '
+                             f'reads {shown} after 0x6060 = 8: the drive refuses mode 8')
+        value, index = interpolation_period(self.cfg.sync_period)
+        self._sdo(node, 0x60C2, 1, 'interpolation time period value', value)
+        self._sdo(node, 0x60C2, 2, 'interpolation time index', index)
+        self._sdo(node, 0x1017, 0, 'producer heartbeat time',
+                  max(1, int(round(self.cfg.heartbeat_period * 1000))))
+        self._map_pdos(joint)
+        node.nmt.add_heartbeat_callback(lambda state, j=joint: self._on_heartbeat(j, state))
+        node.emcy.add_callback(lambda err, j=joint: self._on_emcy(j, err))
+        self._event(f'node {nid} configured')
+
+    def _map_pdos(self, joint: Joint) -> None:
+        from canopen.sdo import SdoAbortedError, SdoCommunicationError
+        node, nid = joint.node, joint.id
+        node.rpdo.read(from_od=True)
+        node.tpdo.read(from_od=True)
+        for pdos, cob_base, layout in ((node.rpdo, 0x200, (RPDO1,)), (node.tpdo, 0x180, TPDOS)):
+            for number, pdo in pdos.map.items():
+                pdo.clear()
+                entries = layout[number - 1] if number <= len(layout) else ()
+                for index, sub in entries:
+                    pdo.add_variable(index, sub)
+                pdo.enabled = bool(entries)
+                pdo.cob_id = cob_base + 0x100 * (number - 1) + nid
+                pdo.trans_type = 1
+            try:
+                pdos.save()
+            except (SdoAbortedError, SdoCommunicationError) as exc:
+                raise DriveError(f'node {nid}: PDO mapping refused: {exc}') from None
+        for pdo in list(node.tpdo.map.values())[:len(TPDOS)]:
+            pdo.add_callback(lambda m, j=joint: self._on_tpdo(j, m))
+
+    # ------------------------------------------------------------ bus callbacks
+    def _event(self, what: str) -> None:
+        self.events.append((time.monotonic(), what))
+
+    def _on_heartbeat(self, joint: Joint, state: int) -> None:
+        joint.heartbeat = time.monotonic()
+        joint.nmt_state = state
+
+    def _on_emcy(self, joint: Joint, err: Any) -> None:
+        joint.emcy_count += 1
+        if err.code & 0xFF00:
+            joint.error = cia402.describe_error(err.code)
+            self._event(f'node {joint.id}: EMCY {joint.error}')
+
+    def _read_error_code(self, joint: Joint) -> None:
+        try:
+            code = joint.node.sdo[0x603F].raw
+        except Exception:   # a drive in trouble may not answer: keep what the EMCY said
+            return
+        if code and not joint.error:
+            joint.error = cia402.describe_error(code)
+
+    def _on_tpdo(self, joint: Joint, pdo: Any) -> None:
+        ready: List[Tuple[int, Sample]] = []
+        with self._lock:
+            for var in pdo.map:
+                joint.raw[(var.index, var.subindex)] = var.raw
+            joint.rx += 1
+            if joint.rx < len(TPDOS):
+                return
+            was_fault = joint.axis.state == cia402.FAULT
+            joint.axis.update(self._sample(joint))
+            if joint.axis.state == cia402.FAULT and not was_fault:
+                self._event(f'node {joint.id}: fault bit set')
+                threading.Thread(target=self._read_error_code, args=(joint,),
+                                 daemon=True).start()
+            joint.fresh = True
+            live = [j for j in self.joints if not j.lost]
+            if live and all(j.fresh for j in live):
+                ready = [(i, j.axis.sample) for i, j in enumerate(self.joints) if j.fresh
+                         and not j.lost]
+                for j in live:
+                    j.fresh = False
+            stamp = self.sync_stamp
+        if ready and self.on_state is not None:
+            self.on_state(stamp, ready)
+
+    def _sample(self, joint: Joint) -> Sample:
+        r, sc = joint.raw, self.cfg.scaling
+        return Sample(statusword=r.get((0x6041, 0), 0),
+                      position=sc.link_angle(r.get((0x60E4, 1), 0)),
+                      velocity=sc.velocity(r.get((0x606C, 0), 0)),
+                      motor_angle=sc.motor_angle(r.get((0x6064, 0), 0)),
+                      torque_actual=sc.torque(r.get((0x6077, 0), 0)))
+
+    def effort(self, sample: Sample) -> float:
+        """The published joint torque [Nm] of a sample, from ``effort_source``."""
+        if self.cfg.effort_source == 'torque_actual':
+            return sample.torque_actual
+        return self.cfg.scaling.joint_torque(sample.motor_angle, sample.position)
+
+    # ------------------------------------------------------------ the cycle
+    def start(self) -> None:
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name='cia402-sync', daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        period = self.cfg.sync_period
+        deadline = time.monotonic()
+        while not self._stop.is_set():
+            self._tick()
+            deadline += period
+            delay = deadline - time.monotonic()
+            if delay > 0.0:
+                time.sleep(delay)
+            elif delay < -period:        # fell a whole cycle behind: count it, do not burst
+                self.late += 1
+                deadline = time.monotonic()
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        with self._lock:
+            for joint in self.joints:
+                if self.syncs and joint.rx < len(TPDOS) and not joint.lost:
+                    joint.missed += 1
+                joint.rx = 0
+                if not joint.lost and now - joint.heartbeat > self.cfg.heartbeat_timeout:
+                    joint.lost = True
+                    joint.axis.frozen = True
+                    self._event(f'node {joint.id}: heartbeat lost')
+                if joint.axis.sample is None:
+                    continue
+                cw, target = joint.axis.output(now)
+                rpdo = joint.node.rpdo[1]
+                rpdo[0].raw = cw
+                rpdo[1].raw = self.cfg.scaling.target_counts(target)
+                rpdo.transmit()
+            self.network.sync.transmit()
+            self.sync_mono = time.monotonic()
+            self.sync_stamp = time.time()
+            self.syncs += 1
+            self.sync_times.append(self.sync_mono)
+            if len(self.sync_times) > 100000:
+                del self.sync_times[:50000]
+
+    # ------------------------------------------------------------ commands
+    def set_command(self, positions: Sequence[float], t: Optional[float] = None) -> None:
+        t = time.monotonic() if t is None else t
+        with self._lock:
+            for joint, q in zip(self.joints, positions):
+                joint.axis.set_command(float(q), t)
+
+    def enable(self) -> None:
+        with self._lock:
+            for joint in self.joints:
+                joint.axis.enable()
+
+    def disable(self) -> None:
+        with self._lock:
+            for joint in self.joints:
+                joint.axis.disable()
+
+    def recover(self) -> List[str]:
+        """Reset faults and re-enable (no jump); a lost joint whose heartbeat is back is taken
+        back. Returns what could not be recovered."""
+        now, problems = time.monotonic(), []
+        with self._lock:
+            for joint in self.joints:
+                if now - joint.heartbeat > self.cfg.heartbeat_timeout:
+                    problems.append(f'node {joint.id}: no heartbeat')
+                    continue
+                joint.lost = False
+                joint.error = ''
+                joint.axis.recover()
+        self._event('recover')
+        return problems
+
+    def wait(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Wait (by cycles) until ``predicate()`` or ``timeout`` [s]."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(self.cfg.sync_period)
+        return True
+
+    def all_enabled(self) -> bool:
+        return all(j.axis.enabled for j in self.joints)
+
+    # ------------------------------------------------------------ shutdown
+    def shutdown(self, timeout: float = 0.04) -> None:
+        """Quick stop, then disable voltage, then NMT pre-operational (each phase waits for the
+        drives' statusword at most ``timeout`` [s])."""
+        if self.network is None:
+            return
+        running = self._thread is not None and self._thread.is_alive()
+        if running and self.joints:
+            self._event('quick stop')
+            with self._lock:
+                for joint in self.joints:
+                    joint.axis.stop('quick_stop')
+            self.wait(lambda: all(j.axis.state != cia402.OPERATION_ENABLED or j.lost
+                                  for j in self.joints), timeout)
+            self._event('disable voltage')
+            with self._lock:
+                for joint in self.joints:
+                    joint.axis.stop('disable')
+            self.wait(lambda: all(j.axis.state in (cia402.SWITCH_ON_DISABLED, cia402.FAULT)
+                                  or j.lost for j in self.joints), timeout)
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(1.0)
+            self._thread = None
+        for joint in self.joints:
+            joint.node.nmt.state = 'PRE-OPERATIONAL'
+        if self.joints:
+            self._event('NMT pre-operational')
+
+    def close(self) -> None:
+        """Shut down (if not yet) and release the bus."""
+        if self.network is None:
+            return
+        self.shutdown()
+        try:
+            self.network.disconnect()
+        finally:
+            self.network = None
+
+    def stats(self) -> Dict[str, Any]:
+        """SYNC period error p50/p99 [us] over the recorded SYNCs, missed and late cycles."""
+        import numpy as np
+        t = np.asarray(self.sync_times[-60000:])
+        err = np.abs(np.diff(t) - self.cfg.sync_period) * 1e6 if len(t) > 2 else np.zeros(1)
+        return {'syncs': self.syncs, 'late': self.late,
+                'missed': sum(j.missed for j in self.joints),
+                'sync_err_p50_us': float(np.percentile(err, 50)),
+                'sync_err_p99_us': float(np.percentile(err, 99)),
+                'sync_err_max_us': float(err.max())}

@@ -1,0 +1,252 @@
+"""``drive_bridge``: CiA 402 joint drives over CANopen behind the same topics as ``sim_bridge``.
+
+Publishes ``joint_states`` (sensor_msgs/JointState, stamped at the SYNC: position = link encoder
+0x60E4 [rad], velocity 0x606C [rad/s], effort = joint torque [Nm] from ``effort_source``:
+``dual_encoder`` K_t (motor angle / N - link angle), or ``torque_actual`` 0x6077 scaled) and
+``/diagnostics``; subscribes ``position_command`` (std_msgs/Float64MultiArray, one entry per
+joint). Services (std_srvs/Trigger, as ros2_canopen's): ``~/recover`` (fault reset, re-enable
+from the actual position), ``~/enable``, ``~/disable``.
+
+The bus work is :class:`collab_joint_force.drive.master.DriveMaster` (python-canopen), the
+per-joint rules :class:`collab_joint_force.core.cia402.Axis`; this node declares parameters,
+converts messages and publishes. A joint whose heartbeat is lost is left out of
+``joint_states`` (the controller's watchdog then holds) and its diagnostics go ERROR until
+``~/recover``. On SIGINT/SIGTERM ``close()`` runs the shutdown sequence: quick stop, disable
+voltage, NMT pre-operational. A bring-up failure prints one line naming the node id and the
+object and exits with code 2; nothing has been enabled then.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, List, Optional, Tuple
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from collab_joint_force import qos
+from collab_joint_force.conversions import MessageError, float_array, sec_to_stamp
+from collab_joint_force.core.cia402 import Envelope, Sample, Scaling
+from collab_joint_force.drive.master import (DriveError, DriveMaster, EFFORT_SOURCES,
+                                             interpolation_period, MasterConfig)
+from collab_joint_force.drive.sim import EDS
+from collab_joint_force.nodes.runtime import diagnostic_array, run, Throttle
+from collab_joint_force.params import Config, NodeParameters, Param
+
+SCHEMA = [
+    Param('joint_names', ['joint1'], 'one name per drive, in node_ids order', read_only=True),
+    Param('interface', 'socketcan', 'python-can interface: socketcan on a robot; virtual, '
+          'udp_multicast for tests', read_only=True),
+    Param('channel', 'can0', 'python-can channel (can0; a name for virtual; a multicast group '
+          'for udp_multicast)', read_only=True),
+    Param('bitrate', 1000000, 'CAN bit rate (SocketCAN: set by ip link)', 'bit/s', 10000,
+          1000000, read_only=True),
+    Param('node_ids', [1], 'CANopen node id of each joint drive (1-127)', read_only=True),
+    Param('eds', '', "the drives' EDS/DCF file ('' = the package's simulated drive)",
+          read_only=True),
+    Param('sync_period', 0.002, 'SYNC period, also written to 0x60C2 (the paper: 2 ms)', 's',
+          2.5e-4, 0.1, read_only=True),
+    Param('heartbeat_period', 0.05, 'producer heartbeat time written to 0x1017', 's', 0.001,
+          10.0, read_only=True),
+    Param('heartbeat_timeout', 0.2, 'no heartbeat for this long: the joint is lost', 's',
+          0.002, 60.0, read_only=True),
+    Param('sdo_timeout', 0.3, 'SDO response timeout at bring-up', 's', 0.01, 10.0,
+          read_only=True),
+    Param('motor_cpr', 131072, 'motor encoder increments per motor revolution (position '
+          'units of 0x6064, 0x607A)', '', 1, 2 ** 31 - 1, read_only=True),
+    Param('link_cpr', 2097152, 'link encoder increments per revolution (0x60E4:1)', '', 1,
+          2 ** 31 - 1, read_only=True),
+    Param('gear_ratio', 100.0, 'gear ratio N (motor turns per link turn)', '', 1e-3, 1e4,
+          read_only=True),
+    Param('rated_torque', 0.4, 'rated motor torque 0x6076 (0x6077 is in 1/1000 of it)', 'Nm',
+          1e-6, 1e4, read_only=True),
+    Param('polarity', 1, '+1, or -1 when the drive counts the other way', '', -1, 1,
+          read_only=True),
+    Param('motor_offset', 0, 'motor increments at link angle 0', '', -2 ** 31, 2 ** 31 - 1,
+          read_only=True),
+    Param('link_offset', 0, 'link increments at link angle 0', '', -2 ** 31, 2 ** 31 - 1,
+          read_only=True),
+    Param('transmission_stiffness', 1.0e4, 'K_t of the dual_encoder joint torque', 'Nm/rad',
+          1.0, 1e8, read_only=True),
+    Param('effort_source', 'dual_encoder', 'effort: dual_encoder = K_t (theta / N - q); '
+          'torque_actual = 0x6077 scaled', read_only=True, choices=EFFORT_SOURCES),
+    Param('q_min', -math.pi, 'lowest target position (envelope)', 'rad', -2 * math.pi,
+          2 * math.pi, read_only=True),
+    Param('q_max', math.pi, 'highest target position (envelope)', 'rad', -2 * math.pi,
+          2 * math.pi, read_only=True),
+    Param('max_step', 0.002, 'largest target change per SYNC (envelope; 1 rad/s at 2 ms)',
+          'rad', 1e-6, 0.1, read_only=True),
+    Param('command_timeout', 0.1, 'no command for this long: hold the position and say so',
+          's', 1e-3, 60.0, read_only=True),
+]
+
+
+def validate(cfg: Config) -> List[str]:
+    """Whole-configuration check."""
+    reasons = []
+    ids = cfg['node_ids']
+    if not ids or any(isinstance(i, bool) or not isinstance(i, int) or not 1 <= i <= 127
+                      for i in ids):
+        reasons.append(f'node_ids must be CANopen node ids 1-127, got {list(ids)}')
+    elif len(set(ids)) != len(ids):
+        reasons.append(f'node_ids repeat an id: {list(ids)}')
+    if len(cfg['joint_names']) != len(ids):
+        reasons.append(f"joint_names ({len(cfg['joint_names'])}) and node_ids ({len(ids)}) "
+                       'must have one entry per joint')
+    if cfg['polarity'] == 0:
+        reasons.append('polarity must be +1 or -1, got 0')
+    if cfg['q_min'] >= cfg['q_max']:
+        reasons.append(f"q_min {cfg['q_min']:g} must be below q_max {cfg['q_max']:g} rad")
+    try:
+        interpolation_period(cfg['sync_period'])
+    except ValueError as exc:
+        reasons.append(str(exc))
+    if cfg['heartbeat_timeout'] <= cfg['heartbeat_period']:
+        reasons.append('heartbeat_timeout must exceed heartbeat_period')
+    return reasons
+
+
+def master_config(cfg: Config) -> MasterConfig:
+    """The bus side of a node configuration."""
+    scaling = Scaling(cfg['motor_cpr'], cfg['link_cpr'], cfg['gear_ratio'], cfg['rated_torque'],
+                      cfg['polarity'], cfg['motor_offset'], cfg['link_offset'],
+                      cfg['transmission_stiffness'])
+    return MasterConfig(cfg['interface'], cfg['channel'], cfg['bitrate'],
+                        tuple(cfg['node_ids']), cfg['eds'] or EDS, cfg['sync_period'],
+                        cfg['heartbeat_period'], cfg['heartbeat_timeout'], cfg['sdo_timeout'],
+                        scaling, Envelope(cfg['q_min'], cfg['q_max'], cfg['max_step']),
+                        cfg['command_timeout'], cfg['effort_source'])
+
+
+class DriveBridge(Node):
+    """The bridge; raises :class:`DriveError` when bring-up fails (nothing enabled)."""
+
+    def __init__(self, node_name: str = 'drive_bridge', **node_kwargs: Any) -> None:
+        super().__init__(node_name, **node_kwargs)
+        self.params = NodeParameters(self, SCHEMA, validate)
+        cfg = self.params.values
+        self.names = list(cfg['joint_names'])
+        self.published = 0
+        self.latency: List[float] = []        # s from SYNC to the command's arrival
+        self._bad = Throttle(1.0)
+        self._last_reason = ''
+        self.js_pub = self.create_publisher(JointState, 'joint_states', qos.CONTROL_PUB)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+        self.master = DriveMaster(master_config(cfg), self._on_state)
+        try:
+            self.master.open()
+            self.master.bring_up()
+        except DriveError:
+            self.master.close()
+            self.destroy_node()
+            raise
+        self.cmd_sub = self.create_subscription(Float64MultiArray, 'position_command',
+                                                self._on_command, qos.CONTROL_SUB)
+        self.create_service(Trigger, '~/recover', self._srv(self._recover))
+        self.create_service(Trigger, '~/enable', self._srv(self._enable))
+        self.create_service(Trigger, '~/disable', self._srv(self._disable))
+        self.create_timer(1.0, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.master.start()
+
+    # ---------------------------------------------------------------- bus -> ROS
+    def _on_state(self, stamp: float, samples: List[Tuple[int, Sample]]) -> None:
+        js = JointState()
+        sec_to_stamp(stamp, js.header.stamp)
+        js.name = [self.names[i] for i, _ in samples]
+        js.position = [s.position for _, s in samples]
+        js.velocity = [s.velocity for _, s in samples]
+        js.effort = [self.master.effort(s) for _, s in samples]
+        self.js_pub.publish(js)
+        self.published += 1
+
+    # ---------------------------------------------------------------- ROS -> bus
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        self.latency.append(time.monotonic() - self.master.sync_mono)
+        if len(self.latency) > 100000:
+            del self.latency[:50000]
+        try:
+            q = float_array(msg, len(self.names), 'position_command')
+        except MessageError as exc:
+            self._last_reason = str(exc)
+            if self._bad.hit(time.monotonic()):
+                self.get_logger().warning(str(exc))
+            return
+        self.master.set_command([float(v) for v in q])
+
+    @staticmethod
+    def _srv(fn: Any) -> Any:
+        def handler(request: Any, response: Any) -> Any:
+            response.success, response.message = fn()
+            return response
+        return handler
+
+    def _recover(self) -> Tuple[bool, str]:
+        problems = self.master.recover()
+        return (not problems, '; '.join(problems) or 'fault reset, enabling from the actual '
+                'position')
+
+    def _enable(self) -> Tuple[bool, str]:
+        self.master.enable()
+        return True, 'enabling from the actual position'
+
+    def _disable(self) -> Tuple[bool, str]:
+        self.master.disable()
+        return True, 'quick stop, then disable voltage'
+
+    # ---------------------------------------------------------------- diagnostics
+    def joint_status(self, i: int) -> Tuple[int, str]:
+        """(level, message) of joint ``i``: 2 ERROR lost/fault, 1 WARN stale/limited/off."""
+        j = self.master.joints[i]
+        if j.lost:
+            return 2, f'node {j.id}: heartbeat lost, joint_states stopped (~/recover)'
+        if j.axis.state in ('FAULT', 'FAULT REACTION ACTIVE'):
+            return 2, f'node {j.id}: fault {j.error or "(error code unknown)"}, holding'
+        if not j.axis.enabled:
+            return 1, f'node {j.id}: {j.axis.state.lower()}'
+        if j.axis.stale:
+            return 1, f'node {j.id}: command stale, holding the position'
+        return 0, self._last_reason or 'operation enabled'
+
+    def _publish_diagnostics(self) -> None:
+        stamp = self.get_clock().now().to_msg()
+        arr = DiagnosticArray()
+        arr.header.stamp = stamp
+        stats = self.master.stats()
+        for i, j in enumerate(self.master.joints):
+            level, message = self.joint_status(i)
+            values = {'node_id': j.id, 'state': j.axis.state, 'error': j.error,
+                      'emcy': j.emcy_count, 'missed_cycles': j.missed,
+                      'limited': j.axis.limited, 'syncs': stats['syncs'],
+                      'sync_err_p99_us': f"{stats['sync_err_p99_us']:.0f}"}
+            arr.status += diagnostic_array(stamp, f'{self.get_name()}: {self.names[i]}',
+                                           f'canopen/{j.id}', level, message, values).status
+        self.diag_pub.publish(arr)
+
+    def close(self) -> None:
+        """Quick stop, disable voltage, NMT pre-operational; release the bus."""
+        self.master.close()
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """``ros2 run collab_joint_force drive_bridge [--ros-args ...]``."""
+    def factory(ns: Any) -> DriveBridge:
+        try:
+            return DriveBridge()
+        except DriveError as exc:
+            print(f'drive_bridge: {exc}', file=sys.stderr)
+            raise SystemExit(2) from None
+    try:
+        return run(factory, 'CiA 402 drives over CANopen (python-canopen).', argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
