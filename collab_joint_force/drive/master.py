@@ -22,6 +22,7 @@ then SYNC. The drives answer with their TPDOs; once a joint's TPDOs of this SYNC
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import logging
 import threading
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
@@ -40,6 +41,16 @@ REQUIRED = ((0x6040, 0, 'controlword'), (0x6041, 0, 'statusword'),
 RPDO1 = ((0x6040, 0), (0x607A, 0))
 TPDOS = (((0x6041, 0), (0x6064, 0), (0x6077, 0)), ((0x606C, 0), (0x60E4, 1)))
 EFFORT_SOURCES = ('dual_encoder', 'torque_actual')
+NOTIFIER_CYCLE = 0.1   # s, python-canopen's receive poll: bounds how long closing the bus takes
+
+
+def _not_our_abort(record: logging.LogRecord) -> bool:
+    """python-canopen logs the abort it sends after an SDO timeout; :class:`DriveError` says
+    it in one line already."""
+    return not str(record.msg).startswith('Transfer aborted by client')
+
+
+logging.getLogger('canopen.sdo.client').addFilter(_not_our_abort)
 
 
 class DriveError(RuntimeError):
@@ -120,6 +131,7 @@ class DriveMaster:
         if not self.cfg.interface or not self.cfg.channel:
             raise DriveError('interface and channel must be set (e.g. socketcan / can0)')
         self.network = canopen.Network()
+        self.network.NOTIFIER_CYCLE = NOTIFIER_CYCLE
         try:
             self.network.connect(interface=self.cfg.interface, channel=self.cfg.channel,
                                  bitrate=self.cfg.bitrate)

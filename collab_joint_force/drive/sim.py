@@ -20,18 +20,20 @@ omit objects from the dictionary.
 from __future__ import annotations
 
 import argparse
+from collections import deque
 from dataclasses import dataclass, field
 import math
 import os
 import random
 import sys
 import threading
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple
 
 from collab_joint_force.core import cia402
 from collab_joint_force.core.cia402 import Scaling
 from collab_joint_force.core.plant import FlexibleJointPlant, PlantConfig
 
+NOTIFIER_CYCLE = 0.1   # s, python-canopen's receive poll: bounds how long closing the bus takes
 EDS = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'eds', 'cia402_joint.eds')
 
 
@@ -79,6 +81,7 @@ class DriveSim:
         self.syncs = 0
         self.dropped = 0
         self.max_target_jump = 0.0       # largest |target - actual| seen while enabled
+        self.targets: Deque[float] = deque(maxlen=20000)   # targets applied, rad
         self.log: List[str] = []         # state changes and faults, for tests and humans
         self._rng = random.Random(self.faults.seed)
         self._lock = threading.Lock()
@@ -190,6 +193,7 @@ class DriveSim:
                 self.raise_fault(0x8611)
             else:
                 self.hold = target
+                self.targets.append(target)
         self.plant.step(self.period(), self.hold)
 
     # ------------------------------------------------------------ state machine
@@ -206,18 +210,19 @@ class DriveSim:
         self.log.append(f'{self.state} -> {new} (controlword 0x{cw:04X})')
         self.state = new
 
-    def raise_fault(self, code: int) -> None:
-        """Enter Fault with ``code`` (0x603F), send the EMCY, brake."""
+    def raise_fault(self, code: int, emcy: bool = True) -> None:
+        """Enter Fault with ``code`` (0x603F), send the EMCY (unless not ``emcy``), brake."""
         self.error_code = code
         self.hold = self.plant.measure().position
         self.log.append(f'{self.state} -> {cia402.FAULT} ({cia402.describe_error(code)})')
         self.state = cia402.FAULT
-        self.node.emcy.send(code, 0x01)
+        if emcy:
+            self.node.emcy.send(code, 0x01)
 
-    def inject_fault(self, code: int) -> None:
+    def inject_fault(self, code: int, emcy: bool = True) -> None:
         """Raise a fault from another thread (tests)."""
         with self._lock:
-            self.raise_fault(code)
+            self.raise_fault(code, emcy)
 
     def stop_heartbeat(self) -> None:
         self.node.nmt.stop_heartbeat()
@@ -276,6 +281,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(f'drive_sim: node id {args.node_id} outside 1-127', file=sys.stderr)
         return 2
     network = canopen.Network()
+    network.NOTIFIER_CYCLE = NOTIFIER_CYCLE
     try:
         network.connect(interface=args.interface, channel=args.channel, bitrate=args.bitrate)
     except Exception as exc:   # python-can raises many types for a bad interface or channel
