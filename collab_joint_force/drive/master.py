@@ -90,7 +90,7 @@ class Joint:
         self.node = node
         self.axis = axis
         self.raw: Dict[Tuple[int, int], int] = {}
-        self.rx = 0                  # TPDOs received since the last SYNC
+        self.rx: set = set()         # COB-IDs of the TPDOs received since the last SYNC
         self.fresh = False
         self.heartbeat = time.monotonic()
         self.nmt_state = 0
@@ -254,8 +254,10 @@ class DriveMaster:
         with self._lock:
             for var in pdo.map:
                 joint.raw[(var.index, var.subindex)] = var.raw
-            joint.rx += 1
-            if joint.rx < len(TPDOS):
+            if pdo.cob_id in joint.rx:   # a late one of the last cycle, or repeated
+                return
+            joint.rx.add(pdo.cob_id)
+            if len(joint.rx) < len(TPDOS):
                 return
             was_fault = joint.axis.state == cia402.FAULT
             joint.axis.update(self._sample(joint))
@@ -311,9 +313,9 @@ class DriveMaster:
         now = time.monotonic()
         with self._lock:
             for joint in self.joints:
-                if self.syncs and joint.rx < len(TPDOS) and not joint.lost:
+                if self.syncs and len(joint.rx) < len(TPDOS) and not joint.lost:
                     joint.missed += 1
-                joint.rx = 0
+                joint.rx = set()
                 if not joint.lost and now - joint.heartbeat > self.cfg.heartbeat_timeout:
                     joint.lost = True
                     joint.axis.frozen = True

@@ -56,7 +56,8 @@ class DriveSim:
 
     def __init__(self, network: Any, node_id: int, plant: Optional[FlexibleJointPlant] = None,
                  scaling: Scaling = Scaling(), faults: Optional[SimFaults] = None,
-                 eds: str = EDS, following_window: float = 0.05) -> None:
+                 eds: str = EDS, following_window: float = 0.05,
+                 record_truth: bool = False) -> None:
         import canopen
         self.node_id = node_id
         self.plant = plant if plant is not None else FlexibleJointPlant(PlantConfig())
@@ -82,6 +83,9 @@ class DriveSim:
         self.dropped = 0
         self.max_target_jump = 0.0       # largest |target - actual| seen while enabled
         self.targets: Deque[float] = deque(maxlen=20000)   # targets applied, rad
+        #: per SYNC when ``record_truth``: (plant time, contact force [Nm], q, tau_ext)
+        self.truth: Optional[List[Tuple[float, float, float, float]]] = \
+            [] if record_truth else None
         self.log: List[str] = []         # state changes and faults, for tests and humans
         self._rng = random.Random(self.faults.seed)
         self._lock = threading.Lock()
@@ -195,6 +199,15 @@ class DriveSim:
                 self.hold = target
                 self.targets.append(target)
         self.plant.step(self.period(), self.hold)
+        if self.truth is not None:
+            g = self.plant.truth()
+            self.truth.append((g.t, g.contact_force, g.q, g.tau_ext))
+
+    def save_truth(self, path: str) -> None:
+        """Write the recorded ground truth as .npz (t, contact_force, q, tau_ext)."""
+        import numpy as np
+        a = np.asarray(self.truth or [], dtype=float).reshape(-1, 4)
+        np.savez(path, t=a[:, 0], contact_force=a[:, 1], q=a[:, 2], tau_ext=a[:, 3])
 
     # ------------------------------------------------------------ state machine
     def _apply_controlword(self, cw: int) -> None:
@@ -257,6 +270,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--tpdo-delay', type=float, default=0.0, help='s')
     p.add_argument('--refuse-mode', action='store_true')
     p.add_argument('--omit', type=_int, nargs='*', default=[], help='object indices')
+    p.add_argument('--truth-out', default='', help='write the ground truth per SYNC (t, '
+                   'contact_force, q, tau_ext) to this .npz on exit')
     return p
 
 
@@ -293,7 +308,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     try:
         sim = DriveSim(network, args.node_id,
                        make_plant(args.q0, args.surface_position, args.surface_stiffness),
-                       faults=faults, eds=args.eds)
+                       faults=faults, eds=args.eds, record_truth=bool(args.truth_out))
     except Exception as exc:
         print(f'drive_sim: node {args.node_id}: {exc}'.splitlines()[0], file=sys.stderr)
         network.disconnect()
@@ -305,6 +320,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     stop.wait()
     sim.close()
     network.disconnect()
+    if args.truth_out:
+        sim.save_truth(args.truth_out)
     return 0
 
 

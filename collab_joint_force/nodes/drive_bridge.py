@@ -24,6 +24,7 @@ import time
 from typing import Any, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -38,6 +39,8 @@ from collab_joint_force.drive.master import (DriveError, DriveMaster, EFFORT_SOU
 from collab_joint_force.drive.sim import EDS
 from collab_joint_force.nodes.runtime import diagnostic_array, run, Throttle
 from collab_joint_force.params import Config, NodeParameters, Param
+
+SWITCH_INTERVAL = 2e-4   # s, sys.setswitchinterval of the drive_bridge process
 
 SCHEMA = [
     Param('joint_names', ['joint1'], 'one name per drive, in node_ids order', read_only=True),
@@ -219,12 +222,17 @@ class DriveBridge(Node):
         arr = DiagnosticArray()
         arr.header.stamp = stamp
         stats = self.master.stats()
+        lat = np.asarray(self.latency[-30000:] or [math.nan]) * 1e6
+        timing = {'syncs': stats['syncs'], 'late_cycles': stats['late'],
+                  'sync_err_p50_us': f"{stats['sync_err_p50_us']:.0f}",
+                  'sync_err_p99_us': f"{stats['sync_err_p99_us']:.0f}",
+                  'command_after_sync_p50_us': f'{np.percentile(lat, 50):.0f}',
+                  'command_after_sync_p99_us': f'{np.percentile(lat, 99):.0f}'}
         for i, j in enumerate(self.master.joints):
             level, message = self.joint_status(i)
             values = {'node_id': j.id, 'state': j.axis.state, 'error': j.error,
                       'emcy': j.emcy_count, 'missed_cycles': j.missed,
-                      'limited': j.axis.limited, 'syncs': stats['syncs'],
-                      'sync_err_p99_us': f"{stats['sync_err_p99_us']:.0f}"}
+                      'limited': j.axis.limited, **timing}
             arr.status += diagnostic_array(stamp, f'{self.get_name()}: {self.names[i]}',
                                            f'canopen/{j.id}', level, message, values).status
         self.diag_pub.publish(arr)
@@ -242,6 +250,9 @@ def main(argv: Optional[List[str]] = None) -> int:
         except DriveError as exc:
             print(f'drive_bridge: {exc}', file=sys.stderr)
             raise SystemExit(2) from None
+    # the SYNC thread must get the GIL back within a fraction of a cycle when its sleep ends,
+    # not after CPython's default 5 ms switch interval
+    sys.setswitchinterval(SWITCH_INTERVAL)
     try:
         return run(factory, 'CiA 402 drives over CANopen (python-canopen).', argv)
     except SystemExit as exc:
