@@ -144,12 +144,14 @@ def test_emcy_fault_holds_and_recover_re_enables_without_jump(rig: Rig) -> None:
     master.set_command([0.5])                     # ignored while faulted
     master.wait(lambda: False, 0.05)
     assert joint.axis.state == cia402.FAULT and abs(sim.plant.measure().position - 0.2) < 1e-3
+    n = len(sim.targets)
+    actual = sim.plant.measure().position
     assert master.recover() == []
     assert _enabled(rig), sim.log
     assert 'FAULT -> SWITCH ON DISABLED (controlword 0x0080)' in sim.log
-    n = len(sim.targets)
     master.wait(lambda: len(sim.targets) > n + 3, 1.0)
-    assert abs(sim.targets[n] - 0.2) < 0.003      # first target after recover: the actual one
+    assert abs(sim.targets[n] - actual) < 1e-4    # first target after recover: the actual one
+    assert abs(sim.targets[n + 1] - actual) <= 0.002 + 1e-6   # then one step at a time
 
 
 def test_fault_bit_without_emcy_reads_0x603f(rig: Rig) -> None:
@@ -218,3 +220,30 @@ def test_bad_inputs_fail_with_one_line_and_nothing_moves(
     message = str(info.value)
     assert expected in message and '\n' not in message, message
     assert sim.state == cia402.SWITCH_ON_DISABLED and not sim.targets
+
+
+def test_two_joints_one_lost_the_other_goes_on(rig: Rig) -> None:
+    rig.sim(NODE, q0=0.2)
+    other = rig.sim(NODE + 1, q0=-0.3)
+    master = rig.up(node_ids=(NODE, NODE + 1), heartbeat_timeout=0.15)
+    assert _enabled(rig)
+    assert master.wait(lambda: rig.states and len(rig.states[-1]) == 2, 1.0)
+    positions = [s.position for _, s in rig.states[-1]]
+    assert abs(positions[0] - 0.2) < 1e-3 and abs(positions[1] + 0.3) < 1e-3
+    other.stop_heartbeat()
+    assert master.wait(lambda: master.joints[1].lost, 1.0)
+    n = len(rig.states)
+    assert master.wait(lambda: len(rig.states) > n + 10, 1.0)
+    assert all([i for i, _ in samples] == [0] for samples in rig.states[n + 1:])
+
+
+def test_effort_sources(rig: Rig) -> None:
+    sim = rig.sim(q0=0.0)
+    master = rig.up()
+    assert master.wait(lambda: bool(rig.states), 1.0)
+    sample = rig.states[-1][0][1]
+    gravity = 1.5 * 9.81 * 0.25                  # m g L at q = 0, the default plant
+    assert abs(master.effort(sample) - gravity) < 0.1                  # dual encoder
+    master.cfg.effort_source = 'torque_actual'
+    assert abs(master.effort(sample) - gravity) < 0.1                  # 0x6077, 0.04 Nm steps
+    assert abs(sim.plant.truth().tau_j - gravity) < 0.05

@@ -103,7 +103,8 @@ def test_axis_no_jump_enable_then_steps_toward_command() -> None:
     axis.update(_sample(cia402.SWITCHED_ON, 0.2))
     assert axis.output(0.0) == (cia402.CW_ENABLE_OPERATION, 0.2)
     axis.update(_sample(cia402.OPERATION_ENABLED, 0.2))
-    cw, target = axis.output(0.002)
+    assert axis.output(0.002) == (cia402.CW_ENABLE_OPERATION, 0.2)   # first: the actual one
+    cw, target = axis.output(0.003)
     assert cw == cia402.CW_ENABLE_OPERATION and target == pytest.approx(0.21)
     for k in range(100):
         axis.set_command(0.5, 0.004 + 0.002 * k)
@@ -114,6 +115,7 @@ def test_axis_no_jump_enable_then_steps_toward_command() -> None:
 def test_axis_command_timeout_holds() -> None:
     axis = Axis(Envelope(-3.0, 3.0, 1.0), command_timeout=0.1)
     axis.update(_sample(cia402.OPERATION_ENABLED, 0.0))
+    assert axis.output(0.0)[1] == 0.0
     axis.set_command(0.3, 0.0)
     assert axis.output(0.05)[1] == pytest.approx(0.3) and not axis.stale
     axis.set_command(0.3, 0.0)

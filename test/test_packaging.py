@@ -21,8 +21,8 @@ import pytest
 REPO = pathlib.Path(__file__).resolve().parents[1]
 PKG = 'collab_joint_force'
 NODES = ['sim_bridge', 'observer', 'impedance_controller', 'recorder']
-TOOLS = ['player', 'bag', 'demo']   # need an argument (a bag) or run a job: --help only
-EXECUTABLES = NODES + TOOLS
+TOOLS = ['player', 'bag', 'demo', 'drive_sim']   # need an argument or run a job: --help only
+EXECUTABLES = NODES + TOOLS + ['drive_bridge']   # drive_bridge needs a CAN bus and a drive
 COPY_IGNORE = shutil.ignore_patterns('.venv', 'build', 'install', 'log', 'out', '.git',
                                      '__pycache__', '*.egg-info', '.pytest_cache')
 
@@ -56,6 +56,8 @@ def test_layout(install_tree: pathlib.Path) -> None:
         assert (share / 'config' / f'{node}.yaml').is_file(), f'config/{node}.yaml missing'
     assert (share / 'scenarios' / 'paper_4_1.yaml').is_file(), 'scenario files missing'
     assert (share / 'msg_defs/sensor_msgs/msg/JointState.msg').is_file()
+    assert (share / 'eds' / 'cia402_joint.eds').is_file(), 'the simulated drive EDS missing'
+    assert (_site_packages(install_tree) / PKG / 'drive' / 'eds' / 'cia402_joint.eds').is_file()
     assert (_site_packages(install_tree) / PKG / 'core' / 'observer.py').is_file()
     for exe in EXECUTABLES:
         path = install_tree / 'lib' / PKG / exe

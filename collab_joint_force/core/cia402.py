@@ -375,8 +375,10 @@ class Axis:
             self.target = None
             self.controlword = cw
             return cw, actual
-        if self.target is None:             # first enabled cycle: no jump
+        if self.target is None:             # first enabled cycle: the actual position
             self.target = actual
+            self.controlword = cw
+            return cw, actual
         self.stale = t - self._command_t > self.command_timeout
         if self._command is not None and not self.stale and not self.frozen:
             self.target, limited = self.envelope.limit(self._command, self.target)
