@@ -178,3 +178,72 @@ def test_bad_input_one_line_exit_2(params: tuple, expected: str) -> None:
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert proc.returncode == 2, proc.stderr
     assert len(lines) == 1 and expected in lines[0], proc.stderr
+
+
+def _lines(proc: subprocess.Popen) -> Any:
+    """A queue of ``proc``'s output lines, filled by a reader thread."""
+    import queue
+    import threading
+    q: Any = queue.Queue()
+
+    def pump() -> None:
+        for line in proc.stdout:
+            q.put(line.rstrip('\n'))
+    threading.Thread(target=pump, daemon=True).start()
+    return q
+
+
+def _until(q: Any, text: str, timeout: float) -> str:
+    import queue
+    import time
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            line = q.get(timeout=max(0.01, deadline - time.monotonic()))
+        except queue.Empty:
+            raise AssertionError(f'{text!r} not seen within {timeout} s') from None
+        if text in line:
+            return line
+
+
+def test_sigint_of_the_process_stops_the_drive_within_100_ms() -> None:
+    """drive_sim and drive_bridge as processes on udp_multicast; the sim prints each
+    transition with its CLOCK_MONOTONIC time (system-wide), so the sequence is timed from
+    the signal to the drive's NMT pre-operational as the drive saw it."""
+    import random
+    import signal
+    import time
+    group = f'239.74.{random.randint(1, 254)}.{random.randint(1, 254)}'
+    env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED='1')
+    sim = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.drive.sim',
+                            '--interface', 'udp_multicast', '--channel', group],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    bridge = None
+    try:
+        out = _lines(sim)
+        _until(out, 'drive_sim: node 1 on', 30.0)
+        bridge = subprocess.Popen(
+            [sys.executable, '-m', 'collab_joint_force.nodes.drive_bridge', '--ros-args',
+             '-p', 'interface:=udp_multicast', '-p', f'channel:={group}'],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+        _until(out, 'SWITCHED ON -> OPERATION ENABLED', 30.0)
+        time.sleep(0.3)    # let it run some cycles (no predicate: it is the steady state)
+        t_signal = time.monotonic()
+        bridge.send_signal(signal.SIGINT)
+        quick = _until(out, 'OPERATION ENABLED -> QUICK STOP ACTIVE', 2.0)
+        disabled = _until(out, 'QUICK STOP ACTIVE -> SWITCH ON DISABLED', 2.0)
+        preop = _until(out, 'NMT PRE-OPERATIONAL', 2.0)
+        assert bridge.wait(timeout=10.0) == 0, bridge.stderr.read()
+        times = [float(line.split()[0]) for line in (quick, disabled, preop)]
+        assert times == sorted(times)
+        print(f'SIGINT to NMT pre-operational: {(times[-1] - t_signal) * 1e3:.1f} ms')
+        assert times[-1] - t_signal < 0.1, f'{(times[-1] - t_signal) * 1e3:.0f} ms'
+    finally:
+        for proc in (bridge, sim):
+            if proc is not None and proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(timeout=5.0)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()

@@ -70,6 +70,10 @@ def rig() -> Iterator[Rig]:
         r.close()
 
 
+def _transitions(sim: DriveSim) -> List[str]:
+    return [e for e in sim.log if '->' in e]
+
+
 def _enabled(rig: Rig) -> bool:
     return rig.master.wait(rig.master.all_enabled, 2.0)
 
@@ -96,9 +100,10 @@ def test_state_machine_to_operation_enabled_without_a_jump(rig: Rig) -> None:
     master = rig.up()
     master.set_command([0.6])                 # far away, sent before the drive is enabled
     assert _enabled(rig), sim.log
-    assert sim.log[:3] == ['SWITCH ON DISABLED -> READY TO SWITCH ON (controlword 0x0006)',
-                           'READY TO SWITCH ON -> SWITCHED ON (controlword 0x0007)',
-                           'SWITCHED ON -> OPERATION ENABLED (controlword 0x000F)']
+    assert _transitions(sim)[:3] == [
+        'SWITCH ON DISABLED -> READY TO SWITCH ON (controlword 0x0006)',
+        'READY TO SWITCH ON -> SWITCHED ON (controlword 0x0007)',
+        'SWITCHED ON -> OPERATION ENABLED (controlword 0x000F)']
     assert master.wait(lambda: len(sim.targets) > 5, 1.0)
     first = sim.targets[0]
     assert abs(first - 0.2) < 1e-4, f'first target {first} rad, joint at 0.2 rad'
@@ -198,8 +203,9 @@ def test_shutdown_sequence_within_100_ms(rig: Rig) -> None:
     names = [e for _, e in master.events]
     assert names[-3:] == ['quick stop', 'disable voltage', 'NMT pre-operational']
     assert elapsed < 0.1, f'shutdown took {elapsed * 1e3:.0f} ms'
-    assert sim.log[-2:] == ['OPERATION ENABLED -> QUICK STOP ACTIVE (controlword 0x0002)',
-                            'QUICK STOP ACTIVE -> SWITCH ON DISABLED (controlword 0x0000)']
+    assert _transitions(sim)[-2:] == [
+        'OPERATION ENABLED -> QUICK STOP ACTIVE (controlword 0x0002)',
+        'QUICK STOP ACTIVE -> SWITCH ON DISABLED (controlword 0x0000)']
     assert master.wait(lambda: sim.node.nmt.state == 'PRE-OPERATIONAL', 1.0)
 
 

@@ -27,6 +27,7 @@ import os
 import random
 import sys
 import threading
+import time
 from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple
 
 from collab_joint_force.core import cia402
@@ -87,9 +88,11 @@ class DriveSim:
         self.truth: Optional[List[Tuple[float, float, float, float]]] = \
             [] if record_truth else None
         self.log: List[str] = []         # state changes and faults, for tests and humans
+        self.echo = False                # also print each entry, with its CLOCK_MONOTONIC time
         self._rng = random.Random(self.faults.seed)
         self._lock = threading.Lock()
         self._operational = False
+        self._nmt_state = ''
         self._period = 0.002
         network.subscribe(0x80, self._on_sync)
         network.subscribe(0, self._on_nmt)
@@ -133,8 +136,17 @@ class DriveSim:
                 self._apply_controlword(od.decode_raw(data))
 
     # ------------------------------------------------------------ NMT, SYNC
+    def _note(self, text: str) -> None:
+        self.log.append(text)
+        if self.echo:
+            print(f'{time.monotonic():.6f} {text}', flush=True)
+
     def _on_nmt(self, can_id: int, data: bytes, timestamp: float) -> None:
-        operational = self.node.nmt.state == 'OPERATIONAL'
+        state = self.node.nmt.state
+        if state != self._nmt_state:
+            self._note(f'NMT {state}')
+            self._nmt_state = state
+        operational = state == 'OPERATIONAL'
         if operational and not self._operational:
             self.node.rpdo.read()
             self.node.tpdo.read()
@@ -220,14 +232,14 @@ class DriveSim:
             self.node.emcy.reset()
         if new != cia402.OPERATION_ENABLED:
             self.hold = self.plant.measure().position    # brake where the joint is
-        self.log.append(f'{self.state} -> {new} (controlword 0x{cw:04X})')
+        self._note(f'{self.state} -> {new} (controlword 0x{cw:04X})')
         self.state = new
 
     def raise_fault(self, code: int, emcy: bool = True) -> None:
         """Enter Fault with ``code`` (0x603F), send the EMCY (unless not ``emcy``), brake."""
         self.error_code = code
         self.hold = self.plant.measure().position
-        self.log.append(f'{self.state} -> {cia402.FAULT} ({cia402.describe_error(code)})')
+        self._note(f'{self.state} -> {cia402.FAULT} ({cia402.describe_error(code)})')
         self.state = cia402.FAULT
         if emcy:
             self.node.emcy.send(code, 0x01)
@@ -313,6 +325,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(f'drive_sim: node {args.node_id}: {exc}'.splitlines()[0], file=sys.stderr)
         network.disconnect()
         return 2
+    sim.echo = True
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

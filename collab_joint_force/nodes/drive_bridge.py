@@ -41,6 +41,7 @@ from collab_joint_force.nodes.runtime import diagnostic_array, run, Throttle
 from collab_joint_force.params import Config, NodeParameters, Param
 
 SWITCH_INTERVAL = 2e-4   # s, sys.setswitchinterval of the drive_bridge process
+SIGNAL_POLL = 0.02       # s, longest the executor waits before a signal is handled
 
 SCHEMA = [
     Param('joint_names', ['joint1'], 'one name per drive, in node_ids order', read_only=True),
@@ -154,8 +155,11 @@ class DriveBridge(Node):
         self.create_service(Trigger, '~/recover', self._srv(self._recover))
         self.create_service(Trigger, '~/enable', self._srv(self._enable))
         self.create_service(Trigger, '~/disable', self._srv(self._disable))
-        self.create_timer(1.0, self._publish_diagnostics,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        # spin_once returns after each callback: Ctrl-C is seen within SIGNAL_POLL, so the
+        # shutdown sequence ends well within 100 ms even with no other traffic
+        self.create_timer(SIGNAL_POLL, lambda: None, clock=steady)
         self.master.start()
 
     # ---------------------------------------------------------------- bus -> ROS
