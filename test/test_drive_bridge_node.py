@@ -40,7 +40,7 @@ def bus() -> Iterator[Any]:
 def _bridge(context: Any, channel: str, **overrides: Any) -> Any:
     from rclpy.parameter import Parameter
     from collab_joint_force.nodes.drive_bridge import DriveBridge
-    params = dict(interface='virtual', channel=channel, node_ids=[NODE], sdo_timeout=0.1)
+    params = dict(interface='virtual', channel=channel, node_ids=[NODE], sdo_timeout=1.0)
     params.update(overrides)
     return DriveBridge(context=context,
                        parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])

@@ -41,7 +41,7 @@ class Rig:
 
     def config(self, **kw: Any) -> MasterConfig:
         base = MasterConfig(interface='virtual', channel=self.channel, node_ids=(NODE,),
-                            eds=EDS, sdo_timeout=0.1)
+                            eds=EDS, sdo_timeout=1.0)   # the 2-core machine is shared
         return dataclasses.replace(base, **kw)
 
     def up(self, start: bool = True, **kw: Any) -> DriveMaster:
@@ -253,3 +253,14 @@ def test_effort_sources(rig: Rig) -> None:
     master.cfg.effort_source = 'torque_actual'
     assert abs(master.effort(sample) - gravity) < 0.1                  # 0x6077, 0.04 Nm steps
     assert abs(sim.plant.truth().tau_j - gravity) < 0.05
+
+
+def test_delayed_tpdos_show_in_the_sync_to_tpdo_time(rig: Rig) -> None:
+    sim = rig.sim(tpdo_delay=0.0008)              # the drive answers 0.8 ms after the SYNC
+    master = rig.up()
+    assert master.wait(lambda: master.syncs > 150, 3.0)
+    stats = master.stats()
+    # measured from the latest SYNC: a frame the loaded machine delays past the next SYNC
+    # reads short, so the bound sits well below 800 us and above the undelayed ~100-200 us
+    assert stats['tpdo_after_sync_p50_us'] > 400.0, stats
+    assert len(rig.states) > 100 and sim.error_code == 0

@@ -211,7 +211,7 @@ def run_loop(bridge: str = 'drive', duration: float = 10.0, period: float = 0.00
         if driver.commands < 50:
             raise RuntimeError(f'the loop did not start; logs in {work}')
         driver.t0 = time.monotonic()
-        states0 = driver.states
+        states0, diag0 = driver.states, dict(driver.diag)
         if counter is not None:
             counter.counting = True
         end = driver.t0 + duration
@@ -226,6 +226,9 @@ def run_loop(bridge: str = 'drive', duration: float = 10.0, period: float = 0.00
             ex.spin_once(timeout_sec=0.05)
         out['joint_states_hz'] = states / elapsed
         out['diagnostics'] = dict(driver.diag)
+        for key in ('syncs', 'missed_cycles', 'late_cycles'):   # over the run (+- 1 s)
+            if key in driver.diag and key in diag0:
+                out[f'{key}_in_run'] = int(driver.diag[key]) - int(diag0[key])
         if counter is not None:
             cycles = max(counter.syncs, 1)
             out['frames_per_cycle'] = counter.frames / cycles

@@ -21,11 +21,12 @@ then SYNC. The drives answer with their TPDOs; once a joint's TPDOs of this SYNC
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 import logging
 import threading
 import time
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Deque, Dict, List, Optional, Sequence, Tuple
 
 from collab_joint_force.core import cia402
 from collab_joint_force.core.cia402 import Axis, Envelope, Sample, Scaling
@@ -98,6 +99,7 @@ class Joint:
         self.error = ''              # 'code meaning' of the last fault, '' when none
         self.emcy_count = 0
         self.missed = 0              # SYNCs whose TPDOs were not all in before the next one
+        self.rx_delay: Deque[float] = deque(maxlen=60000)   # s, SYNC to the last TPDO in
 
     @property
     def id(self) -> int:
@@ -113,6 +115,8 @@ class DriveMaster:
                  ) -> None:
         self.cfg = config
         self.on_state = on_state
+        #: called with each event text (bring-up steps, faults, heartbeat loss, shutdown)
+        self.on_event: Optional[Callable[[str], None]] = None
         self.network: Any = None
         self.joints: List[Joint] = []
         self.events: List[Tuple[float, str]] = []      # (monotonic time, what)
@@ -230,6 +234,8 @@ class DriveMaster:
     # ------------------------------------------------------------ bus callbacks
     def _event(self, what: str) -> None:
         self.events.append((time.monotonic(), what))
+        if self.on_event is not None:
+            self.on_event(what)
 
     def _on_heartbeat(self, joint: Joint, state: int) -> None:
         joint.heartbeat = time.monotonic()
@@ -248,6 +254,7 @@ class DriveMaster:
             return
         if code and not joint.error:
             joint.error = cia402.describe_error(code)
+            self._event(f'node {joint.id}: 0x603F {joint.error}')
 
     def _on_tpdo(self, joint: Joint, pdo: Any) -> None:
         ready: List[Tuple[int, Sample]] = []
@@ -259,6 +266,7 @@ class DriveMaster:
             joint.rx.add(pdo.cob_id)
             if len(joint.rx) < len(TPDOS):
                 return
+            joint.rx_delay.append(time.monotonic() - self.sync_mono)
             was_fault = joint.axis.state == cia402.FAULT
             joint.axis.update(self._sample(joint))
             if joint.axis.state == cia402.FAULT and not was_fault:
@@ -423,7 +431,10 @@ class DriveMaster:
         import numpy as np
         t = np.asarray(self.sync_times[-60000:])
         err = np.abs(np.diff(t) - self.cfg.sync_period) * 1e6 if len(t) > 2 else np.zeros(1)
+        rx = np.asarray([d for j in self.joints for d in j.rx_delay] or [np.nan]) * 1e6
         return {'syncs': self.syncs, 'late': self.late,
+                'tpdo_after_sync_p50_us': float(np.percentile(rx, 50)),
+                'tpdo_after_sync_p99_us': float(np.percentile(rx, 99)),
                 'missed': sum(j.missed for j in self.joints),
                 'sync_err_p50_us': float(np.percentile(err, 50)),
                 'sync_err_p99_us': float(np.percentile(err, 99)),

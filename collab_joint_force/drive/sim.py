@@ -196,8 +196,11 @@ class DriveSim:
             self._send(frames)
 
     def _send(self, frames: Sequence[Tuple[int, bytes]]) -> None:
-        for cob_id, data in frames:
-            self.network.send_message(cob_id, data)
+        try:
+            for cob_id, data in frames:
+                self.network.send_message(cob_id, data)
+        except RuntimeError:     # a delayed send after the bus was closed: nobody listens
+            pass
 
     def _step(self, rx: Optional[Dict[Tuple[int, int], int]]) -> None:
         actual = self.plant.measure().position

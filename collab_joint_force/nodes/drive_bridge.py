@@ -143,6 +143,8 @@ class DriveBridge(Node):
         self.js_pub = self.create_publisher(JointState, 'joint_states', qos.CONTROL_PUB)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
         self.master = DriveMaster(master_config(cfg), self._on_state)
+        self.master.on_event = self._on_event
+        self._stale = False
         try:
             self.master.open()
             self.master.bring_up()
@@ -172,6 +174,13 @@ class DriveBridge(Node):
         js.effort = [self.master.effort(s) for _, s in samples]
         self.js_pub.publish(js)
         self.published += 1
+
+    def _on_event(self, what: str) -> None:
+        # one call site per severity: rclpy refuses a call site that changes severity
+        if any(w in what for w in ('EMCY', 'fault', '0x603F', 'lost')):
+            self.get_logger().error(what)
+        else:
+            self.get_logger().info(what)
 
     # ---------------------------------------------------------------- ROS -> bus
     def _on_command(self, msg: Float64MultiArray) -> None:
@@ -225,11 +234,18 @@ class DriveBridge(Node):
         stamp = self.get_clock().now().to_msg()
         arr = DiagnosticArray()
         arr.header.stamp = stamp
+        stale = any(j.axis.stale for j in self.master.joints)
+        if stale and not self._stale:
+            self.get_logger().warning(f'no position_command for {self.params["command_timeout"]:g}'
+                                      ' s: holding the position')
+        self._stale = stale
         stats = self.master.stats()
         lat = np.asarray(self.latency[-30000:] or [math.nan]) * 1e6
         timing = {'syncs': stats['syncs'], 'late_cycles': stats['late'],
                   'sync_err_p50_us': f"{stats['sync_err_p50_us']:.0f}",
                   'sync_err_p99_us': f"{stats['sync_err_p99_us']:.0f}",
+                  'tpdo_after_sync_p50_us': f"{stats['tpdo_after_sync_p50_us']:.0f}",
+                  'tpdo_after_sync_p99_us': f"{stats['tpdo_after_sync_p99_us']:.0f}",
                   'command_after_sync_p50_us': f'{np.percentile(lat, 50):.0f}',
                   'command_after_sync_p99_us': f'{np.percentile(lat, 99):.0f}'}
         for i, j in enumerate(self.master.joints):
