@@ -4,15 +4,9 @@ No ROS here: ``drive_bridge`` wraps it. The per-joint logic (state machine, no-j
 envelope, command timeout) is :class:`collab_joint_force.core.cia402.Axis`, which knows nothing
 of CAN, so an EtherCAT (CoE) master could drive the same objects.
 
-Bring-up of each node (:meth:`DriveMaster.bring_up`): NMT pre-operational; SDO read of 0x1000
-(a node that does not answer fails here) and of every object used (a drive lacking one fails);
-0x6060 = 8 and 0x6061 read back (a drive refusing cyclic synchronous position fails); 0x60C2
-interpolation period = the SYNC period; 0x1017 heartbeat producer time; PDO mapping (RPDO1:
-controlword 0x6040 + target position 0x607A; TPDO1: statusword 0x6041 + position actual 0x6064
-+ torque actual 0x6077; TPDO2: velocity actual 0x606C + link position 0x60E4:1; all
-synchronous, type 1, the other PDOs disabled); NMT operational. Each failure raises
-:class:`DriveError`, one line naming the node id and the object. BaseNode402 of python-canopen is
-not used for the state machine: its transitions block the caller for up to 0.8 s, a cycle is 2 ms.
+Bring-up (:meth:`DriveMaster.bring_up`) is :mod:`.bringup`: SDO configuration, PDO mapping,
+NMT. BaseNode402 of python-canopen is not used for the state machine: its transitions block the
+caller for up to 0.8 s, a cycle is 2 ms.
 
 The cycle thread, every ``sync_period``: heartbeat check, per joint ``Axis.output`` -> RPDO1,
 then SYNC. The drives answer with their TPDOs; once a joint's TPDOs of this SYNC are in,
@@ -23,39 +17,20 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
-import logging
 import threading
 import time
 from typing import Any, Callable, Deque, Dict, List, Optional, Sequence, Tuple
 
 from collab_joint_force.core import cia402
 from collab_joint_force.core.cia402 import Axis, Envelope, Sample, Scaling
+from collab_joint_force.drive.bringup import (configure, DriveError, interpolation_period,
+                                              map_pdos, TPDOS)
 
-#: (index, subindex, name) every drive must have.
-REQUIRED = ((0x6040, 0, 'controlword'), (0x6041, 0, 'statusword'),
-            (0x6060, 0, 'modes of operation'), (0x6061, 0, 'modes of operation display'),
-            (0x6064, 0, 'position actual value'), (0x606C, 0, 'velocity actual value'),
-            (0x6077, 0, 'torque actual value'), (0x607A, 0, 'target position'),
-            (0x60C2, 1, 'interpolation time period'),
-            (0x60E4, 1, 'additional position actual value (link encoder)'),
-            (0x1017, 0, 'producer heartbeat time'))
-RPDO1 = ((0x6040, 0), (0x607A, 0))
-TPDOS = (((0x6041, 0), (0x6064, 0), (0x6077, 0)), ((0x606C, 0), (0x60E4, 1)))
+__all__ = ['DriveError', 'DriveMaster', 'EFFORT_SOURCES', 'interpolation_period',
+           'MasterConfig']
+
 EFFORT_SOURCES = ('dual_encoder', 'torque_actual')
 NOTIFIER_CYCLE = 0.1   # s, python-canopen's receive poll: bounds how long closing the bus takes
-
-
-def _not_our_abort(record: logging.LogRecord) -> bool:
-    """python-canopen logs the abort it sends after an SDO timeout; :class:`DriveError` says
-    it in one line already."""
-    return not str(record.msg).startswith('Transfer aborted by client')
-
-
-logging.getLogger('canopen.sdo.client').addFilter(_not_our_abort)
-
-
-class DriveError(RuntimeError):
-    """Bring-up failed; the message is one line naming the node and the object."""
 
 
 @dataclass
@@ -73,15 +48,6 @@ class MasterConfig:
     envelope: Envelope = field(default_factory=Envelope)
     command_timeout: float = 0.1
     effort_source: str = 'dual_encoder'
-
-
-def interpolation_period(period: float) -> Tuple[int, int]:
-    """0x60C2 (value, index) with value x 10^index = period, value <= 255."""
-    for index in (-3, -4, -5, -6):
-        value = period / 10.0 ** index
-        if round(value) <= 255 and abs(value - round(value)) < 1e-6:
-            return int(round(value)), index
-    raise ValueError(f'sync_period {period} s has no exact 0x60C2 value')
 
 
 class Joint:
@@ -157,79 +123,18 @@ class DriveMaster:
             self.network.add_node(node)
             node.sdo.RESPONSE_TIMEOUT = self.cfg.sdo_timeout
             joint = Joint(node, Axis(self.cfg.envelope, self.cfg.command_timeout))
-            self._configure(joint)
+            configure(node, self.cfg)
+            map_pdos(node)
+            for pdo in list(node.tpdo.map.values())[:len(TPDOS)]:
+                pdo.add_callback(lambda m, j=joint: self._on_tpdo(j, m))
+            node.nmt.add_heartbeat_callback(lambda state, j=joint: self._on_heartbeat(j, state))
+            node.emcy.add_callback(lambda err, j=joint: self._on_emcy(j, err))
+            self._event(f'node {nid} configured')
             self.joints.append(joint)
         for joint in self.joints:
             joint.heartbeat = time.monotonic()
             joint.node.nmt.state = 'OPERATIONAL'
         self._event('NMT operational')
-
-    def _sdo(self, node: Any, index: int, sub: int, what: str, value: Optional[int] = None
-             ) -> int:
-        from canopen.sdo import SdoAbortedError, SdoCommunicationError
-        where = f'node {node.id}: object 0x{index:04X}:{sub} ({what})'
-        try:
-            obj = node.sdo[index]
-            var = obj[sub] if sub or not hasattr(obj, 'raw') else obj
-            if value is None:
-                return var.raw
-            var.raw = value
-            return value
-        except KeyError:
-            raise DriveError(f'{where} missing from the EDS {self.cfg.eds}') from None
-        except SdoAbortedError as exc:
-            verb = 'refused' if value is not None else 'missing on the drive'
-            raise DriveError(f'{where} {verb}: SDO abort 0x{exc.code:08X}') from None
-        except SdoCommunicationError:
-            raise DriveError(f'{where}: no answer within {self.cfg.sdo_timeout:g} s '
-                             '(SDO timeout): is the node id right and the drive powered?'
-                             ) from None
-
-    def _configure(self, joint: Joint) -> None:
-        node, nid = joint.node, joint.id
-        node.nmt.state = 'PRE-OPERATIONAL'
-        self._sdo(node, 0x1000, 0, 'device type')
-        for index, sub, what in REQUIRED:
-            self._sdo(node, index, sub, what)
-        try:
-            self._sdo(node, 0x6060, 0, 'modes of operation', cia402.MODE_CSP)
-        except DriveError as exc:
-            raise DriveError(f'{exc} (the drive refuses mode 8, cyclic synchronous '
-                             'position)') from None
-        shown = self._sdo(node, 0x6061, 0, 'modes of operation display')
-        if shown != cia402.MODE_CSP:
-            raise DriveError(f'node {nid}: object 0x6061:0 (modes of operation display) '
-                             f'reads {shown} after 0x6060 = 8: the drive refuses mode 8')
-        value, index = interpolation_period(self.cfg.sync_period)
-        self._sdo(node, 0x60C2, 1, 'interpolation time period value', value)
-        self._sdo(node, 0x60C2, 2, 'interpolation time index', index)
-        self._sdo(node, 0x1017, 0, 'producer heartbeat time',
-                  max(1, int(round(self.cfg.heartbeat_period * 1000))))
-        self._map_pdos(joint)
-        node.nmt.add_heartbeat_callback(lambda state, j=joint: self._on_heartbeat(j, state))
-        node.emcy.add_callback(lambda err, j=joint: self._on_emcy(j, err))
-        self._event(f'node {nid} configured')
-
-    def _map_pdos(self, joint: Joint) -> None:
-        from canopen.sdo import SdoAbortedError, SdoCommunicationError
-        node, nid = joint.node, joint.id
-        node.rpdo.read(from_od=True)
-        node.tpdo.read(from_od=True)
-        for pdos, cob_base, layout in ((node.rpdo, 0x200, (RPDO1,)), (node.tpdo, 0x180, TPDOS)):
-            for number, pdo in pdos.map.items():
-                pdo.clear()
-                entries = layout[number - 1] if number <= len(layout) else ()
-                for index, sub in entries:
-                    pdo.add_variable(index, sub)
-                pdo.enabled = bool(entries)
-                pdo.cob_id = cob_base + 0x100 * (number - 1) + nid
-                pdo.trans_type = 1
-            try:
-                pdos.save()
-            except (SdoAbortedError, SdoCommunicationError) as exc:
-                raise DriveError(f'node {nid}: PDO mapping refused: {exc}') from None
-        for pdo in list(node.tpdo.map.values())[:len(TPDOS)]:
-            pdo.add_callback(lambda m, j=joint: self._on_tpdo(j, m))
 
     # ------------------------------------------------------------ bus callbacks
     def _event(self, what: str) -> None:
@@ -429,9 +334,10 @@ class DriveMaster:
     def stats(self) -> Dict[str, Any]:
         """SYNC period error p50/p99 [us] over the recorded SYNCs, missed and late cycles."""
         import numpy as np
-        t = np.asarray(self.sync_times[-60000:])
+        with self._lock:             # the notifier thread appends to rx_delay
+            rx = np.asarray([d for j in self.joints for d in j.rx_delay] or [np.nan]) * 1e6
+            t = np.asarray(self.sync_times[-60000:])
         err = np.abs(np.diff(t) - self.cfg.sync_period) * 1e6 if len(t) > 2 else np.zeros(1)
-        rx = np.asarray([d for j in self.joints for d in j.rx_delay] or [np.nan]) * 1e6
         return {'syncs': self.syncs, 'late': self.late,
                 'tpdo_after_sync_p50_us': float(np.percentile(rx, 50)),
                 'tpdo_after_sync_p99_us': float(np.percentile(rx, 99)),

@@ -34,8 +34,8 @@ from std_srvs.srv import Trigger
 from collab_joint_force import qos
 from collab_joint_force.conversions import MessageError, float_array, sec_to_stamp
 from collab_joint_force.core.cia402 import Envelope, Sample, Scaling
-from collab_joint_force.drive.master import (DriveError, DriveMaster, EFFORT_SOURCES,
-                                             interpolation_period, MasterConfig)
+from collab_joint_force.drive.bringup import DriveError, interpolation_period
+from collab_joint_force.drive.master import DriveMaster, EFFORT_SOURCES, MasterConfig
 from collab_joint_force.drive.sim import EDS
 from collab_joint_force.nodes.runtime import diagnostic_array, run, Throttle
 from collab_joint_force.params import Config, NodeParameters, Param
