@@ -11,7 +11,7 @@ def test_closed_loop_over_can_matches_sim_bridge(tmp_path: object) -> None:
     sim = run_loop('sim', 10.0, work=tmp_path / 'sim')
     assert all(code == 0 for code in drive['exit_codes'].values()), drive
     # 500 Hz nominal; what this process receives over DDS on a loaded 2-core machine was
-    # 240-550 Hz here: the bound says the loop ran, the force error says how well
+    # 320-500 Hz here: the bound says the loop ran, the force error says how well
     assert drive['joint_states_hz'] > 150.0, drive
     assert drive['max_force'] > 0.5, drive                   # it did make contact and push
     assert drive['ss_mean_abs_ef'] <= 2.0 * max(sim['ss_mean_abs_ef'], 0.005), (drive, sim)
