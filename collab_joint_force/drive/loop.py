@@ -204,11 +204,14 @@ def run_loop(bridge: str = 'drive', duration: float = 10.0, period: float = 0.00
     out: Dict[str, Any] = {'bridge': bridge, 'duration_s': duration, 'work': str(work)}
     try:
         deadline = time.monotonic() + 60.0
-        while driver.commands < 50 and time.monotonic() < deadline:
+
+        def ready() -> bool:   # the loop runs and (drive) the bridge's counters are in
+            return driver.commands >= 50 and (bridge != 'drive' or 'syncs' in driver.diag)
+        while not ready() and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
             if any(p.poll() is not None for p in procs.values()):
                 break
-        if driver.commands < 50:
+        if not ready():
             raise RuntimeError(f'the loop did not start; logs in {work}')
         driver.t0 = time.monotonic()
         states0, diag0 = driver.states, dict(driver.diag)
