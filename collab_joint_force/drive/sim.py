@@ -24,6 +24,7 @@ from collections import deque
 from dataclasses import dataclass, field
 import math
 import os
+import queue
 import random
 import sys
 import threading
@@ -94,6 +95,9 @@ class DriveSim:
         self._operational = False
         self._nmt_state = ''
         self._period = 0.002
+        self._delayed: Any = queue.Queue()
+        if self.faults.tpdo_delay > 0.0:
+            threading.Thread(target=self._send_delayed, name='tpdo-delay', daemon=True).start()
         network.subscribe(0x80, self._on_sync)
         network.subscribe(0, self._on_nmt)
         # boot-up: INITIALISING -> PRE-OPERATIONAL sends the boot-up message, starts heartbeat
@@ -191,8 +195,18 @@ class DriveSim:
                 var.raw = values.get((var.index, var.subindex), 0)
             frames.append((pdo.cob_id, bytes(pdo.data)))
         if self.faults.tpdo_delay > 0.0:
-            threading.Timer(self.faults.tpdo_delay, self._send, (frames,)).start()
+            self._delayed.put((time.monotonic() + self.faults.tpdo_delay, frames))
         else:
+            self._send(frames)
+
+    def _send_delayed(self) -> None:
+        """One sender thread for ``tpdo_delay`` (the delay is constant: FIFO is due order)."""
+        while True:
+            item = self._delayed.get()
+            if item is None:
+                return
+            due, frames = item
+            time.sleep(max(0.0, due - time.monotonic()))
             self._send(frames)
 
     def _send(self, frames: Sequence[Tuple[int, bytes]]) -> None:
@@ -256,6 +270,7 @@ class DriveSim:
         self.node.nmt.stop_heartbeat()
 
     def close(self) -> None:
+        self._delayed.put(None)
         self.node.nmt.stop_heartbeat()
         self.network.unsubscribe(0x80, self._on_sync)
         self.network.unsubscribe(0, self._on_nmt)
