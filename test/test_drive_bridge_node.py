@@ -247,3 +247,44 @@ def test_sigint_of_the_process_stops_the_drive_within_100_ms() -> None:
                 except subprocess.TimeoutExpired:
                     proc.kill()
                     proc.wait()
+
+
+@pytest.mark.parametrize('sim_args, expected', [
+    (['--refuse-mode'], 'node 1: object 0x6060:0 (modes of operation) refused'),
+    (['--omit', '0x60E4'], 'node 1: object 0x60E4:1 (additional position actual value'),
+])
+def test_drive_refusing_bad_input_one_line_exit_2(sim_args: list, expected: str) -> None:
+    import random
+    import signal
+    group = f'239.74.{random.randint(1, 254)}.{random.randint(1, 254)}'
+    env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED='1')
+    sim = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.drive.sim',
+                            '--interface', 'udp_multicast', '--channel', group, *sim_args],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    try:
+        out = _lines(sim)
+        _until(out, 'drive_sim: node 1 on', 30.0)
+        proc = _run_bridge('interface:=udp_multicast', f'channel:={group}', 'sdo_timeout:=1.0')
+        lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+        assert proc.returncode == 2, proc.stderr
+        assert len(lines) == 1 and expected in lines[0], proc.stderr
+        assert all('->' not in line for line in list(out.queue)), 'the drive was moved'
+    finally:
+        sim.send_signal(signal.SIGINT)
+        sim.wait(timeout=10.0)
+
+
+def test_validate_whole_configuration() -> None:
+    from collab_joint_force.drive.bringup import interpolation_period
+    from collab_joint_force.nodes.drive_bridge import SCHEMA, validate
+    from collab_joint_force.params import defaults
+    cfg = defaults(SCHEMA)
+    assert validate(cfg) == []
+    assert 'repeat' in validate({**cfg, 'node_ids': [2, 2], 'joint_names': ['a', 'b']})[0]
+    assert 'one entry per joint' in validate({**cfg, 'node_ids': [2, 3]})[0]
+    assert 'polarity' in validate({**cfg, 'polarity': 0})[0]
+    assert 'heartbeat_timeout' in validate({**cfg, 'heartbeat_timeout': 0.01})[0]
+    assert interpolation_period(0.002) == (2, -3)
+    assert interpolation_period(0.0005) == (5, -4)
+    with pytest.raises(ValueError):
+        interpolation_period(0.00012345)
