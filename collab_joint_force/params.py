@@ -91,6 +91,13 @@ def check_value(spec: Param, value: Any) -> Optional[str]:
     elif kind is list:
         if not isinstance(value, (list, tuple)):
             return f'{spec.name} must be a list, got {value!r}'
+        first = spec.default[0] if spec.default else None
+        if isinstance(first, (int, float)) and not isinstance(first, bool):
+            element = Param(spec.name, first, spec.description, spec.unit, spec.min, spec.max)
+            for v in value:      # a numeric list: each element as the scalar would be
+                reason = check_value(element, v)
+                if reason:
+                    return reason
         return None
     if kind in (int, float):
         v = float(value)

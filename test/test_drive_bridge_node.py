@@ -171,7 +171,9 @@ def _run_bridge(*params: str) -> subprocess.CompletedProcess:
     (('interface:=virtual', 'channel:=h14-nobody', 'sdo_timeout:=0.05', 'node_ids:=[3]'),
      'node 3: object 0x1000:0 (device type): no answer'),
     (('interface:=virtual', 'channel:=h14-x', f'eds:={__file__}'), 'does not parse'),
-    (('node_ids:=[0]',), 'node_ids must be CANopen node ids 1-127'),
+    (('node_ids:=[0]',), 'node_ids = 0 is outside its range [1, 127]'),
+    (('node_ids:=[3, 4]', 'joint_names:=[a, b]', 'gear_ratio:=[100.0, 50.0, 20.0]'),
+     'gear_ratio has 3 values: give 1 (every joint) or 2'),
 ])
 def test_bad_input_one_line_exit_2(params: tuple, expected: str) -> None:
     proc = _run_bridge(*params)
@@ -282,7 +284,10 @@ def test_validate_whole_configuration() -> None:
     assert validate(cfg) == []
     assert 'repeat' in validate({**cfg, 'node_ids': [2, 2], 'joint_names': ['a', 'b']})[0]
     assert 'one entry per joint' in validate({**cfg, 'node_ids': [2, 3]})[0]
-    assert 'polarity' in validate({**cfg, 'polarity': 0})[0]
+    assert 'polarity' in validate({**cfg, 'polarity': [0]})[0]
+    two = {**cfg, 'node_ids': [2, 3], 'joint_names': ['a', 'b'], 'q_min': [0.0, 1.0],
+           'q_max': [0.5]}
+    assert validate(two) == ['q_min 1 must be below q_max 0.5 rad (joint 2)']
     assert 'heartbeat_timeout' in validate({**cfg, 'heartbeat_timeout': 0.01})[0]
     assert interpolation_period(0.002) == (2, -3)
     assert interpolation_period(0.0005) == (5, -4)

@@ -295,7 +295,7 @@ class Sample:
     velocity: float          # [rad/s]
     motor_angle: float       # link side [rad]
     torque_actual: float     # [Nm], from 0x6077
-    target_echo: float = math.nan
+    joint_torque: float = math.nan   # [Nm], K_t (theta - q) from the two encoders
 
 
 class Axis:

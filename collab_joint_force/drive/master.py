@@ -19,7 +19,7 @@ from collections import deque
 from dataclasses import dataclass, field
 import threading
 import time
-from typing import Any, Callable, Deque, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Deque, Dict, List, Optional, Sequence, Tuple, Union
 
 from collab_joint_force.core import cia402
 from collab_joint_force.core.cia402 import Axis, Envelope, Sample, Scaling
@@ -44,18 +44,24 @@ class MasterConfig:
     heartbeat_period: float = 0.05       # s, written to 0x1017 of each drive
     heartbeat_timeout: float = 0.2       # s without a heartbeat: the joint is lost
     sdo_timeout: float = 0.3
-    scaling: Scaling = field(default_factory=Scaling)
-    envelope: Envelope = field(default_factory=Envelope)
+    scaling: Union[Scaling, Sequence[Scaling]] = field(default_factory=Scaling)  # or per joint
+    envelope: Union[Envelope, Sequence[Envelope]] = field(default_factory=Envelope)
     command_timeout: float = 0.1
     effort_source: str = 'dual_encoder'
+
+
+def _of(value: Any, i: int) -> Any:
+    """``value`` itself, or its entry ``i`` when it is one per joint."""
+    return value[i] if isinstance(value, (list, tuple)) else value
 
 
 class Joint:
     """What the master keeps of one drive."""
 
-    def __init__(self, node: Any, axis: Axis) -> None:
+    def __init__(self, node: Any, axis: Axis, scaling: Scaling) -> None:
         self.node = node
         self.axis = axis
+        self.scaling = scaling
         self.raw: Dict[Tuple[int, int], int] = {}
         self.rx: set = set()         # COB-IDs of the TPDOs received since the last SYNC
         self.fresh = False
@@ -122,7 +128,9 @@ class DriveMaster:
             node = canopen.RemoteNode(nid, ods[nid])
             self.network.add_node(node)
             node.sdo.RESPONSE_TIMEOUT = self.cfg.sdo_timeout
-            joint = Joint(node, Axis(self.cfg.envelope, self.cfg.command_timeout))
+            i = len(self.joints)
+            joint = Joint(node, Axis(_of(self.cfg.envelope, i), self.cfg.command_timeout),
+                          _of(self.cfg.scaling, i))
             configure(node, self.cfg)
             map_pdos(node)
             for pdo in list(node.tpdo.map.values())[:len(TPDOS)]:
@@ -190,18 +198,18 @@ class DriveMaster:
             self.on_state(stamp, ready)
 
     def _sample(self, joint: Joint) -> Sample:
-        r, sc = joint.raw, self.cfg.scaling
-        return Sample(statusword=r.get((0x6041, 0), 0),
-                      position=sc.link_angle(r.get((0x60E4, 1), 0)),
-                      velocity=sc.velocity(r.get((0x606C, 0), 0)),
-                      motor_angle=sc.motor_angle(r.get((0x6064, 0), 0)),
-                      torque_actual=sc.torque(r.get((0x6077, 0), 0)))
+        r, sc = joint.raw, joint.scaling
+        q, theta = sc.link_angle(r.get((0x60E4, 1), 0)), sc.motor_angle(r.get((0x6064, 0), 0))
+        return Sample(statusword=r.get((0x6041, 0), 0), position=q,
+                      velocity=sc.velocity(r.get((0x606C, 0), 0)), motor_angle=theta,
+                      torque_actual=sc.torque(r.get((0x6077, 0), 0)),
+                      joint_torque=sc.joint_torque(theta, q))
 
     def effort(self, sample: Sample) -> float:
         """The published joint torque [Nm] of a sample, from ``effort_source``."""
         if self.cfg.effort_source == 'torque_actual':
             return sample.torque_actual
-        return self.cfg.scaling.joint_torque(sample.motor_angle, sample.position)
+        return sample.joint_torque
 
     # ------------------------------------------------------------ the cycle
     def start(self) -> None:
@@ -238,7 +246,7 @@ class DriveMaster:
                 cw, target = joint.axis.output(now)
                 rpdo = joint.node.rpdo[1]
                 rpdo[0].raw = cw
-                rpdo[1].raw = self.cfg.scaling.target_counts(target)
+                rpdo[1].raw = joint.scaling.target_counts(target)
                 rpdo.transmit()
             self.network.sync.transmit()
             self.sync_mono = time.monotonic()
