@@ -102,7 +102,6 @@ def test_guarded_approach_limits_motion_toward_the_surface_only(side):
     v = 0.02
     ctl = make(10000.0, approach_speed=v, side=side)
     ctl.reset([0.0])
-    ctl.step(DT, [0.0], [0.0], [0.0], [False], [2.0], [0.0])   # the first reference: here
     qs, st = [], None
     for _ in range(500):                                  # 1 s, step of 0.25 rad toward
         q, st = ctl.step(DT, [0.0], [0.0], [0.0], [False], [2.0], [side * 0.25])

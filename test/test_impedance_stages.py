@@ -70,10 +70,19 @@ def test_inputs_hold_a_nonfinite_joint_on_its_previous_inputs():
 
 def test_inputs_first_reference_is_also_the_previous_one():
     p, st = law()
-    cy = read_inputs(p, st, 0.1, None, 0.0, False, -1.0, [0.25, 0.35])
+    cy = read_inputs(p, st, 0.1, None, 0.0, False, -1.0, [0.1021, 0.35])
     assert cy.nbad == 0 and cy.rejected == () and st.has_ref
-    np.testing.assert_array_equal(st.qr_prev, [0.25, 0.35])
+    # joint 0 (surface toward +q): 2.1 mrad ahead, within a step: the reference's start;
+    # joint 1 (toward -q): 0.25 rad behind the command, away from its surface: the same
+    np.testing.assert_array_equal(st.qr_prev, [0.1021, 0.35])
     np.testing.assert_array_equal(cy.fd, [0.0, 0.0])
+
+
+def test_inputs_first_reference_a_step_toward_the_surface_starts_from_the_command():
+    p, st = law()
+    read_inputs(p, st, 0.1, None, 0.0, False, 1.0, [0.25, -0.2])
+    # both 0.15 / 0.3 rad ahead of the command toward their surfaces: steps from it
+    np.testing.assert_array_equal(st.qr_prev, [0.1, 0.1])
 
 
 # ------------------------------------------------------------------------------ Fd ramp

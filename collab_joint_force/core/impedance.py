@@ -16,8 +16,13 @@ force error ``ef = Fd - Fc``:
 
       M_s (qc'' - qr'') + B_s (qc' - qr' - s Phi) = s ef_c
       Phi(k) = Phi(k-1) + sigma ef_c(k-1) / B_s     (B_hat = B_s + dB with dB qc' = -B_s Phi)
-      M_s = M k_hat / k_design,  B_s = B k_hat / k_design,  qr' = s Fd'(t + T_s) / k_hat
-      ef_c = Fd(t + T_s) - [Fc + k_hat (qc - H x_link)]         (predicted force)
+      M_s = M k_hat / k_design,  B_s = B k_hat / k_design,
+      qr' = s [Fd'(t + T_s) / k_hat + v_e]
+      ef_c = Fd(t + T_s) - [Fc + k_hat (qc - H x_link) - k_hat tau_h v_e]   (predicted force)
+
+  ``v_e``: the surface's own velocity, ``x_e' = x' - F' / k_hat`` from the spring law on the
+  lag model's derivatives (``surface_velocity``), fed forward and extrapolated ``tau_h`` (the
+  lags of the observer model, the servo and the estimate) ahead.
 
   ``k_hat``: online stiffness (``StiffnessEstimator``: RLS with forgetting on increments of
   force vs. link angle, both lagged by the observer model ``H``; prior ``Kv``).  ``Phi``: an
@@ -43,6 +48,20 @@ ahead (a Smith predictor, which is what allows 13.9 rad/s behind a 44.7 rad/s ob
 a stiffness change (a force change without or against motion) and while Fd moves, so that a
 surface moving under a constant force cannot drag the estimate.  ``Phi`` grows only near the
 target in the contact phase (it unwinds always): it is for moving surfaces, not transients.
+
+Why the surface velocity (issue 12's sweep, ``python -m collab_joint_force.sweep``): fed back
+only, a moving surface is corrected after the observer has shown it, ~60 ms late, and on 1
+degree at 0.5 Hz the law lost to the baseline; worse, an onset while the surface moves in
+reads 5-15x stiff and the scheduled loop slows by that factor while the surface presses on.
+With ``k_hat = k / rho`` the estimate is ``(1 - rho) H x' + rho H x_e'``; fed forward it turns
+the loop (ideal servo and sensor) into ``F' = (k_design L^2 / B) ef``: the crossover no
+longer depends on the estimate's error.  It acts once the first contact has lasted
+``est_open_time`` (before, the prior's error would feed the joint's own motion back), at
+once on a re-contact, behind a dead band of its own noise and a rate limit (a stiffness step
+moves ``F`` too, and is no motion).  A re-contact's estimate stays within ``est_recontact``
+of what was learnt.  Free motion with a desired force set is a guarded approach
+(``approach_speed``), so a reference step makes contact at a speed the stiffest surface
+tolerates.
 
 Phases, safety and bumpless switching: see :class:`ImpedanceController`; limits and
 ``check_params`` in ``impedance_safety``.  The cycle is a sequence of stages, one rule each,

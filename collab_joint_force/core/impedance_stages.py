@@ -39,8 +39,9 @@ def read_inputs(p: LawConstants, st: ImpedanceState, q_meas: Any, qd_meas: Any,
 
     ``F = -s tau_ext_hat``, ``xq = s q``, ``fd`` clamped to ``[0, fd_max]``; ``q``, ``tau``
     become the state's previous inputs; the first reference seen is also the previous one
-    (no reference velocity on the first cycle; the node's first reference is the measured
-    position, so a guarded approach starts from where the joint is).
+    (no reference velocity on the first cycle), or the command where the first reference
+    lies more than ``step_max`` ahead of it toward the surface: a step, which a guarded
+    approach takes from where the joint is.
     """
     c, sh = p.cfg, p.shape
     cy = Cycle()
@@ -66,7 +67,10 @@ def read_inputs(p: LawConstants, st: ImpedanceState, q_meas: Any, qd_meas: Any,
         qr = np.where(bad, st.qr_prev, qr)
     fd = np.minimum(np.maximum(fd, 0.0), c.fd_max)
     if not st.has_ref:
-        st.qr_prev = qr
+        # a first reference more than a step ahead of the command is a step from it (so a
+        # guarded approach starts where the joint is), else the reference's own start
+        ahead = p.side * (qr - st.q_out) > c.step_max
+        st.qr_prev = np.where(ahead, st.q_out, qr)
         st.has_ref = True
     st.q_prev, st.tau_prev = q, tau
     cy.q, cy.tau, cy.qr, cy.flag, cy.total = q, tau, qr, flag, total

@@ -4,7 +4,8 @@ Axes (the generalization issue's grid):
 
 * stiffness ``K`` {2000, 5000, 10000, 30000, 100000} N/m at the link end;
 * surface motion {still; 0.5 deg at 0.2 Hz; 1 deg at 0.5 Hz; 0.3 deg at 1 Hz}, a sine added
-  to the surface position from ``MOTION_START`` (after the contact is made), or ``ramp``: a
+  to the surface position from rest at ``MOTION_START`` (after the contact is made;
+  :func:`motion_spec`), or ``ramp``: a
   still surface whose stiffness goes 3000 -> 30000 -> 3000 N/m over 8 s (linear, from
   ``MOTION_START``; this row replaces the stiffness axis);
 * desired force {0.5 Nm; 2.9 Nm; 1.5 + 0.5 sin(2 pi 0.5 t) Nm};
@@ -106,6 +107,17 @@ def quick_cells() -> List[Cell]:
     return [Cell(*p) for p in pick]
 
 
+def motion_spec(amplitude: float, freq_hz: float) -> Dict[str, Any]:
+    """The surface's motion from rest at ``MOTION_START``: ``A (1 - cos(2 pi f (t - t0)))``
+    toward +q (away from the joint first), a sine of amplitude ``A`` about ``A`` whose
+    position and velocity are continuous (a sine switched on at full speed is a velocity
+    step, an impact, not a moving surface)."""
+    return {'type': 'sum', 'terms': [
+        {'type': 'sine', 'amplitude': amplitude, 'freq_hz': freq_hz, 'phase': -math.pi / 2,
+         'start': MOTION_START},
+        {'type': 'steps', 'times': [MOTION_START], 'values': [amplitude], 'initial': 0.0}]}
+
+
 def document(cell: Cell) -> Dict[str, Any]:
     """The cell as a scenario document (before ``_defaults.yaml`` is merged under it)."""
     speed = V_APPROACH * APPROACH[cell.approach]
@@ -122,8 +134,7 @@ def document(cell: Cell) -> Dict[str, Any]:
         env['stiffness'] = cell.stiffness
         spec = MOTIONS[cell.motion]
         if spec is not None:
-            env['surface_motion'] = {'type': 'sine', 'amplitude': math.radians(spec[0]),
-                                     'freq_hz': spec[1], 'start': MOTION_START}
+            env['surface_motion'] = motion_spec(math.radians(spec[0]), spec[1])
     T = cell.duration
     return {
         'name': cell.name, 'title': f'sweep cell {cell.name}', 'section': 'sweep',
