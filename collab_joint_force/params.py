@@ -158,6 +158,7 @@ class NodeParameters:
         self._apply = apply
         self.values: Config = defaults(schema)
         self._pending: Optional[Config] = None
+        self._derived: set = set()
         self._declaring = True
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
@@ -177,11 +178,21 @@ class NodeParameters:
     def __getitem__(self, name: str) -> Any:
         return self.values[name]
 
+    def declare_derived(self, name: str, value: Any, description: str, unit: str = '') -> None:
+        """A read-only parameter the node computes from its configuration (so it is in no
+        schema and no config YAML): ``ros2 param get`` shows it, nobody can set it (a startup
+        override is ignored)."""
+        self._derived.add(name)
+        spec = Param(name, value, description, unit, read_only=True)
+        self._node.declare_parameter(name, value, descriptor(spec), ignore_override=True)
+
     def _on_set(self, params: List[Any]) -> Any:
         from rcl_interfaces.msg import SetParametersResult
         candidate = dict(self.values)
         reasons = []
         for p in params:
+            if p.name in self._derived:
+                continue        # declared once by declare_derived; rclpy blocks later sets
             spec = self._schema.get(p.name)
             if spec is None:
                 reasons.append(f'unknown parameter {p.name}')

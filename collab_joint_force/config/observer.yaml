@@ -6,7 +6,7 @@ observer:
     joint_names: ["joint1"]
     # rigid-body model of the links (one of: single_joint, two_link), read-only at run time
     model: 'single_joint'
-    # load at the link end (single_joint) [kg] [0, 100], read-only at run time
+    # load at the link end (single_joint; ~/identify sets it) [kg] [0, 100]
     load_mass: 1.5
     # link length (single_joint) [m] [0.01, 5], read-only at run time
     link_length: 0.25
@@ -34,8 +34,26 @@ observer:
     friction_viscous: 0.0
     # velocity of the smooth sign tanh(v / v_eps) [rad/s] [1e-06, 10]
     friction_v_eps: 0.01
-    # re-zero the estimate with this time constant while no contact is flagged (0 = off) [s] [0, 10000]
+    # re-zero the estimate with this time constant while no contact is flagged (0 = off); refused when it would hide a bias_contact_rate ramp [s] [0, 10000]
     bias_time_constant: 0.0
+    # slowest contact build-up the bias re-zero must not hide (the paper's 5 Nm/s ramp) [Nm/s] [0.001, 10000]
+    bias_contact_rate: 5.0
+    # most the bias re-zero may delay the detection of a bias_contact_rate ramp [s] [0.0001, 1]
+    bias_max_delay: 0.015
+    # step of the effort reading, as the bridge states it; collision_threshold must be at least 2 x this (0 = unknown, not checked) [Nm] [0, 100]
+    torque_resolution: 0.0
+    # free motion kept for ~/identify [s] [0.5, 60]
+    identify_window: 5.0
+    # ~/identify needs this much motion in the window [s] [0.1, 60]
+    identify_min_time: 2.0
+    # ... over this range on every joint, in both directions (also the motion a held flag needs before it is fitted) [rad] [0.001, 6.3]
+    identify_min_range: 0.2
+    # adapt load_mass and friction continuously while no contact is flagged (or a held flag fits the model error)
+    identify_continuous: false
+    # memory of the continuous adaptation [s] [1, 10000]
+    identify_time_constant: 20.0
+    # a contact flag held this long in motion is fitted against the model (diagnostics report a model error) [s] [0.1, 60]
+    model_error_hold: 1.0
     # nominal joint_states period, for the gain checks [s] [1e-05, 1], read-only at run time
     expected_period: 0.002
     # a longer gap between stamps resets the observer [s] [0.0001, 10]

@@ -161,6 +161,7 @@ class MomentumObserver:
         self.model = model
         self.n = n = int(model.n)
         self.detector = ContactDetector(n, contact)
+        self._next_model: Optional[RigidBodyModel] = None
         self._load(params)
         self.reset()
 
@@ -191,6 +192,16 @@ class MomentumObserver:
         if contact is not None:
             self.detector.set_params(contact)
         self._e = self._kb * self._r + rdot / self._ka
+
+    def set_model(self, model: RigidBodyModel) -> None:
+        """Swap the rigid-body model (a new load) bumplessly at the next sample.
+
+        That sample's interval still uses the old model for both ends of ``p`` and ``u`` (so
+        ``d`` holds no spurious momentum jump), the new model from then on; r and r' continue.
+        """
+        if int(model.n) != self.n:
+            raise ValueError(f'model has {model.n} joints, the observer {self.n}')
+        self._next_model = model
 
     # ------------------------------------------------------------------ configuration
     def _set_gain_arrays(self, p: ObserverParams) -> None:
@@ -294,6 +305,15 @@ class MomentumObserver:
         self._e = self._kb * self._r if self._order == 2 else np.zeros(self.n)
         self._p, self._u = p, u
 
+    def _swap_model(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> None:
+        m, self._next_model = self._next_model, None
+        p = m.inertia(q) @ qd
+        u = tau + m.coriolis(q, qd).T @ qd - m.gravity(q)
+        if self._friction:
+            u = u - self.friction(qd)
+        if np.isfinite(np.concatenate((p, u))).all():
+            self.model, self._p, self._u = m, p, u
+
     def run(self, stamps: ArrayLike, q: ArrayLike, qd: ArrayLike,
             tau: ArrayLike) -> BatchResult:
         """``step`` over N samples at once (stamps (N,), q, qd, tau (N, n)), as arrays.
@@ -302,7 +322,18 @@ class MomentumObserver:
         included (codes into ``STATUSES``), and the same state afterwards (``last``, ``state``,
         contact flags); about 30x faster (plain floats per joint, see :mod:`.observer_batch`).
         """
-        return run_batch(self, stamps, q, qd, tau)
+        if self._next_model is None:
+            return run_batch(self, stamps, q, qd, tau)
+        t = np.asarray(stamps, dtype=float).reshape(-1)
+        if not len(t):
+            return run_batch(self, t, q, qd, tau)
+        qa, qda, ta = (np.asarray(x, dtype=float).reshape(len(t), self.n) for x in (q, qd, tau))
+        first = self.step(t[0], qa[0], qda[0], ta[0])   # a pending model swaps in here
+        rest = run_batch(self, t[1:], qa[1:], qda[1:], ta[1:])
+        head = (np.array([first.stamp]), first.r[None], first.contact[None],
+                first.onset[None], np.array([STATUSES.index(first.status)], dtype=np.uint8),
+                np.array([first.dt]))
+        return BatchResult(*(np.concatenate((h, x)) for h, x in zip(head, rest)))
 
     def step(self, stamp: float, q: ArrayLike, qd: ArrayLike,
              tau: ArrayLike) -> ObserverResult:
@@ -351,6 +382,8 @@ class MomentumObserver:
                 self._r = d + phi[0] * (self._r - d)
             self._d = d
             self._p, self._u = p, u
+        if self._next_model is not None:
+            self._swap_model(q, qd, tau)
         self._stamp = stamp
         r = self._r - self._bias
         contact, onset = self.detector.update(stamp, r)

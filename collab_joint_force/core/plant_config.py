@@ -206,3 +206,15 @@ def check_params(cfg: PlantConfig, surface: Any = None) -> list[str]:
                    f'K_t {cfg.transmission_stiffness:.4g} Nm/rad); use substeps_per_servo >= '
                    f'{need} or a softer contact')
     return bad
+
+
+def torque_resolution(cfg: PlantConfig) -> float:
+    """Step of the effort reading [Nm]: for ``joint_torque`` one count of the coarser encoder
+    across the transmission, ``K_t max(2 pi / 2^bits_link, 2 pi / (2^bits_motor N))`` (0 bits
+    = exact); ``motor_current`` is simulated without quantization (0: only its noise)."""
+    if cfg.effort_source != 'joint_torque':
+        return 0.0
+    steps = [2.0 * math.pi / 2 ** cfg.link_encoder_bits if cfg.link_encoder_bits else 0.0,
+             2.0 * math.pi / (2 ** cfg.motor_encoder_bits * cfg.gear_ratio)
+             if cfg.motor_encoder_bits else 0.0]
+    return cfg.transmission_stiffness * max(steps)

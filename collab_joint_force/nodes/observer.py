@@ -3,7 +3,9 @@
 Subscribes ``joint_states`` (sensor_msgs/JointState). Publishes ``external_torque``
 (sensor_msgs/JointState: the input's names and stamp, ``effort`` = estimated external torque on
 each joint [Nm], the convention franka_ros2 uses), ``contact`` (std_msgs/Bool: any joint in
-contact, on every change and at ``contact_rate``), and ``/diagnostics``.
+contact, on every change and at ``contact_rate``), and ``/diagnostics``. Service ``~/identify``
+(std_srvs/Trigger): payload and friction identification from the last free motion, applied
+through the parameters (:mod:`.observer_identify`).
 
 The math is :mod:`collab_joint_force.core.observer` (paper eqs. 3-7); this node only declares
 parameters, converts messages and publishes.
@@ -17,10 +19,12 @@ import time
 from typing import Any, Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
 from collab_joint_force import qos
 from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
@@ -28,15 +32,18 @@ from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError
 from collab_joint_force.core.contact import ContactParams, check_contact_params
 from collab_joint_force.core.dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
 from collab_joint_force.core.observer import MomentumObserver, ObserverParams, check_gains
+from collab_joint_force.core.observer_limits import bias_reasons, resolution_reasons
 from collab_joint_force.params import Config, NodeParameters, Param
+from collab_joint_force.nodes.observer_identify import identify_params, NodeIdentifier
 from collab_joint_force.nodes.runtime import Throttle, diagnostic_array, run
+from collab_joint_force.core.identification import check_identify_params
 
 SCHEMA = [
     Param('joint_names', ['joint1'], 'joints to observe, matched by name', read_only=True),
     Param('model', 'single_joint', 'rigid-body model of the links', read_only=True,
           choices=('single_joint', 'two_link')),
-    Param('load_mass', 1.5, 'load at the link end (single_joint)', 'kg', 0.0, 100.0,
-          read_only=True),
+    Param('load_mass', 1.5, 'load at the link end (single_joint; ~/identify sets it)', 'kg',
+          0.0, 100.0),
     Param('link_length', 0.25, 'link length (single_joint)', 'm', 0.01, 5.0, read_only=True),
     Param('inertia_extra', 0.0, 'link inertia beside the point load (plus reflected motor '
           'inertia when effort is motor torque)', 'kg m^2', 0.0, 100.0, read_only=True),
@@ -54,7 +61,26 @@ SCHEMA = [
     Param('friction_v_eps', 0.01, 'velocity of the smooth sign tanh(v / v_eps)', 'rad/s',
           1e-6, 10.0),
     Param('bias_time_constant', 0.0, 're-zero the estimate with this time constant while no '
-          'contact is flagged (0 = off)', 's', 0.0, 1e4),
+          'contact is flagged (0 = off); refused when it would hide a bias_contact_rate ramp',
+          's', 0.0, 1e4),
+    Param('bias_contact_rate', 5.0, 'slowest contact build-up the bias re-zero must not hide '
+          '(the 5 Nm/s ramp of paper eq. 15)', 'Nm/s', 1e-3, 1e4),
+    Param('bias_max_delay', 0.015, 'most the bias re-zero may delay the detection of a '
+          'bias_contact_rate ramp', 's', 1e-4, 1.0),
+    Param('torque_resolution', 0.0, 'step of the effort reading, as the bridge states it; '
+          'collision_threshold must be at least 2 x this (0 = unknown, not checked)', 'Nm',
+          0.0, 100.0),
+    Param('identify_window', 5.0, 'free motion kept for ~/identify', 's', 0.5, 60.0),
+    Param('identify_min_time', 2.0, '~/identify needs this much motion in the window', 's',
+          0.1, 60.0),
+    Param('identify_min_range', 0.2, '... over this range on every joint, in both directions '
+          '(also the motion a held flag needs before it is fitted)', 'rad', 1e-3, 6.3),
+    Param('identify_continuous', False, 'adapt load_mass and friction continuously while no '
+          'contact is flagged (or a held flag fits the model error)'),
+    Param('identify_time_constant', 20.0, 'memory of the continuous adaptation', 's', 1.0,
+          1e4),
+    Param('model_error_hold', 1.0, 'a contact flag held this long in motion is fitted against '
+          'the model (diagnostics report a model error)', 's', 0.1, 60.0),
     Param('expected_period', 0.002, 'nominal joint_states period, for the gain checks', 's',
           1e-5, 1.0, read_only=True),
     Param('max_gap', 0.05, 'a longer gap between stamps resets the observer', 's', 1e-4, 10.0),
@@ -96,6 +122,10 @@ def validate(cfg: Config) -> List[str]:
         reasons.append('model two_link needs exactly 2 joint_names')
     if cfg['model'] == 'single_joint' and len(cfg['joint_names']) != 1:
         reasons.append('model single_joint needs exactly 1 joint_names entry')
+    reasons += bias_reasons(cfg['bias_time_constant'], cfg['collision_threshold'],
+                            cfg['bias_contact_rate'], cfg['bias_max_delay'])
+    reasons += resolution_reasons(cfg['collision_threshold'], cfg['torque_resolution'])
+    reasons += check_identify_params(identify_params(cfg))
     return reasons
 
 
@@ -108,6 +138,7 @@ class ObserverNode(Node):
             raise ValueError(f'decode must be one of {DECODERS}, got {decode!r}')
         super().__init__(node_name, **node_kwargs)
         self.core: Optional[MomentumObserver] = None
+        self.ident: Optional[NodeIdentifier] = None
         self.params = NodeParameters(self, SCHEMA, validate, self._apply)
         cfg = self.params.values
         self.matcher = JointMatcher(cfg['joint_names'])
@@ -128,20 +159,27 @@ class ObserverNode(Node):
         # raw: the callback gets the CDR bytes and decodes them itself (conversions.DECODERS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
                                  qos.CONTROL_SUB, raw=decode == 'cdr')
+        self.create_service(Trigger, '~/identify', self.ident.on_identify)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / cfg['contact_rate'], self._publish_contact, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
 
     def _apply(self, cfg: Config, changed: Dict[str, Any]) -> None:
         gains = {'Ka', 'Kb', 'K1', 'order'}
-        if self.core is not None and set(changed) <= gains:
-            self.core.set_gains(Ka=cfg['Ka'], Kb=cfg['Kb'], K1=cfg['K1'],
-                                order=cfg['order'])
-        elif self.core is not None:
-            self.core.reconfigure(observer_params(cfg), contact_params(cfg))
-        else:
+        rest = set(changed) - {'load_mass'}
+        if self.core is None:
             self.core = MomentumObserver(build_model(cfg), observer_params(cfg),
                                          contact_params(cfg))
+            self.ident = NodeIdentifier(self, build_model(cfg), cfg)
+            return
+        if 'load_mass' in changed:
+            self.core.set_model(build_model(cfg))     # bumpless, at the next sample
+        if rest and rest <= gains:
+            self.core.set_gains(Ka=cfg['Ka'], Kb=cfg['Kb'], K1=cfg['K1'],
+                                order=cfg['order'])
+        elif rest:
+            self.core.reconfigure(observer_params(cfg), contact_params(cfg))
+        self.ident.reconfigure(cfg, changed)
 
     def _on_joint_state(self, msg: Any) -> None:
         self._received += 1
@@ -165,6 +203,8 @@ class ObserverNode(Node):
             if self._reset_log.hit(time.monotonic()):
                 self.get_logger().warning(f'observer reset: {res.note}')
         self._last_stamp = t
+        self.ident.step(t, np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
+                        np.asarray(tau, dtype=float), bool(res.contact.any()))
         out = self._out
         stamp, ostamp = msg.header.stamp, out.header.stamp
         ostamp.sec, ostamp.nanosec = stamp.sec, stamp.nanosec
@@ -191,12 +231,15 @@ class ObserverNode(Node):
     def _publish_diagnostics(self) -> None:
         level = 0 if self._bad.count == 0 else 1
         msg = 'ok' if level == 0 else f'rejected inputs: {self._last_note}'
+        id_level, id_msg, id_values = self.ident.diagnostics(self.params.values)
+        if id_level:
+            level, msg = max(level, id_level), id_msg if level == 0 else f'{msg}; {id_msg}'
         last = self.core.last
         values = {'received': self._received, 'rejected': self._bad.count,
                   'held': self._held, 'resets': self._resets,
                   'last_stamp': f'{self._last_stamp:.6f}',
                   'last_dt': f'{last.dt:.6f}', 'estimate': list(last.r.round(4)),
-                  'contact': list(last.contact)}
+                  'contact': list(last.contact), **id_values}
         self.diag_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(), f'{self.get_name()}: observer',
             'collab_joint_force', level, msg, values))

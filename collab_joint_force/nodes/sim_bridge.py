@@ -1,7 +1,8 @@
 """``sim_bridge``: the simulated collaborative joint behind ROS topics, like a hardware bridge.
 
 Publishes ``joint_states`` (sensor_msgs/JointState: position = link encoder [rad], velocity
-[rad/s], effort = measured joint torque [Nm]) and ``~/ground_truth`` (sensor_msgs/JointState used
+[rad/s], effort = measured joint torque [Nm]; its step is the read-only parameter
+``torque_resolution`` and in ``/diagnostics``) and ``~/ground_truth`` (sensor_msgs/JointState used
 as a named vector: ``name`` holds :data:`TRUTH_FIELDS`, ``position`` their values; for evaluation
 only, the observer and controller never read it). Subscribes ``position_command``
 (std_msgs/Float64MultiArray, one entry per joint, as ros2_control's forward_position_controller).
@@ -44,6 +45,7 @@ from collab_joint_force.conversions import MessageError, float_array, sec_to_sta
 from collab_joint_force.core.environment import Disturbance, Surface
 from collab_joint_force.core.plant import EFFORT_SOURCES, FlexibleJointPlant, PlantConfig
 from collab_joint_force.core.plant import check_params as check_plant
+from collab_joint_force.core.plant_config import torque_resolution
 from collab_joint_force.core.profiles import Profile
 from collab_joint_force.nodes.runtime import Throttle, diagnostic_array, run
 from collab_joint_force.params import Config, NodeParameters, Param
@@ -165,6 +167,11 @@ class SimBridge(Node):
         self.plant: Optional[FlexibleJointPlant] = None
         self.params = NodeParameters(self, SCHEMA, validate, self._apply)
         cfg = self.params.values
+        self.params.declare_derived(
+            'torque_resolution', torque_resolution(self.plant.config),
+            'step of the reported effort at startup: one count of the coarser encoder across '
+            'the transmission stiffness (joint_torque), 0 for the unquantized simulated '
+            'motor current; give it to the observer (diagnostics: the current value)', 'Nm')
         self.period = 1.0 / cfg['rate']
         self.lockstep = cfg['mode'] == 'lockstep'
         self.q_cmd = cfg['q0']
@@ -299,6 +306,8 @@ class SimBridge(Node):
                   'clamped': self.clamped, 'q_cmd': f'{self.q_cmd:.6f}',
                   'in_contact': g.in_contact, 'contact_force': f'{g.contact_force:.4f}',
                   'paused': self.params['paused'],
+                  'effort_source': self.plant.config.effort_source,
+                  'torque_resolution': f'{torque_resolution(self.plant.config):.4g}',
                   # matched endpoints: who is connected (a late-discovered node shows here)
                   'joint_states_subscribers': self.js_pub.get_subscription_count(),
                   'command_publishers': self.cmd_sub.get_publisher_count()}

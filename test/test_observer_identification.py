@@ -1,0 +1,208 @@
+"""Payload and friction identification (issue 13) on the simulated joint, no ROS.
+
+The observer starts with the issue's wrong model: load mass +20 % (1.8 vs 1.5 kg) and the
+friction model +30 % (a 0.74 Nm gravity error, a false contact held through free motion).
+Targets: after one identify on <= 5 s of free motion the mass within 3 % and friction within
+15 %, then 60 s of free motion with the residual peak <= 0.1 Nm and no false contact, and the
+paper's 4.1 step still flagged within 15 ms; in continuous mode the false contact lasts <= 2 s
+and a still_medium-like contact ramp is still flagged within 30 ms. The figures are printed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+from typing import Callable, Optional
+
+import numpy as np
+import pytest
+
+from collab_joint_force.core import metrics as cm
+from collab_joint_force.core.contact import ContactParams
+from collab_joint_force.core.dynamics import SingleJoint
+from collab_joint_force.core.environment import Surface
+from collab_joint_force.core.observer import MomentumObserver, ObserverParams
+from collab_joint_force.core.payload import PayloadIdentifier
+from collab_joint_force.core.plant import FlexibleJointPlant, PlantConfig
+
+DT = 0.002
+KA, KB = 8000.0, 2.0 / math.sqrt(8000.0)   # the demo's paper_4_1 gains (zeta = 1)
+TRUE = np.array([1.5, 0.05, 0.02])          # the plant's load, link Coulomb and viscous
+WRONG = TRUE * np.array([1.2, 1.3, 1.3])
+
+
+def sweep(t: float) -> float:
+    """Free motion through the workspace (issue 3's trajectory)."""
+    return 0.3 * math.sin(2 * math.pi * 0.25 * t) + 0.4 * math.sin(2 * math.pi * 0.05 * t)
+
+
+class Rig:
+    """Plant, observer with the wrong model and identifier, stepped together at 2 ms."""
+
+    def __init__(self, cfg: PlantConfig = PlantConfig(), threshold: float = 0.3,
+                 theta: np.ndarray = WRONG, continuous: bool = False) -> None:
+        self.plant = FlexibleJointPlant(cfg, None, None, seed=0)
+        self.plant.reset(sweep(0.0))
+        self.params = ObserverParams(Ka=KA, Kb=KB, friction_fc=theta[1], friction_fv=theta[2])
+        self.obs = MomentumObserver(SingleJoint(mass=theta[0]), self.params,
+                                    ContactParams(threshold=threshold))
+        self.ident = PayloadIdentifier(SingleJoint(mass=theta[0]), theta, [KA], [KB])
+        self.ident.set_continuous(continuous)
+        self.theta = np.array(theta, dtype=float)
+        self.applied = 0
+
+    def apply(self, theta: np.ndarray, restart: bool = True) -> None:
+        """What the node does through its parameters: model and friction swapped bumplessly."""
+        self.theta = np.array(theta, dtype=float)
+        self.obs.set_model(SingleJoint(mass=theta[0]))
+        self.obs.reconfigure(replace(self.params, friction_fc=theta[1], friction_fv=theta[2]))
+        self.ident.set_theta(theta, restart)
+        self.applied += 1
+
+    def run(self, seconds: float, ref: Callable[[float], float],
+            continuous_period: Optional[float] = None) -> dict:
+        n = int(round(seconds / DT))
+        out = {k: np.empty(n) for k in ('t', 'r', 'tau')}
+        out['flag'] = np.zeros(n, dtype=bool)
+        next_apply = self.plant.t
+        for k in range(n):
+            self.plant.step(DT, ref(self.plant.t + DT))
+            m = self.plant.measure()
+            q, qd, tau = np.array([m.position]), np.array([m.velocity]), np.array([m.effort])
+            res = self.obs.step(m.t, q, qd, tau)
+            self.ident.step(m.t, q, qd, tau, bool(res.contact.any()))
+            if continuous_period is not None and m.t >= next_apply:
+                next_apply = m.t + continuous_period
+                new = self.ident.proposal()
+                if new is not None:
+                    self.apply(new, restart=False)
+            out['t'][k], out['r'][k], out['flag'][k] = m.t, res.r[0], res.contact[0]
+            out['tau'][k] = self.plant.truth().tau_ext
+        return out
+
+
+def friction_error(theta: np.ndarray, v: np.ndarray) -> float:
+    """rms error of the friction torque over the velocities ``v``, relative to its rms."""
+    true = TRUE[1] * np.tanh(v / 0.002) + TRUE[2] * v
+    est = theta[1] * np.tanh(v / 0.01) + theta[2] * v
+    return float(np.sqrt(np.mean((est - true) ** 2)) / np.sqrt(np.mean(true ** 2)))
+
+
+def false_contact_s(run: dict, threshold: float) -> float:
+    return float(np.sum(run['flag'] & (np.abs(run['tau']) < threshold)) * DT)
+
+
+@pytest.fixture(scope='module')
+def identified() -> tuple:
+    rig = Rig()
+    before = rig.run(5.0, sweep)
+    res = rig.ident.identify(max_rms=0.15)
+    return rig, before, res
+
+
+def test_identify_on_5s_of_free_motion(identified: tuple) -> None:
+    rig, before, res = identified
+    assert before['flag'][-1], 'the wrong model should hold a false contact (the issue)'
+    _t, _phi, _y, _q, qd, _ = rig.ident.window()
+    ferr = friction_error(res.theta, qd[:, 0])
+    print(f'identify: {res.summary()}')
+    print(f'errors: mass {100 * (res.theta[0] / TRUE[0] - 1):+.2f} %, Coulomb '
+          f'{100 * (res.theta[1] / TRUE[1] - 1):+.1f} %, viscous '
+          f'{100 * (res.theta[2] / TRUE[2] - 1):+.1f} %, friction torque rms {100 * ferr:.1f} %')
+    assert res.ok, res.reason
+    assert res.span_s <= 5.0 + 1e-9
+    assert abs(res.theta[0] / TRUE[0] - 1.0) <= 0.03
+    assert abs(res.theta[1] / TRUE[1] - 1.0) <= 0.15
+    assert ferr <= 0.15
+    # viscous alone: at 2 ms sampling the residual carries ~0.006 q' more than the plant's own
+    # viscous friction (it vanishes at 0.25 ms sampling), the fit absorbs it: bounded, not 15 %
+    assert abs(res.theta[2] / TRUE[2] - 1.0) <= 0.4
+    assert res.rms_after < 0.1 * res.rms_before
+    assert res.condition < 100.0
+
+
+def test_after_identify_60s_clean_and_the_step_still_detected(identified: tuple) -> None:
+    rig, _before, res = identified
+    rig.apply(res.theta)
+    free = rig.run(60.0, lambda t: sweep(t))
+    settle = free['t'] >= free['t'][0] + 0.5    # the old model's estimate decays first
+    peak = float(np.max(np.abs(free['r'][settle])))
+    edges = cm.false_contacts(free['t'], free['flag'], free['tau'], 0.3)
+    late = int(np.sum(cm.rising_edges(free['t'], free['flag']) > free['t'][0] + 0.01))
+    print(f'after identify: free residual peak {peak:.4f} Nm (from 0.5 s), flag released at '
+          f'{free["t"][np.argmax(~free["flag"])] - free["t"][0]:.3f} s, new false contacts '
+          f'{late} in 60 s')
+    assert peak <= 0.1
+    assert edges <= 1 and late == 0, 'a false contact after the identification'
+    # hold, then the paper's 4.1 step of 3 Nm
+    hold_q = sweep(rig.plant.t)
+    rig.run(1.0, lambda t: hold_q)
+    t_step = rig.plant.t + 0.5
+    rig.plant.set_disturbance({'type': 'steps', 'times': [t_step], 'values': [3.0],
+                               'initial': 0.0})
+    step = rig.run(1.0, lambda t: hold_q)
+    latency = cm.detection_latency(step['t'], step['tau'], step['flag'], 0.3)
+    print(f'4.1 step detected after {1e3 * latency:.1f} ms')
+    assert latency <= 0.015
+
+
+def test_continuous_mode_clears_the_false_contact_without_blinding() -> None:
+    rig = Rig(continuous=True)
+    free = rig.run(60.0, sweep, continuous_period=0.5)
+    fcs = false_contact_s(free, 0.3)
+    peak = float(np.max(np.abs(free['r'][free['t'] > 10.0])))
+    print(f'continuous: false_contact_s {fcs:.3f} s over 60 s, applied {rig.applied} times, '
+          f'theta {np.round(rig.theta, 5)}, residual peak after 10 s {peak:.4f} Nm')
+    assert fcs <= 2.0
+    # a still_medium-like contact: 10000 N/m at the link end, approached at 0.01 rad/s
+    q_now = rig.plant.truth().q
+    rig.plant.set_surface(Surface(position=q_now + 0.004, stiffness=10000.0, length=0.25,
+                                  side=1))
+    t0 = rig.plant.t
+    contact = rig.run(1.5, lambda t: q_now + 0.01 * (t - t0), continuous_period=0.5)
+    latency = cm.detection_latency(contact['t'], contact['tau'], contact['flag'], 0.3)
+    print(f'continuous: contact ramp flagged after {1e3 * latency:.1f} ms')
+    assert latency <= 0.030
+
+
+def test_identify_refuses_without_enough_motion() -> None:
+    rig = Rig()
+    rig.run(3.0, lambda t: 0.05 * math.sin(2 * math.pi * 0.25 * t))
+    res = rig.ident.identify()
+    print(res.reason)
+    assert not res.ok
+    assert 'needs 2 s of free motion over 0.2 rad' in res.reason
+
+
+def test_model_error_fit_of_a_held_flag() -> None:
+    rig = Rig()
+    rig.run(2.0, sweep)
+    fit = rig.ident.fit_result
+    print(fit.summary(rig.ident.names))
+    assert fit.model_error and fit.r2 > 0.99
+    assert abs(fit.theta_fit[0] / TRUE[0] - 1.0) < 0.03
+    # a real contact on a held joint: held flag, but no motion, so no model-error verdict
+    rig = Rig(theta=TRUE)
+    rig.plant.set_disturbance({'type': 'steps', 'times': [0.5], 'values': [2.0],
+                               'initial': 0.0})
+    rig.run(2.5, lambda t: sweep(0.0))
+    fit = rig.ident.fit_result
+    assert fit is not None and not fit.model_error
+
+
+def test_sixteen_bit_encoder_needs_the_proposed_threshold() -> None:
+    from collab_joint_force.core.observer_limits import proposed_threshold, resolution_reasons
+    from collab_joint_force.core.plant_config import torque_resolution
+    cfg = PlantConfig(link_encoder_bits=16)
+    res = torque_resolution(cfg)
+    assert res == pytest.approx(1e4 * 2 * math.pi / 2 ** 16)
+    assert resolution_reasons(0.08, res) and not resolution_reasons(0.08, 0.03)
+    counts = {}
+    for thr in (0.08, proposed_threshold(res)):
+        rig = Rig(cfg, threshold=thr, theta=TRUE)
+        free = rig.run(60.0 if thr > 1.0 else 9.0, sweep)
+        counts[thr] = (cm.false_contacts(free['t'], free['flag'], free['tau'], thr),
+                       float(np.max(np.abs(free['r'][free['t'] > 0.5]))))
+    print('16-bit link encoder: (false contacts, free residual peak) per threshold', counts)
+    assert counts[0.08][0] > 0
+    assert counts[proposed_threshold(res)][0] == 0
