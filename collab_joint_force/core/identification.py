@@ -260,7 +260,9 @@ class Identification:
         text = (f'{vals}; residual rms {self.rms_before:.3g} -> {self.rms_after:.3g} Nm, '
                 f'peak {self.peak_before:.3g} -> {self.peak_after:.3g} Nm; condition '
                 f'{self.condition:.3g}; {self.samples} samples over {self.span_s:.2f} s')
-        return text if self.ok else f'{self.reason} ({text})'
+        if self.ok:
+            return text
+        return self.reason if math.isnan(self.rms_before) else f'{self.reason} ({text})'
 
 
 Row = Tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]
