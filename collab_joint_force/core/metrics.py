@@ -26,6 +26,11 @@ sample times; ``dt`` the sample period, taken as the median spacing of ``t``):
 * :func:`rising_edges` the sample times where a boolean series goes from false to true.
 * :func:`false_contacts` the rising edges of the flag (in the windows) at which the true
   ``|tau_ext|`` stayed below the threshold over the preceding ``lookback`` seconds.
+* :func:`false_contact_s` the time [s] the flag is set (in the windows) while the true
+  ``|tau_ext|`` is below the threshold: sum of ``dt`` over such samples, ``dt`` the sample
+  period. A false contact held for a minute counts 1 in :func:`false_contacts`, 60 here.
+* :func:`free_residual_peak` ``max |tau_hat - tau_ext|`` over the samples (in the windows)
+  with the true ``|tau_ext|`` below the threshold: the estimate's worst free-motion error.
 * :func:`contact_lost` the number of contact-loss events (``F > 0`` then ``F <= 0``) after
   ``t_from``.
 * :func:`peak` ``max x`` over a window; :func:`std` the standard deviation over windows.
@@ -42,8 +47,9 @@ import numpy as np
 ArrayLike = Union[np.ndarray, Sequence[float]]
 Window = Optional[Tuple[float, float]]
 
-__all__ = ['band', 'contact_lost', 'crossing_time', 'detection_latency', 'false_contacts',
-           'hold', 'mask', 'mean_abs', 'overshoot', 'overshoot_ratio', 'peak',
+__all__ = ['band', 'contact_lost', 'crossing_time', 'detection_latency', 'false_contact_s',
+           'false_contacts', 'free_residual_peak', 'hold', 'mask', 'mean_abs', 'overshoot',
+           'overshoot_ratio', 'peak',
            'recovery_times', 'response_time', 'rising_edges', 'rms', 'sample_period',
            'settling_time', 'std']
 
@@ -210,6 +216,24 @@ def false_contacts(t: ArrayLike, flag: ArrayLike, true_tau: ArrayLike, threshold
         if not np.any(tau[sel] >= threshold):
             count += 1
     return count
+
+
+def false_contact_s(t: ArrayLike, flag: ArrayLike, true_tau: ArrayLike, threshold: float,
+                    windows: Optional[Iterable[Tuple[float, float]]] = None) -> float:
+    """Time [s] flagged with ``|true_tau| < threshold`` in the windows (module docstring)."""
+    t = _a(t)
+    sel = np.asarray(flag, dtype=bool) & (np.abs(_a(true_tau)) < threshold) & _masks(t, windows)
+    return float(np.count_nonzero(sel) * sample_period(t))
+
+
+def free_residual_peak(t: ArrayLike, est: ArrayLike, true_tau: ArrayLike, threshold: float,
+                       windows: Optional[Iterable[Tuple[float, float]]] = None) -> float:
+    """``max |est - true_tau|`` [Nm] where ``|true_tau| < threshold`` in the windows (nan when
+    there is no such sample; samples without an estimate, nan, are skipped)."""
+    t, tau = _a(t), _a(true_tau)
+    err = np.abs(_a(est) - tau)
+    sel = (np.abs(tau) < threshold) & _masks(t, windows) & np.isfinite(err)
+    return float(np.max(err[sel])) if np.any(sel) else math.nan
 
 
 def contact_lost(t: ArrayLike, force: ArrayLike, t_from: float,

@@ -302,7 +302,10 @@ def _scenario_md(sc: Scenario, res: Dict[str, Dict[str, Any]]) -> List[str]:
             if run.changes:
                 info += '; parameter changes: ' + '; '.join(
                     f'{c["node"]} {c["set"]} at {c["time"]:g} s '
-                    f'{"ok" if c["ok"] else "REJECTED: " + c["reason"]}' for c in run.changes)
+                    f'{"ok" if c["ok"] else "REJECTED: " + c["reason"]}'
+                    # a service call's answer is its result (the identification)
+                    f'{": " + c["reason"] if c["ok"] and "call" in c["set"] else ""}'
+                    for c in run.changes)
             if run.error:
                 info += f'; **error: {run.error}**'
             lines.append(info)

@@ -76,7 +76,8 @@ def scenario_message(sc: Scenario, variant: str) -> str:
         'threshold': params['observer'].get('collision_threshold', 0.3),
         'controller': sc.controller, 'metrics': sc.metrics, 'targets': sc.targets,
         'claims': sc.claims, 'ours': sc.ours, 'baseline': sc.baseline,
-        'changes': [{'time': c.time, 'node': c.node, 'set': c.params} for c in sc.changes],
+        'changes': [{'time': c.time, 'node': c.node, 'set': c.params,
+                     **({'call': c.call} if c.call else {})} for c in sc.changes],
         'params': params}, sort_keys=True)
 
 
@@ -130,7 +131,10 @@ def make_driver(sc: Scenario, variant: str, context: Any, setter: Callable,
             self.t = t
             while self.pending and self.pending[0].time <= t + 1e-9:
                 ch = self.pending.pop(0)
-                setter(ch.node, ch.params, t)
+                if ch.call:
+                    self._call(ch.node, ch.call, t)
+                else:
+                    setter(ch.node, ch.params, t)
             if self.cmd_pub is not None:
                 self._ref.data = [sc.reference(t)]
                 self.cmd_pub.publish(self._ref)
@@ -141,6 +145,20 @@ def make_driver(sc: Scenario, variant: str, context: Any, setter: Callable,
             self.ref_pub.publish(self._ref)
             if t >= sc.duration + 1.5 * PERIOD and not self.done.done():
                 self.done.set_result(True)
+
+        def _call(self, node: str, service: str, t: float) -> None:
+            """A scenario's service call (std_srvs/Trigger), recorded like a change."""
+            from std_srvs.srv import Trigger
+            cli = self.create_client(Trigger, f'/{node}/{service}')
+            fut = cli.call_async(Trigger.Request())
+
+            def done(f: Any) -> None:
+                try:
+                    r = f.result()
+                    record_change(result, node, {'call': service}, t, r.success, r.message)
+                except Exception as exc:  # noqa: BLE001 - report, do not crash the run
+                    record_change(result, node, {'call': service}, t, False, str(exc))
+            fut.add_done_callback(done)
 
         def _progress(self) -> None:
             if progress is not None:

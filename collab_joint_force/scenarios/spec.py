@@ -14,7 +14,8 @@ as ``position_command``);
 ``sensor``: the bridge's sensor parameters (``effort_noise_std``, ``effort_bias``,
 ``effort_source``, ``motor_encoder_bits``, ``link_encoder_bits``);
 ``nodes``: parameters per node (``sim_bridge``, ``observer``, ``impedance_controller``);
-``changes``: ``[{time, node, set: {param: value}}]`` applied at run time as ``ros2 param set``;
+``changes``: ``[{time, node, set: {param: value}}]`` applied at run time as ``ros2 param set``
+(or ``{time, node: observer, call: identify}``: a service call, as ``ros2 service call``);
 ``variants``: ``{name: {node: {param: value}}}`` the runs to compare on identical inputs, with
 ``ours`` and ``baseline`` naming two of them; ``metrics``: ``{name: {type?, params}}``
 (:mod:`.measures`); ``targets``: ``{metric: {max?, min?, vs_baseline?}}`` (``vs_baseline: r``:
@@ -51,6 +52,8 @@ SENSOR_KEYS = {'effort_noise_std', 'effort_bias', 'effort_source', 'motor_encode
                'link_encoder_bits'}
 TARGET_KEYS = {'max', 'min', 'vs_baseline'}
 #: bridge parameters the scenario sets itself (from environment, sensor, seed, q0)
+#: the services a change may call, per node
+CALLS = {'observer': ('identify',)}
 _OWNED = {'mode', 'seed', 'q0', 'surface_position', 'surface_motion', 'surface_stiffness',
           'stiffness_schedule', 'surface_damping', 'surface_side', 'disturbance'}
 
@@ -80,6 +83,7 @@ class Change:
     time: float
     node: str
     params: Dict[str, Any]
+    call: str = ''     # a std_srvs/Trigger service of the node instead (see CALLS)
 
 
 @dataclass
@@ -147,7 +151,16 @@ class Scenario:
         for node, params in self.variants[variant].items():
             if node in out:
                 out[node].update(params)
+        # the observer checks its threshold against the resolution the bridge states
+        out['observer'].setdefault('torque_resolution', _resolution(out['sim_bridge']))
         return out
+
+
+def _resolution(bridge: Mapping[str, Any]) -> float:
+    from dataclasses import fields
+    from collab_joint_force.core.plant_config import PlantConfig, torque_resolution
+    names = {f.name for f in fields(PlantConfig)}
+    return torque_resolution(PlantConfig(**{k: v for k, v in bridge.items() if k in names}))
 
 
 def flow(spec: Any) -> str:
@@ -288,13 +301,19 @@ def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Sc
     for i, ch in enumerate(doc.get('changes') or []):
         w = f'{where}: changes[{i}]'
         ch = _mapping(ch, w)
-        _check_keys(ch, {'time', 'node', 'set'}, w)
+        _check_keys(ch, {'time', 'node', 'set', 'call'}, w)
         t = _number(ch, 'time', w)
         if not 0.0 <= t < duration:
             raise _err(w, f'time {t:g} s must be within [0, duration {duration:g}) s')
         node = ch.get('node')
         if node not in NODE_NAMES:
             raise _err(w, f'node must be one of {list(NODE_NAMES)}, got {node!r}')
+        if 'call' in ch:
+            if ch['call'] not in CALLS.get(node, ()) or 'set' in ch:
+                raise _err(w, f"call must be one of {CALLS} (without 'set'), got "
+                              f"{ch['call']!r} on {node}")
+            changes.append(Change(t, node, {}, ch['call']))
+            continue
         params = _mapping(ch.get('set'), f'{w}.set')
         if not params:
             raise _err(w, "'set' must name at least one parameter")
