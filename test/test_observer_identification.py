@@ -206,3 +206,53 @@ def test_sixteen_bit_encoder_needs_the_proposed_threshold() -> None:
     print('16-bit link encoder: (false contacts, free residual peak) per threshold', counts)
     assert counts[0.08][0] > 0
     assert counts[proposed_threshold(res)][0] == 0
+
+
+def test_two_link_load_and_per_joint_friction() -> None:
+    """The rigid 2R arm (exact model, torque noise 0.01 Nm) tracking sweeps on both joints;
+    the observer's m2 is +20 % and its friction +30 %: one identify on 5 s."""
+    from collab_joint_force.core.dynamics import TwoLinkPlanar
+    true = TwoLinkPlanar()
+    fc, fv, veps = np.array([0.05, 0.03]), np.array([0.02, 0.01]), 0.01
+    theta_true = np.concatenate(([true.m2], fc, fv))
+    wrong = replace(true, m2=1.2 * true.m2)
+    ident = PayloadIdentifier(wrong, np.concatenate(([wrong.m2], 1.3 * fc, 1.3 * fv)),
+                              [2000.0] * 2, [0.045] * 2, veps, shared_friction=False)
+    rng = np.random.default_rng(1)
+
+    def ref(t: float) -> tuple:
+        w = 2 * math.pi * np.array([0.25, 0.3])
+        a = np.array([0.5, 0.8])
+        return a * np.sin(w * t), a * w * np.cos(w * t), -a * w * w * np.sin(w * t)
+
+    def accel(q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        f = fc * np.tanh(qd / veps) + fv * qd
+        return np.linalg.solve(true.inertia(q), tau - true.coriolis(q, qd) @ qd
+                               - true.gravity(q) - f)
+
+    def control(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        # computed torque with the true model plus PD: any torque would do, it is measured
+        qr, qdr, qddr = ref(t)
+        return (true.inertia(q) @ (qddr + 400.0 * (qr - q) + 40.0 * (qdr - qd))
+                + true.coriolis(q, qd) @ qd + true.gravity(q))
+
+    q, qd = ref(0.0)[0], ref(0.0)[1]
+    h, sub = DT / 4, 4
+    for k in range(int(5.0 / DT)):
+        for j in range(sub):       # the drive updates its torque every substep (0.5 ms)
+            t = k * DT + j * h
+            tau = control(t, q, qd)
+            k1v, k1a = qd, accel(q, qd, tau)
+            k2v, k2a = qd + h / 2 * k1a, accel(q + h / 2 * k1v, qd + h / 2 * k1a, tau)
+            k3v, k3a = qd + h / 2 * k2a, accel(q + h / 2 * k2v, qd + h / 2 * k2a, tau)
+            k4v, k4a = qd + h * k3a, accel(q + h * k3v, qd + h * k3a, tau)
+            q = q + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            qd = qd + h / 6 * (k1a + 2 * k2a + 2 * k3a + k4a)
+        tau = control((k + 1) * DT, q, qd)     # the torque sensed at the sample instant
+        ident.step((k + 1) * DT, q, qd, tau + 0.01 * rng.standard_normal(2), False)
+    res = ident.identify()
+    err = res.theta / theta_true - 1.0
+    print(f'two_link: {res.summary()}; errors % {np.round(100 * err, 2)}')
+    assert res.ok, res.reason
+    assert abs(err[0]) <= 0.03
+    assert np.all(np.abs(err[1:]) <= 0.15)
