@@ -179,3 +179,24 @@ def test_bridge_states_its_torque_resolution(context: object) -> None:
         assert not node.set_parameters([Parameter('torque_resolution', value=0.1)])[0].successful
     finally:
         node.destroy_node()
+
+
+def test_noise_floor_measured_in_free_motion(context: object, executor: object) -> None:
+    # friction model 0.035 Nm too high: a residual of +-0.035 Nm, never a contact at 0.05 Nm
+    obs = _observer(context, collision_threshold=0.05, friction_coulomb=0.085)
+    feed = _Motion(context)
+    executor.add_node(obs)
+    executor.add_node(feed.node)
+    try:
+        feed.run(executor, 2.0)
+        diag = feed.diagnostics(executor, 'free_residual_peak')
+        print(diag['message'])
+        assert not obs.core.last.contact.any()
+        assert float(diag['free_residual_peak']) == pytest.approx(0.035, abs=0.008)
+        assert diag['level'] == 1 and 'noise floor' in diag['message'] and \
+            '0.05 Nm' in diag['message']
+    finally:
+        executor.remove_node(obs)
+        executor.remove_node(feed.node)
+        obs.destroy_node()
+        feed.node.destroy_node()

@@ -204,7 +204,7 @@ class ObserverNode(Node):
                 self.get_logger().warning(f'observer reset: {res.note}')
         self._last_stamp = t
         self.ident.step(t, np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
-                        np.asarray(tau, dtype=float), bool(res.contact.any()))
+                        np.asarray(tau, dtype=float), bool(res.contact.any()), res.r)
         out = self._out
         stamp, ostamp = msg.header.stamp, out.header.stamp
         ostamp.sec, ostamp.nanosec = stamp.sec, stamp.nanosec

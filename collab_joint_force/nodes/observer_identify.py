@@ -12,8 +12,9 @@ bumpless swap, a ``/parameter_events`` message a bag records, ``ros2 param get``
 
 from __future__ import annotations
 
+from collections import deque
 import math
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Deque, Dict, Optional, Tuple
 
 import numpy as np
 from rclpy.parameter import Parameter
@@ -30,6 +31,8 @@ NAMES = ('load_mass', 'friction_coulomb', 'friction_viscous')
 CONTINUOUS_PERIOD = 0.5
 #: an identification must leave at most this fraction of the threshold as rms residual
 MAX_RMS_OF_THRESHOLD = 0.5
+#: the free-motion noise floor: peak |estimate| without a flag over this many 1 s buckets
+FLOOR_BUCKETS = 60
 IDENTIFY_KEYS = {'identify_window', 'identify_min_time', 'identify_min_range',
                  'identify_time_constant', 'model_error_hold'}
 
@@ -71,6 +74,8 @@ class NodeIdentifier:
         self.continuous_applied = 0
         self._from_continuous = False
         self._next_apply = -math.inf
+        self._floor: Deque[float] = deque(maxlen=FLOOR_BUCKETS)   # per-second peaks
+        self._bucket_end = -math.inf
 
     # ------------------------------------------------------------------ parameters
     def reconfigure(self, cfg: Config, changed: Dict[str, Any]) -> None:
@@ -94,8 +99,15 @@ class NodeIdentifier:
 
     # ------------------------------------------------------------------ samples
     def step(self, stamp: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
-             flagged: bool) -> None:
-        """One accepted joint state and the observer's flag after it."""
+             flagged: bool, r: np.ndarray) -> None:
+        """One accepted joint state, the observer's flag and estimate after it."""
+        if not flagged:
+            peak = float(np.max(np.abs(r)))
+            if stamp >= self._bucket_end or not self._floor:
+                self._floor.append(peak)
+                self._bucket_end = stamp + 1.0
+            elif peak > self._floor[-1]:
+                self._floor[-1] = peak
         c = self.core
         if c is None:
             return
@@ -143,9 +155,21 @@ class NodeIdentifier:
         values: Dict[str, Any] = {n: f'{cfg[n]:.6g}' for n in NAMES}
         values['torque_resolution'] = f"{cfg['torque_resolution']:.4g}"
         values['collision_threshold_min'] = f"{proposed_threshold(cfg['torque_resolution']):.4g}"
+        floor = max(self._floor) if self._floor else math.nan
+        values['free_residual_peak'] = f'{floor:.4g}'    # measured, no flag, last 60 s
+        level, message = self._verdict(cfg, values)
+        if not level and floor > 0.5 * cfg['collision_threshold']:
+            level, message = 1, (f'noise floor: the estimate without a contact reached '
+                                 f'{floor:.3g} Nm in the last {len(self._floor)} s, above half '
+                                 f"the collision_threshold {cfg['collision_threshold']:g} Nm: "
+                                 'false contacts are likely (identify, or raise it)')
+        return level, message, values
+
+    def _verdict(self, cfg: Config, values: Dict[str, Any]) -> Tuple[int, str]:
+        """The identification's values (into ``values``) and the model-error verdict."""
         if self.core is None:
             values['identify'] = self.unavailable
-            return 0, '', values
+            return 0, ''
         res = self.last
         values['identify'] = 'not run' if res is None else res.summary()
         if res is not None:
@@ -161,11 +185,11 @@ class NodeIdentifier:
             values['continuous_estimate'] = [round(float(x), 6) for x in est]
         fit = self.core.fit_result
         if fit is None:
-            return 0, '', values
+            return 0, ''
         values['held_flag_fit'] = fit.summary(self.core.names)
         if not fit.model_error:
-            return 0, '', values
+            return 0, ''
         action = ('identify_continuous is adapting' if self.core.continuous
                   else 'call ~/identify')
         return 1, (f'model error, not a contact: the held contact flag follows q and dq/dt '
-                   f'(R2 {fit.r2:.3f}); {action}'), values
+                   f'(R2 {fit.r2:.3f}); {action}')
