@@ -256,3 +256,33 @@ def test_two_link_load_and_per_joint_friction() -> None:
     assert res.ok, res.reason
     assert abs(err[0]) <= 0.03
     assert np.all(np.abs(err[1:]) <= 0.15)
+
+
+def test_set_model_is_bumpless() -> None:
+    """A load change through set_model: the swap's interval uses one model at both ends, so no
+    momentum jump (M_new - M_old) q' enters d; a naive swap kicks the estimate by it."""
+    runs = {}
+    for how in ('set_model', 'naive'):
+        obs = MomentumObserver(SingleJoint(mass=1.8), ObserverParams(Ka=KA, Kb=KB))
+        true = SingleJoint(mass=1.5)
+        r = []
+        for k in range(1500):
+            t = k * DT
+            q, qd = 0.3 * math.sin(2.0 * t), 0.6 * math.cos(2.0 * t)
+            tau = true.link_inertia * (-1.2 * math.sin(2.0 * t)) + float(true.gravity(q))
+            if k == 1000:
+                if how == 'set_model':
+                    obs.set_model(true)
+                else:
+                    obs.model = true
+            r.append(obs.step(t, [q], [qd], [tau]).r[0])
+        runs[how] = np.asarray(r)
+    good, naive = runs['set_model'], runs['naive']
+    before = good[999]
+    lo, hi = min(before, 0.0) - 0.01, max(before, 0.0) + 0.01
+    kick = float(np.max(np.abs(naive[1000:] - good[1000:])))
+    print(f'r before the swap {before:.3f} Nm; set_model stays in [{good[1000:].min():.3f}, '
+          f'{good[1000:].max():.3f}]; a naive swap deviates by {kick:.3f} Nm')
+    assert np.all((good[1000:] >= lo) & (good[1000:] <= hi))   # no overshoot, no kick
+    assert abs(good[-1]) < 1e-3                                # the true model: 0
+    assert kick > 0.1
