@@ -286,3 +286,34 @@ def test_set_model_is_bumpless() -> None:
     assert np.all((good[1000:] >= lo) & (good[1000:] <= hi))   # no overshoot, no kick
     assert abs(good[-1]) < 1e-3                                # the true model: 0
     assert kick > 0.1
+
+
+def test_smallest_accepted_bias_time_constant_delays_a_contact_by_at_most_the_limit() -> None:
+    """still_medium's contact (10000 N/m approached at 0.01 rad/s, 6.25 Nm/s) at the
+    controller scenarios' 0.08 Nm: the smallest bias_time_constant the check accepts for
+    5 Nm/s delays the flag by at most bias_max_delay (15 ms) against no re-zero; the 0.01 s
+    the issue measured never flags it."""
+    from collab_joint_force.core.observer_limits import bias_reasons, bias_time_constant_min
+    thr = 0.08
+    tb_min = bias_time_constant_min(thr, 5.0, 0.015)
+    assert bias_reasons(0.01, thr, 5.0, 0.015) and not bias_reasons(tb_min, thr, 5.0, 0.015)
+    latency = {}
+    for tb in (0.0, tb_min, 0.01):
+        plant = FlexibleJointPlant(PlantConfig(), Surface(position=0.3, stiffness=10000.0,
+                                                          length=0.25, side=1), None, seed=0)
+        plant.reset(0.296)
+        obs = MomentumObserver(SingleJoint(), ObserverParams(
+            friction_fc=0.055, friction_fv=0.022, bias_time_constant=tb),
+            ContactParams(threshold=thr))
+        n = int(1.5 / DT)
+        t, flag, tau = np.empty(n), np.zeros(n, dtype=bool), np.empty(n)
+        for k in range(n):
+            plant.step(DT, 0.296 + 0.01 * plant.t)
+            m = plant.measure()
+            res = obs.step(m.t, [m.position], [m.velocity], [m.effort])
+            t[k], flag[k], tau[k] = m.t, res.contact[0], plant.truth().tau_ext
+        latency[tb] = cm.detection_latency(t, tau, flag, thr, (0.2, 1.5))
+    print(f'flag latency [ms] by bias_time_constant: '
+          f'{ {round(k, 4): round(1e3 * v, 1) for k, v in latency.items()} }')
+    assert latency[tb_min] - latency[0.0] <= 0.015
+    assert math.isinf(latency[0.01])

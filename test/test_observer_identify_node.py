@@ -150,7 +150,7 @@ def test_bias_and_resolution_refused_at_startup_and_runtime(context: object) -> 
     from rclpy.parameter import Parameter
     from collab_joint_force.params import ConfigError
     with pytest.raises(ConfigError, match=r'bias_time_constant 0.01 s .*bias_contact_rate.*'
-                                          r'bias_max_delay 0.015 s.*use >= 0.162 s'):
+                                          r'bias_max_delay 0.015 s.*use >= 0.191 s'):
         _observer(context, bias_time_constant=0.01)
     with pytest.raises(ConfigError, match=r'collision_threshold 0.08 Nm is below 2 x the '
                                           r'torque resolution 0.9587 Nm.*use >= 1.917 Nm'):
@@ -160,7 +160,7 @@ def test_bias_and_resolution_refused_at_startup_and_runtime(context: object) -> 
         res = obs.set_parameters([Parameter('torque_resolution', value=0.9587)])[0]
         assert not res.successful and '0.08 Nm' in res.reason and '0.9587 Nm' in res.reason
         res = obs.set_parameters([Parameter('bias_time_constant', value=0.01)])[0]
-        assert not res.successful and 'use >= 0.0205 s' in res.reason
+        assert not res.successful and 'use >= 0.0329 s' in res.reason
         assert obs.set_parameters([Parameter('bias_time_constant', value=0.5)])[0].successful
         assert obs.set_parameters([Parameter('collision_threshold', value=0.06)])[0].successful
     finally:

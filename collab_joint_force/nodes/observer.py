@@ -32,7 +32,8 @@ from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError
 from collab_joint_force.core.contact import ContactParams, check_contact_params
 from collab_joint_force.core.dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
 from collab_joint_force.core.observer import MomentumObserver, ObserverParams, check_gains
-from collab_joint_force.core.observer_limits import bias_reasons, resolution_reasons
+from collab_joint_force.core.observer_limits import (bias_reasons, ObserverDynamics,
+                                                     resolution_reasons)
 from collab_joint_force.params import Config, NodeParameters, Param
 from collab_joint_force.nodes.observer_identify import identify_params, NodeIdentifier
 from collab_joint_force.nodes.runtime import Throttle, diagnostic_array, run
@@ -122,8 +123,11 @@ def validate(cfg: Config) -> List[str]:
         reasons.append('model two_link needs exactly 2 joint_names')
     if cfg['model'] == 'single_joint' and len(cfg['joint_names']) != 1:
         reasons.append('model single_joint needs exactly 1 joint_names entry')
-    reasons += bias_reasons(cfg['bias_time_constant'], cfg['collision_threshold'],
-                            cfg['bias_contact_rate'], cfg['bias_max_delay'])
+    if not reasons:      # the bias check runs the observer: only with valid gains
+        reasons += bias_reasons(cfg['bias_time_constant'], cfg['collision_threshold'],
+                                cfg['bias_contact_rate'], cfg['bias_max_delay'],
+                                ObserverDynamics(cfg['order'], cfg['Ka'], cfg['Kb'], cfg['K1'],
+                                                 cfg['expected_period']))
     reasons += resolution_reasons(cfg['collision_threshold'], cfg['torque_resolution'])
     reasons += check_identify_params(identify_params(cfg))
     return reasons
