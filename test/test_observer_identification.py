@@ -317,3 +317,15 @@ def test_smallest_accepted_bias_time_constant_delays_a_contact_by_at_most_the_li
           f'{ {round(k, 4): round(1e3 * v, 1) for k, v in latency.items()} }')
     assert latency[tb_min] - latency[0.0] <= 0.015
     assert math.isinf(latency[0.01])
+
+
+def test_single_joint_fast_regressor_equals_the_generic_one() -> None:
+    from collab_joint_force.core.identification import Regressor
+    model = SingleJoint(mass=1.7, inertia_extra=0.01)
+    fast, generic = Regressor(model), Regressor(model)
+    generic._single = None
+    for q, qd, tau in ((0.3, 0.2, 3.0), (-1.0, -0.5, 1.0), (2.0, 0.0, -4.0)):
+        a = fast.columns(np.array([q]), np.array([qd]), np.array([tau]))
+        b = generic.columns(np.array([q]), np.array([qd]), np.array([tau]))
+        np.testing.assert_allclose(a[0], b[0], atol=1e-15)
+        np.testing.assert_allclose(a[1], b[1], atol=1e-15)

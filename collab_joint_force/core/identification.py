@@ -41,7 +41,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
+from .dynamics import GRAVITY, RigidBodyModel, SingleJoint, TwoLinkPlanar
 from .observer_discrete import second_order_transition
 
 #: the load field of each supported rigid-body model
@@ -77,11 +77,22 @@ class Regressor:
         self.shared = bool(shared_friction)
         self.k = 3 if self.shared else 1 + 2 * n
         self.names = parameter_names(n, self.shared)
+        # the single joint's terms as plain floats (the node calls this on every sample)
+        self._single = None
+        if isinstance(model, SingleJoint):
+            g = GRAVITY if model.gravity_on else 0.0
+            self._single = (model.inertia_extra, model.length ** 2, g * model.length)
 
     def columns(self, q: np.ndarray, qd: np.ndarray,
                 tau: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """``(P, U)``, each (n, 1 + k): column 0 the parameter-free part, then one per
         parameter, with ``p = P [1, theta]`` and ``u = U [1, theta]``."""
+        if self._single is not None:
+            inertia, l2, gl = self._single
+            v, v_eps = float(qd[0]), self.v_eps
+            return (np.array([[inertia * v, l2 * v, 0.0, 0.0]]),
+                    np.array([[float(tau[0]), -gl * math.cos(float(q[0])),
+                               -math.tanh(v / v_eps), -v]]))
         n, k = self.n, self.k
         m0, m1 = self.m0, self.m1
         M0 = m0.inertia(q)
