@@ -329,3 +329,23 @@ def test_single_joint_fast_regressor_equals_the_generic_one() -> None:
         b = generic.columns(np.array([q]), np.array([qd]), np.array([tau]))
         np.testing.assert_allclose(a[0], b[0], atol=1e-15)
         np.testing.assert_allclose(a[1], b[1], atol=1e-15)
+
+
+@pytest.mark.parametrize('rows', [1, 2])
+def test_rls_equals_least_squares_and_forgets(rows: int) -> None:
+    from collab_joint_force.core.identification import RecursiveLeastSquares
+    rng = np.random.default_rng(rows)
+    theta = np.array([1.5, 0.05, 0.02])
+    phi = rng.standard_normal((400, rows, 3))
+    y = phi @ theta + 0.01 * rng.standard_normal((400, rows))
+    rls = RecursiveLeastSquares(np.zeros(3), np.full(3, 1e8))
+    for p, yy in zip(phi, y):
+        rls.update(p, yy)
+    batch = np.linalg.lstsq(phi.reshape(-1, 3), y.reshape(-1), rcond=None)[0]
+    np.testing.assert_allclose(rls.theta, batch, atol=1e-6)
+    # memory of 50 samples: follows a change of the parameters, bounded covariance
+    new = theta * np.array([0.8, 1.5, 2.0])
+    for p in rng.standard_normal((500, rows, 3)):
+        rls.update(p, p @ new, math.exp(-1.0 / 50.0))
+    np.testing.assert_allclose(rls.theta, new, atol=1e-3)   # old rows weigh e^-10
+    assert np.trace(rls.P) <= rls.cov_max

@@ -192,8 +192,10 @@ class RecursiveLeastSquares:
         lam = self.forgetting if forgetting is None else float(forgetting)
         P = self.P
         PhT = P @ phi.T
-        S = lam * np.eye(phi.shape[0]) + phi @ PhT
-        K = np.linalg.solve(S, PhT.T).T
+        if phi.shape[0] == 1:        # one joint: a scalar innovation variance
+            K = PhT / (lam + float(phi[0] @ PhT[:, 0]))
+        else:
+            K = np.linalg.solve(lam * np.eye(phi.shape[0]) + phi @ PhT, PhT.T).T
         self.theta = self.theta + K @ (y - phi @ self.theta)
         P = P - K @ PhT.T
         if lam < 1.0 and np.trace(P) / lam <= self.cov_max:
