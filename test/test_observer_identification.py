@@ -188,6 +188,15 @@ def test_model_error_fit_of_a_held_flag() -> None:
     rig.run(2.5, lambda t: sweep(0.0))
     fit = rig.ident.fit_result
     assert fit is not None and not fit.model_error
+    # a steady push of 2 Nm while the joint moves through the workspace: no model error
+    # either (a constant fits it better than the load's cos q)
+    rig = Rig(theta=TRUE)
+    rig.plant.set_disturbance({'type': 'steps', 'times': [0.5], 'values': [2.0],
+                               'initial': 0.0})
+    flags = rig.run(4.0, sweep)['flag']
+    fit = rig.ident.fit_result
+    print('steady push in motion:', fit.summary(rig.ident.names))
+    assert flags[-1] and fit.q_range[0] > 0.2 and fit.r2 > 0.9 and not fit.model_error
 
 
 def test_sixteen_bit_encoder_needs_the_proposed_threshold() -> None:

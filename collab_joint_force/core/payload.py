@@ -14,12 +14,17 @@ keeps the rows of the last ``window`` seconds and offers:
   joints moved over ``min_range``, the estimate since the onset ``z = y - Phi theta_hat`` is
   fitted by the regressor, ``z ~ Phi dtheta``; a fit explaining ``R^2 = 1 - |z - Phi
   dtheta|^2 / |z|^2 >= min_fit`` of it says the "contact" follows q and q' as a model error
-  does (a real contact does not follow the rigid-body regressor of a moving joint). The
-  episode's rows then count as free motion for ``identify`` and the continuous mode.
+  does (a real contact does not follow the rigid-body regressor of a moving joint), *and*
+  the fit beats a constant push by ``max_offset_ratio``: the same fit with the load column
+  replaced by a constant per joint must leave at least ``1 / max_offset_ratio`` times the
+  residual energy (over a small range of q, ``G ~ cos q`` hardly differs from a constant, and a
+  steady push must not be taken for a heavier load). The episode's rows then count as free
+  motion for ``identify`` and the continuous mode.
 
 Limits: a contact that itself follows cos q and q' (a spring centred on the trajectory, a
-hand moving with the joint) fits too; so does a constant push when the motion spans too little
-of cos q to tell gravity from a constant, hence ``min_range``.
+hand moving with the joint) fits too. ``identify`` itself trusts the user that the window was
+free motion (a steady push during it would be absorbed into the load); its fit check refuses
+only what the model cannot explain.
 """
 
 from __future__ import annotations
@@ -47,6 +52,7 @@ class ModelErrorParams:
     every_s: float = 0.25
     min_fit: float = 0.9
     min_range: float = 0.2
+    max_offset_ratio: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -57,6 +63,7 @@ class ModelErrorFit:
     onset: float
     stamp: float
     r2: float
+    r2_offset: float
     rms: float
     rms_after: float
     theta_fit: np.ndarray
@@ -66,7 +73,8 @@ class ModelErrorFit:
         vals = ', '.join(f'{n} ~ {v:.4g}' for n, v in zip(names, self.theta_fit))
         return (f'flag held {self.stamp - self.onset:.2f} s; the regressor of q and dq/dt '
                 f'explains R2 = {self.r2:.3f} of the estimate (rms {self.rms:.3g} -> '
-                f'{self.rms_after:.3g} Nm) with {vals}')
+                f'{self.rms_after:.3g} Nm) with {vals}; a constant push explains '
+                f'R2 = {self.r2_offset:.3f}')
 
 
 class PayloadIdentifier:
@@ -156,11 +164,20 @@ class PayloadIdentifier:
         a = phi.reshape(-1, phi.shape[-1])
         dth, *_ = np.linalg.lstsq(a, z.reshape(-1), rcond=None)
         after = z.reshape(-1) - a @ dth
+        # the competitor: a constant per joint in place of the load column
+        n = phi.shape[1]
+        off = np.concatenate((np.broadcast_to(np.eye(n), (len(phi), n, n)), phi[..., 1:]),
+                             axis=-1).reshape(-1, n + phi.shape[-1] - 1)
+        c, *_ = np.linalg.lstsq(off, z.reshape(-1), rcond=None)
+        sse, sse_off = float(np.sum(after ** 2)), float(np.sum((z.reshape(-1) - off @ c) ** 2))
         ss = float(np.sum(z ** 2))
-        r2 = 1.0 - float(np.sum(after ** 2)) / ss if ss > 0.0 else 0.0
+        r2 = 1.0 - sse / ss if ss > 0.0 else 0.0
+        r2_off = 1.0 - sse_off / ss if ss > 0.0 else 0.0
         rng = np.ptp(q, axis=0)
-        yes = bool(r2 >= self.monitor.min_fit and np.all(rng >= self.monitor.min_range))
-        self.fit_result = ModelErrorFit(yes, self._onset, stamp, r2,
+        m = self.monitor
+        yes = bool(r2 >= m.min_fit and sse <= m.max_offset_ratio * sse_off
+                   and np.all(rng >= m.min_range))
+        self.fit_result = ModelErrorFit(yes, self._onset, stamp, r2, r2_off,
                                         float(np.sqrt(np.mean(z ** 2))),
                                         float(np.sqrt(np.mean(after ** 2))),
                                         self.theta + dth, tuple(float(x) for x in rng))
