@@ -167,18 +167,26 @@ def test_bias_and_resolution_refused_at_startup_and_runtime(context: object) -> 
         obs.destroy_node()
 
 
-def test_bridge_states_its_torque_resolution(context: object) -> None:
+def test_bridge_states_its_torque_resolution(context: object, executor: object) -> None:
     from rclpy.parameter import Parameter
     from collab_joint_force.nodes.sim_bridge import SimBridge
     node = SimBridge(context=context, parameter_overrides=[
         Parameter('link_encoder_bits', value=16), Parameter('torque_resolution', value=0.0)])
+    feed = _Motion(context)
+    executor.add_node(node)
+    executor.add_node(feed.node)
     try:
         value = node.get_parameter('torque_resolution').value
         assert value == pytest.approx(1e4 * 2 * math.pi / 2 ** 16)
         assert node.describe_parameter('torque_resolution').read_only
         assert not node.set_parameters([Parameter('torque_resolution', value=0.1)])[0].successful
+        diag = feed.diagnostics(executor, 'torque_resolution')
+        assert diag['torque_resolution'] == '0.9587' and diag['effort_source'] == 'joint_torque'
     finally:
+        executor.remove_node(node)
+        executor.remove_node(feed.node)
         node.destroy_node()
+        feed.node.destroy_node()
 
 
 def test_noise_floor_measured_in_free_motion(context: object, executor: object) -> None:

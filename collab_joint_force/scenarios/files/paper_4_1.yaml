@@ -35,6 +35,8 @@ metrics:
   detect_step_ms: {type: detect_ms, window: [0.5, 2.5]}
   detect_ramp_ms: {type: detect_ms, window: [2.5, 4.5]}
   false_contacts: {}
+  false_contact_s: {}
+  free_residual_peak: {windows: [[0.2, 0.99], [5.0, 9.0]]}
   free_noise_std: {type: noise_std, windows: [[0.2, 0.99], [5.0, 9.0]]}
 targets:
   overshoot_ratio: {max: 0.02}
