@@ -36,7 +36,7 @@ observer:
     friction_v_eps: 0.01
     # re-zero the estimate with this time constant while no contact is flagged (0 = off); refused when it would hide a bias_contact_rate ramp [s] [0, 10000]
     bias_time_constant: 0.0
-    # slowest contact build-up the bias re-zero must not hide (the paper's 5 Nm/s ramp) [Nm/s] [0.001, 10000]
+    # slowest contact build-up the bias re-zero must not hide (the 5 Nm/s ramp of paper eq. 15) [Nm/s] [0.001, 10000]
     bias_contact_rate: 5.0
     # most the bias re-zero may delay the detection of a bias_contact_rate ramp [s] [0.0001, 1]
     bias_max_delay: 0.015
