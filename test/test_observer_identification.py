@@ -358,3 +358,15 @@ def test_rls_equals_least_squares_and_forgets(rows: int) -> None:
         rls.update(p, p @ new, math.exp(-1.0 / 50.0))
     np.testing.assert_allclose(rls.theta, new, atol=1e-3)   # old rows weigh e^-10
     assert np.trace(rls.P) <= rls.cov_max
+
+
+def test_identify_refuses_what_the_model_cannot_explain() -> None:
+    """A 0.2 Nm push oscillating at 1.3 Hz (below the threshold, so never flagged) during the
+    window: the model cannot follow it, identify says so and applies nothing."""
+    rig = Rig(theta=TRUE)
+    rig.plant.set_disturbance({'type': 'sine', 'amplitude': 0.2, 'freq_hz': 1.3})
+    rig.run(5.0, sweep)
+    res = rig.ident.identify(max_rms=0.05)
+    print(res.reason)
+    assert not res.ok and 'unexplained (limit 0.05 Nm): a contact in the window?' in res.reason
+    assert res.rms_after > 0.1
