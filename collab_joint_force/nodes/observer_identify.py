@@ -176,7 +176,8 @@ class NodeIdentifier:
             values.update({'identify_ok': res.ok,
                            'identify_residual_before': f'{res.rms_before:.4g}',
                            'identify_residual_after': f'{res.rms_after:.4g}',
-                           'identify_condition': f'{res.condition:.4g}'})
+                           'identify_condition': f'{res.condition:.4g}',
+                           'identify_std': [float(f'{x:.3g}') for x in res.std]})
         values['identify_applied'] = self.applied
         values['identify_continuous'] = self.core.continuous
         values['continuous_applied'] = self.continuous_applied
