@@ -28,6 +28,11 @@ def test_false_contact_s_counts_held_time_not_edges() -> None:
     assert m.false_contact_s(t, flag, tau, 0.3) == pytest.approx(3.0, abs=2 * DT)
     assert m.false_contact_s(t, flag, tau, 0.3, [(0.0, 2.0)]) == pytest.approx(1.0, abs=2 * DT)
     assert m.false_contact_s(t, flag, tau, 0.3, [(5.0, 10.0)]) == 0.0
+    # the flag released 80 ms after a real contact ended: release lag, not a false contact
+    late = flag | ((t >= 7.0) & (t < 7.08))
+    assert m.false_contact_s(t, late, tau, 0.3, [(5.0, 10.0)]) == 0.0
+    assert m.false_contact_s(t, late, tau, 0.3, [(5.0, 10.0)], lookback=0.04) == \
+        pytest.approx(0.04, abs=2 * DT)
 
 
 def test_free_residual_peak_only_where_free() -> None:

@@ -27,8 +27,10 @@ sample times; ``dt`` the sample period, taken as the median spacing of ``t``):
 * :func:`false_contacts` the rising edges of the flag (in the windows) at which the true
   ``|tau_ext|`` stayed below the threshold over the preceding ``lookback`` seconds.
 * :func:`false_contact_s` the time [s] the flag is set (in the windows) while the true
-  ``|tau_ext|`` is below the threshold: sum of ``dt`` over such samples, ``dt`` the sample
-  period. A false contact held for a minute counts 1 in :func:`false_contacts`, 60 here.
+  ``|tau_ext|`` has been below the threshold for more than ``lookback`` (the flag's release
+  lag after a real contact is not a false contact): ``dt`` (the sample period) times the number
+  of such samples. A false contact held for a minute counts 1 in :func:`false_contacts`, 60 s
+  here.
 * :func:`free_residual_peak` ``max |tau_hat - tau_ext|`` over the samples (in the windows)
   with the true ``|tau_ext|`` below the threshold: the estimate's worst free-motion error.
 * :func:`contact_lost` the number of contact-loss events (``F > 0`` then ``F <= 0``) after
@@ -219,10 +221,13 @@ def false_contacts(t: ArrayLike, flag: ArrayLike, true_tau: ArrayLike, threshold
 
 
 def false_contact_s(t: ArrayLike, flag: ArrayLike, true_tau: ArrayLike, threshold: float,
-                    windows: Optional[Iterable[Tuple[float, float]]] = None) -> float:
-    """Time [s] flagged with ``|true_tau| < threshold`` in the windows (module docstring)."""
+                    windows: Optional[Iterable[Tuple[float, float]]] = None,
+                    lookback: float = 0.1) -> float:
+    """Time [s] flagged with ``|true_tau| < threshold`` for more than ``lookback`` [s], in the
+    windows (module docstring)."""
     t = _a(t)
-    sel = np.asarray(flag, dtype=bool) & (np.abs(_a(true_tau)) < threshold) & _masks(t, windows)
+    last_above = np.maximum.accumulate(np.where(np.abs(_a(true_tau)) >= threshold, t, -np.inf))
+    sel = np.asarray(flag, dtype=bool) & (t - last_above > lookback + 1e-9) & _masks(t, windows)
     return float(np.count_nonzero(sel) * sample_period(t))
 
 

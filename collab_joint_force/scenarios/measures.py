@@ -35,7 +35,8 @@ detect_ms           latency [ms] from the true ``|tau|`` crossing ``threshold`` 
 false_contacts      flag onsets with the true ``|tau| < threshold`` over the preceding
                     ``lookback`` (0.1 s), in ``windows`` (default all)    windows, threshold,
                                                                           lookback
-false_contact_s     time [s] flagged with the true ``|tau| < threshold``  windows, threshold
+false_contact_s     time [s] flagged with the true ``|tau| < threshold``  windows, threshold,
+                    for more than ``lookback`` (0.1 s)                    lookback
 free_residual_peak  max ``|tau_hat - tau|`` where the true ``|tau| <
                     threshold`` [Nm]                                      windows, threshold
 noise_std           std of ``tau_hat - tau`` over ``windows``             windows
@@ -64,7 +65,8 @@ METRIC_TYPES: Dict[str, tuple] = {
     'peak_force': ('window',), 'resume_s': (), 'overshoot_ratio': ('window', 'y0', 'y1'),
     'plateau_abs_err': ('window',), 'detect_ms': ('window', 'threshold'),
     'false_contacts': ('windows', 'threshold', 'lookback'), 'noise_std': ('windows',),
-    'false_contact_s': ('windows', 'threshold'), 'free_residual_peak': ('windows', 'threshold'),
+    'false_contact_s': ('windows', 'threshold', 'lookback'),
+    'free_residual_peak': ('windows', 'threshold'),
 }
 #: types that need the ground-truth external torque (observer metrics)
 NEEDS_TRUTH = ('overshoot_ratio', 'plateau_abs_err', 'detect_ms', 'false_contacts',
@@ -189,7 +191,8 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
         return float(cm.false_contacts(s.t, s.flag, tau, thr, _windows(p),
                                        float(p.get('lookback', 0.1))))
     if mtype == 'false_contact_s':
-        return cm.false_contact_s(s.t, s.flag, tau, thr, _windows(p))
+        return cm.false_contact_s(s.t, s.flag, tau, thr, _windows(p),
+                                  float(p.get('lookback', 0.1)))
     if mtype == 'free_residual_peak':
         return cm.free_residual_peak(s.t, s.est, tau, thr, _windows(p))
     if mtype == 'noise_std':
