@@ -139,6 +139,10 @@ def test_continuous_mode_adapts_the_parameters(context: object, executor: object
         assert obs.get_parameter('load_mass').value == pytest.approx(TRUE[0], rel=0.01)
         assert obs.ident.continuous_applied >= 1
         assert not obs.core.last.contact.any()
+        # a new friction shape: the stored rows no longer fit the regressor, they are dropped
+        assert len(obs.ident.core.window()[0]) > 1000
+        assert obs.set_parameters([Parameter('friction_v_eps', value=0.02)])[0].successful
+        assert len(obs.ident.core.window()[0]) == 0
     finally:
         executor.remove_node(obs)
         executor.remove_node(feed.node)

@@ -117,6 +117,12 @@ class PayloadIdentifier:
         if restart:
             self._rls = None
 
+    def forget(self) -> None:
+        """Drop the stored rows and restart the filter (the regressor itself changed)."""
+        self._rows.clear()
+        self.filter.reset()
+        self._rls = None
+
     def set_continuous(self, on: bool) -> None:
         """Switch the continuous mode; switching on starts its RLS at the current values."""
         self.continuous = bool(on)

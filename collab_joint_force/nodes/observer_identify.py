@@ -91,6 +91,11 @@ class NodeIdentifier:
             c.filter.ka[:] = cfg['Ka']
             c.filter.kb[:] = cfg['Kb']
             c.filter._cache.clear()
+        if 'max_gap' in changed:
+            c.filter.max_gap = cfg['max_gap']
+        if 'friction_v_eps' in changed:
+            c.regressor.v_eps = cfg['friction_v_eps']
+            c.forget()          # the stored rows used the old friction shape
         if set(changed) & IDENTIFY_KEYS:
             c.params = identify_params(cfg)
             c.monitor = monitor_params(cfg)
