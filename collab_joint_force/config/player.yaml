@@ -16,5 +16,5 @@ player:
     clock_rate: 0.0
     # wait this long before playing [s] [0, 1e+06], read-only at run time
     delay: 0.0
-    # wait up to this long for subscriptions already on the graph to match before the first message [s] [0, 60], read-only at run time
-    wait_for_subscribers: 1.0
+    # wait up to this long for subscribers to the played topics to be discovered and matched before the first message (0 = do not wait) [s] [0, 60], read-only at run time
+    wait_for_subscribers: 2.0

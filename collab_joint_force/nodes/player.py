@@ -11,8 +11,9 @@ with keep_last(10) when all offers agree, else keep_last(10) / reliable / volati
 * Topics whose type is not installed are skipped with a warning, as rosbag2 does ("Ignoring a
   topic ..."); service-event topics of an installed type are published like any topic;
   unindexed and truncated files play what is whole (file order when there is no index).
-* Before the first message the player waits up to ``wait_for_subscribers`` (1 s) until every
-  subscription already on the graph has matched its publisher (pitfall 12), after ``delay``.
+* Before the first message (after ``delay``) the player waits up to ``wait_for_subscribers``
+  (2 s) for the subscribers to be discovered and matched (:meth:`PlayerNode.wait_for_matching`;
+  a message published before its subscriber is matched is lost); a timeout warns.
 * ``--clock`` publishes /clock (the bag time at the current playback position) at the given
   rate (default 40 Hz, as rosbag2), so a graph with ``use_sim_time`` runs on the bag's time.
 * A file that is not MCAP or a directory that is not a bag: one line naming it, exit code 2.
@@ -28,7 +29,7 @@ import fnmatch
 import sys
 import threading
 import time
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -54,9 +55,12 @@ SCHEMA = [
     Param('clock_rate', 0.0, 'publish /clock at this rate (0 = off)', 'Hz', 0.0, 1e4,
           read_only=True),
     Param('delay', 0.0, 'wait this long before playing', 's', 0.0, 1e6, read_only=True),
-    Param('wait_for_subscribers', 1.0, 'wait up to this long for subscriptions already on the '
-          'graph to match before the first message', 's', 0.0, 60.0, read_only=True),
+    Param('wait_for_subscribers', 2.0, 'wait up to this long for subscribers to the played '
+          'topics to be discovered and matched before the first message (0 = do not wait)',
+          's', 0.0, 60.0, read_only=True),
 ]
+#: the discovery wait ends once the matched counts have held this long [s]
+SETTLE = 0.2
 
 
 def validate(cfg: Config) -> List[str]:
@@ -80,6 +84,17 @@ def publisher_profile(offers: List[dict]) -> QoSProfile:
         liveliness=LivelinessPolicy.get_from_short_key(p['liveliness']),
         liveliness_lease_duration=_duration(p['liveliness_lease_duration']),
         avoid_ros_namespace_conventions=p['avoid_ros_namespace_conventions'])
+
+
+def _unmatched_text(state: Sequence[Tuple[str, int, int]], timeout: float) -> str:
+    """The warning for a discovery wait that timed out (``state`` as ``_match_state``)."""
+    waiting = [f'{t} ({graph} on the graph, {matched} matched)'
+               for t, graph, matched in state if matched < graph]
+    if waiting:
+        return (f'after {timeout:g} s (wait_for_subscribers) not every subscription has '
+                f'matched (incompatible QoS or type?): {", ".join(waiting)}; playing anyway')
+    return (f'no subscription to a played topic appeared within {timeout:g} s '
+            '(wait_for_subscribers); playing anyway')
 
 
 def selected(topic: str, patterns: List[str]) -> bool:
@@ -167,15 +182,38 @@ class PlayerNode(Node):
             if self._exit_when_done and not self._stop.is_set():
                 self.context.try_shutdown()
 
-    def wait_for_matching(self, timeout: float) -> bool:
-        """Wait until each publisher has matched the subscriptions already on the graph."""
+    def _match_state(self) -> Tuple[Tuple[str, int, int], ...]:
+        """(topic, subscriptions on the graph, subscriptions matched) of each publisher."""
+        return tuple((t, self.count_subscribers(p.topic_name), p.get_subscription_count())
+                     for t, p in sorted(self.publishers_by_topic.items()))
+
+    def wait_for_matching(self, timeout: float, settle: float = SETTLE) -> bool:
+        """Wait for the subscribers of the played topics; True when all were matched in time.
+
+        A new process starts with an empty graph: comparing matched subscriptions with the
+        graph's count right away compares 0 with 0 and plays before anyone is discovered (the
+        start of the bag was lost). So the wait ends when at least one subscription to a played
+        topic is on the graph, every subscription on the graph has matched its publisher, and
+        these counts have not changed for ``settle`` s (subscribers discovered in the same
+        round). After ``timeout`` s it warns, naming what it was waiting for, and plays anyway;
+        ``timeout`` 0 plays at once.
+        """
+        if timeout <= 0.0 or not self.publishers_by_topic:
+            return True
         deadline = time.monotonic() + timeout
+        last: Optional[tuple] = None
+        since = time.monotonic()
         while not self._stop.is_set():
-            pending = [p for p in self.publishers_by_topic.values()
-                       if p.get_subscription_count() < self.count_subscribers(p.topic_name)]
-            if not pending:
+            state = self._match_state()
+            now = time.monotonic()
+            if state != last:
+                last, since = state, now
+            seen = any(graph for _, graph, _ in state)
+            if seen and all(matched >= graph for _, graph, matched in state) \
+                    and now - since >= settle:
                 return True
-            if time.monotonic() >= deadline:
+            if now >= deadline:
+                self.get_logger().warning(_unmatched_text(state, timeout))
                 return False
             self._stop.wait(0.01)
         return False

@@ -71,12 +71,31 @@ def tune_process(timer_slack_ns: int = 0, rt_priority: int = 0) -> List[str]:
     return failed
 
 
+def ros_sections(argv: Sequence[str]) -> tuple:
+    """``argv`` -> (this package's own arguments, ``argv[0]`` + the ``--ros-args`` sections).
+
+    A section runs from ``--ros-args`` to ``--`` or the end. Only the sections go to rcl: it
+    would also take a bare ``FROM:=TO`` outside them as a (deprecated) global remap, which
+    swallowed the player's and recorder's own ``--remap FROM:=TO`` values.
+    """
+    own: List[str] = []
+    ros: List[str] = list(argv[:1])
+    inside = False
+    for arg in argv[1:]:
+        if arg == '--ros-args':
+            inside = True
+        (ros if inside else own).append(arg)
+        if inside and arg == '--':
+            inside = False
+    return own, ros
+
+
 def split_args(argv: Optional[Sequence[str]], description: str,
                add_args: Optional[Callable[[argparse.ArgumentParser], None]] = None
                ) -> tuple:
-    """Parse this package's own options; return (namespace, full argv for rclpy.init)."""
-    from rclpy.utilities import remove_ros_args
+    """Parse this package's own options; return (namespace, argv for rclpy.init)."""
     argv = list(sys.argv if argv is None else argv)
+    own, ros = ros_sections(argv)
     parser = argparse.ArgumentParser(prog=os.path.basename(argv[0]) if argv else None,
                                      description=description)
     parser.add_argument('--executor', choices=EXECUTORS,
@@ -99,8 +118,8 @@ def split_args(argv: Optional[Sequence[str]], description: str,
                         'collection never walks the startup objects (default: freeze)')
     if add_args is not None:
         add_args(parser)
-    ns = parser.parse_args(remove_ros_args(args=argv)[1:])
-    return ns, argv
+    ns = parser.parse_args(own)
+    return ns, ros
 
 
 def run(node_factory: Callable[[argparse.Namespace], Any], description: str,
