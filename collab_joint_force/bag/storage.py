@@ -271,7 +271,10 @@ class Bag:
             try:
                 doc = _load_yaml(meta.read_text(encoding='utf-8'))
                 self.metadata = parse_metadata(doc, str(meta))
-            except (MetadataError, OSError, UnicodeDecodeError) as exc:
+            except UnicodeDecodeError as exc:
+                raise BagError(f'{meta}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at '
+                               f'offset {exc.start}); is it a metadata.yaml?') from None
+            except (MetadataError, OSError) as exc:
                 raise BagError(str(exc)) from None
             if self.metadata.storage_identifier not in ('mcap', ''):
                 raise BagError(f'{meta}: storage {self.metadata.storage_identifier!r} is not '
@@ -294,6 +297,13 @@ class Bag:
         else:
             raise BagError(f'{p}: no such file or directory')
         self.topics: Dict[str, TopicInfo] = {t.name: t for t in self.metadata.topics}
+
+    def file_warnings(self) -> List[str]:
+        """One line per file that is not whole (no summary: truncated or still being written),
+        naming it; such a file is read as far as it is whole, in file order."""
+        return [f'{f}: no summary (truncated?): reading what is whole; `bag recover` rebuilds '
+                'the summary and index' for f, s in zip(self.files, self.summaries)
+                if not s.complete]
 
     @staticmethod
     def _check(path: str) -> None:

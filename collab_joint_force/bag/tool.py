@@ -169,7 +169,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             if os.path.exists(ns.out_dir):
                 raise BagError(f'{ns.out_dir}: already exists, not overwriting it')
             params = _params(ns.param, ns.params_file, ns.stages)
-            for m in Bag(ns.bag).mismatches:
+            bag = Bag(ns.bag)
+            for m in bag.file_warnings() + [str(m) for m in bag.mismatches]:
                 print(f'warning: {m}', file=sys.stderr)
             report = reprocess(ns.bag, ns.out_dir, params, ns.stages,
                                copy_inputs=not ns.no_copy, namespace=ns.namespace)

@@ -120,8 +120,8 @@ class PlayerNode(Node):
             self.bag = Bag(cfg['bag'])
         except BagError as exc:
             raise ConfigError(str(exc)) from None
-        for mismatch in self.bag.mismatches:
-            self.get_logger().warning(str(mismatch))
+        for warning in self.bag.file_warnings() + [str(m) for m in self.bag.mismatches]:
+            self.get_logger().warning(warning)
         self.rate = cfg['rate']
         self.publishers_by_topic: Dict[str, Any] = {}
         self.skipped: Dict[str, str] = {}
