@@ -7,7 +7,8 @@ second- and first-order observers) on identical inputs and seeds, records each r
 ``<out>/bags/<scenario>__<variant>/``, scores the bags, and writes ``<out>/report.md``,
 ``<out>/metrics.json`` and the PNG plots; the table goes to the terminal. Exit 0 when
 everything ran (targets missed or not: the report says FAIL), 1 when a run failed, 2 on bad
-arguments or scenario files.
+arguments or scenario files (every scenario and each variant's node parameters are checked
+before the output folder is touched; the message names the file and the key).
 
 ``python -m collab_joint_force.demo score <bag> [--json]`` scores one recorded bag.
 
@@ -216,6 +217,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     names = a.scenarios or (QUICK if a.quick else library.available())
     try:
         scenarios = [library.load(n) for n in names]
+        for sc in scenarios:
+            for v in sc.variants:
+                reasons = spec.refusals(sc, v)
+                if reasons:
+                    raise spec.ScenarioError(f'{sc.path}: variants.{v}: the nodes would refuse '
+                                             f'to start: {"; ".join(reasons)}')
     except spec.ScenarioError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2

@@ -175,6 +175,12 @@ def _base() -> dict:
     ({'desired_force': {'type': 'sine', 'freq': 1}}, 'desired_force: profile sine: unknown key'),
     ({'environment': {'stiffness': 'hard'}}, "'stiffness' must be a finite number"),
     ({'environment': {'side': 0}}, 'environment.side must be +1 or -1'),
+    ({'environment': {'stiffness': -500.0}}, 'environment.stiffness: must be >= 0 N/m'),
+    ({'environment': {'stiffness': {'type': 'steps', 'times': [0.5], 'values': [-5.0],
+                                    'initial': 1000.0}}},
+     'environment.stiffness: the schedule goes down to -5 N/m'),
+    ({'environment': {'stiffness': 2.0e9}}, 'environment.stiffness: surface_stiffness = '
+                                            '2000000000.0 is outside its range'),
     ({'nodes': {'observer': {'Ka': -1.0}}}, 'nodes.observer: Ka = -1.0 is outside its range'),
     ({'nodes': {'observer': {'Kaa': 1.0}}}, "nodes.observer: unknown parameter 'Kaa'"),
     ({'nodes': {'planner': {}}}, "nodes: unknown key(s) ['planner']"),
@@ -211,6 +217,27 @@ def test_file_errors_are_one_line(tmp_path: pathlib.Path) -> None:
         library.load('no_such_scenario')
     res = _demo('--scenarios', str(bad), '--out', str(tmp_path / 'o'), timeout=60)
     assert res.returncode == 2 and 'not valid YAML' in res.stderr
+
+
+def test_a_bad_scenario_file_exits_2_before_any_output(tmp_path: pathlib.Path) -> None:
+    for name, env in (('negative', 'stiffness: -500.0'),
+                      ('schedule', 'stiffness: {type: steps, times: [0.5], values: [-5.0]}')):
+        bad = tmp_path / f'{name}.yaml'
+        bad.write_text(f'name: {name}\nduration: 1.0\nenvironment: {{{env}}}\n'
+                       'variants: {a: {}}\nours: a\nbaseline: a\n')
+        out = tmp_path / f'out_{name}'
+        res = _demo('--scenarios', str(bad), '--out', str(out), timeout=60)
+        assert res.returncode == 2, res.stderr
+        assert res.stderr.count('\n') == 1 and str(bad) in res.stderr \
+            and 'environment.stiffness' in res.stderr, res.stderr
+        assert not out.exists()
+    unstable = tmp_path / 'unstable.yaml'
+    unstable.write_text('name: unstable\nduration: 1.0\nvariants: {a: {impedance_controller: '
+                        '{M: 0.01}}}\nours: a\nbaseline: a\n')
+    res = _demo('--scenarios', str(unstable), '--out', str(tmp_path / 'o'), timeout=60)
+    assert res.returncode == 2 and res.stderr.count('\n') == 1, res.stderr
+    assert f'{unstable}: variants.a: the nodes would refuse to start' in res.stderr
+    assert not (tmp_path / 'o').exists()
 
 
 def test_refusals_report_the_node_check() -> None:

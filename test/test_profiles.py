@@ -114,6 +114,30 @@ def test_max_abs_bounds_samples() -> None:
         assert max(abs(p(t)) for t in ts) <= p.max_abs() + 1e-12
 
 
+def test_min_bound_bounds_samples_and_is_reached_where_exact() -> None:
+    specs = [({'type': 'sine', 'offset': -1.0, 'amplitude': 0.5, 'freq_hz': 3.0}, True),
+             ({'type': 'piecewise_linear', 'times': [0, 1, 2], 'values': [1, -4, 2]}, True),
+             ({'type': 'steps', 'times': [2.0], 'values': [-5.0], 'initial': 1000.0}, True),
+             ({'type': 'ramp', 'start': 1, 'initial': 3, 'end': 2, 'final': -2}, True),
+             ({'type': 'sum', 'terms': [1.0, {'type': 'paper_eq15'}]}, True),
+             ({'type': 'paper_eq16'}, True), (7.0, True)]
+    ts = np.linspace(-1.0, 6.0, 7001)
+    for spec, exact in specs:
+        p = Profile.from_spec(spec)
+        low = min(p(t) for t in ts)
+        assert low >= p.min_bound() - 1e-12, spec
+        assert not exact or low == pytest.approx(p.min_bound(), abs=1e-3), spec
+    assert Profile.from_spec({'type': 'ramp', 'slope': -1.0}).min_bound() == -math.inf
+
+
+def test_a_surface_refuses_a_stiffness_that_goes_negative() -> None:
+    from collab_joint_force.core.environment import Surface
+    with pytest.raises(ValueError, match='stiffness must be >= 0 N/m at every time'):
+        Surface(stiffness={'type': 'steps', 'times': [2.0], 'values': [-5.0],
+                           'initial': 1000.0})
+    Surface(stiffness={'type': 'paper_eq16'})
+
+
 def test_numpy_inputs_accepted() -> None:
     p = Profile.from_spec({'type': 'steps', 'times': np.array([1.0, 2.0]),
                            'values': np.array([1.0, 2.0]), 'initial': np.float64(0.5)})

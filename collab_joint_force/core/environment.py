@@ -15,7 +15,7 @@ moving up through ``qe``), ``side = -1`` in the -q direction. With the link-end 
 
 ``F`` is the contact force expressed as a joint torque, the unit of the controller's desired
 force ``Fd`` (paper: ``Fd = Kv (qe - qc)``); the force at the link end is ``F / L`` [N].
-A negative ``Kv(t)`` from a profile is clipped to 0.
+A stiffness profile that can go below 0 is refused (``ValueError``).
 """
 
 from __future__ import annotations
@@ -68,6 +68,10 @@ class Surface:
             raise ValueError(f'surface: length must be > 0 m, got {length}')
         if side not in (1, -1) or isinstance(side, bool):
             raise ValueError(f'surface: side must be +1 or -1, got {side!r}')
+        low = self.stiffness.min_bound()
+        if low < 0.0:
+            raise ValueError(f'surface: stiffness must be >= 0 N/m at every time (0 = no '
+                             f'contact), the profile goes down to {low:g}')
         self.damping = float(damping)
         self.length = float(length)
         self.side = int(side)

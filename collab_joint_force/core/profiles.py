@@ -25,7 +25,8 @@ expects (Nm for torques and desired forces, N/m for stiffness, rad for positions
   remove the environment. Build a ``steps`` spec for any other choice.
 
 Every profile has ``__call__(t)``, ``derivative(t)`` (right derivative, 0 at jumps) and
-``max_abs()`` (an upper bound of ``|f|`` over all t, used for the plant's stiffness check).
+``max_abs()`` (an upper bound of ``|f|`` over all t, used for the plant's stiffness check) and
+``min_bound()`` (a lower bound of ``f``: a stiffness schedule must not go below 0).
 Bad specs raise ``ValueError`` with a message naming the offending key.
 """
 
@@ -106,6 +107,12 @@ class Profile:
         """Upper bound of |f(t)| over all t (may be inf for an unbounded ramp)."""
         raise NotImplementedError
 
+    def min_bound(self) -> float:
+        """Lower bound of f(t) over all t: the minimum of a constant, steps, piecewise-linear
+        or ramp (-inf for one falling without end), ``offset - |amplitude|`` of a sine, the sum
+        of the terms' bounds of a sum. A stiffness schedule must keep it >= 0."""
+        raise NotImplementedError
+
     def __repr__(self) -> str:
         return f'Profile.from_spec({self.spec!r})'
 
@@ -139,6 +146,9 @@ class _Constant(Profile):
     def max_abs(self) -> float:
         return abs(self.value)
 
+    def min_bound(self) -> float:
+        return self.value
+
 
 class _Steps(Profile):
     def __init__(self, spec: dict) -> None:
@@ -157,6 +167,9 @@ class _Steps(Profile):
 
     def max_abs(self) -> float:
         return max(abs(v) for v in self.values + [self.initial])
+
+    def min_bound(self) -> float:
+        return min(self.values + [self.initial])
 
 
 class _PiecewiseLinear(Profile):
@@ -186,6 +199,9 @@ class _PiecewiseLinear(Profile):
 
     def max_abs(self) -> float:
         return max(abs(v) for v in self.values)
+
+    def min_bound(self) -> float:
+        return min(self.values)
 
 
 class _Sine(Profile):
@@ -219,6 +235,9 @@ class _Sine(Profile):
 
     def max_abs(self) -> float:
         return abs(self.offset) + abs(self.amplitude)
+
+    def min_bound(self) -> float:
+        return self.offset - abs(self.amplitude)
 
 
 class _Ramp(Profile):
@@ -258,6 +277,11 @@ class _Ramp(Profile):
             return math.inf
         return max(abs(self.initial), abs(self(self.end)))
 
+    def min_bound(self) -> float:
+        if self.slope >= 0.0:
+            return self.initial
+        return -math.inf if math.isinf(self.end) else self(self.end)
+
 
 class _Sum(Profile):
     def __init__(self, spec: dict) -> None:
@@ -276,6 +300,9 @@ class _Sum(Profile):
 
     def max_abs(self) -> float:
         return sum(p.max_abs() for p in self.terms)
+
+    def min_bound(self) -> float:
+        return sum(p.min_bound() for p in self.terms)
 
 
 class _PaperEq15(Profile):
@@ -297,6 +324,9 @@ class _PaperEq15(Profile):
 
     def max_abs(self) -> float:
         return 5.0
+
+    def min_bound(self) -> float:
+        return 0.0
 
 
 def _paper_eq16(spec: dict) -> Profile:

@@ -255,11 +255,7 @@ def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Sc
         raise _err(where, f"'controller' must be true or false, got {controller!r}")
     env_doc = _mapping(doc.get('environment'), f'{where}: environment')
     _check_keys(env_doc, ENV_KEYS, f'{where}: environment')
-    stiff = env_doc.get('stiffness', 0.0)
-    if isinstance(stiff, Mapping):
-        stiff = _profile(stiff, f'{where}: environment.stiffness')
-    else:
-        stiff = _number(env_doc, 'stiffness', f'{where}: environment', 0.0)
+    stiff = _stiffness(env_doc, where)
     side = env_doc.get('side', 1)
     if side not in (1, -1) or isinstance(side, bool):
         raise _err(where, f'environment.side must be +1 or -1, got {side!r}')
@@ -343,7 +339,45 @@ def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Sc
         sensor=sensor, nodes=nodes, changes=changes, variants=variants, ours=ours,
         baseline=baseline, metrics=metrics, targets=targets, claims=claims,
         raw=copy.deepcopy(dict(doc)))
+    _check_bridge(sc, sch['sim_bridge'], where)
     return sc
+
+
+def _stiffness(env_doc: Mapping[str, Any], where: str) -> Any:
+    """``environment.stiffness``: a number >= 0 or a schedule that never goes below 0."""
+    key = f'{where}: environment.stiffness'
+    stiff = env_doc.get('stiffness', 0.0)
+    if isinstance(stiff, Mapping):
+        prof = _profile(stiff, key)
+        low = prof.min_bound()
+        if low < 0.0:
+            raise ScenarioError(f'{key}: the schedule goes down to {low:g} N/m; a stiffness '
+                                'must be >= 0 at every time (0 = no surface)')
+        return prof
+    value = _number(env_doc, 'stiffness', f'{where}: environment', 0.0)
+    if value < 0.0:
+        raise ScenarioError(f'{key}: must be >= 0 N/m (0 = no surface), got {value:g}')
+    return value
+
+
+#: the scenario key each bridge parameter of :meth:`Scenario.bridge_params` comes from
+_SOURCE = {'surface_stiffness': 'environment.stiffness',
+           'stiffness_schedule': 'environment.stiffness',
+           'surface_damping': 'environment.damping',
+           'surface_position': 'environment.surface_position',
+           'surface_motion': 'environment.surface_motion', 'surface_side': 'environment.side',
+           'disturbance': 'disturbance', 'q0': 'q0', 'seed': 'seed'}
+
+
+def _check_bridge(sc: Scenario, schema: List[Param], where: str) -> None:
+    """The bridge parameters a scenario implies, against the bridge's ranges, each error
+    naming the scenario key it comes from (not the bridge parameter)."""
+    by_name = {p.name: p for p in schema}
+    for name, value in sc.bridge_params().items():
+        reason = check_value(by_name[name], value) if name in by_name else None
+        if reason:
+            key = _SOURCE.get(name, f'sensor.{name}')
+            raise ScenarioError(f'{where}: {key}: {reason} (the bridge parameter it sets)')
 
 
 def refusals(sc: Scenario, variant: str) -> List[str]:
@@ -352,6 +386,10 @@ def refusals(sc: Scenario, variant: str) -> List[str]:
     sch, val = schemas(), validators()
     out = []
     for node, params in sc.node_params(variant).items():
-        cfg = {**defaults(sch[node]), **_typed(sch[node], params, sc.name)}
+        try:
+            cfg = {**defaults(sch[node]), **_typed(sch[node], params, sc.name)}
+        except ScenarioError as exc:
+            out.append(f'{node}: {exc}')
+            continue
         out += [f'{node}: {r}' for r in val[node](cfg)]
     return out
