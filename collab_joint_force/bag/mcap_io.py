@@ -1,6 +1,6 @@
 """One MCAP file, written the way rosbag2_storage_mcap (Jazzy) writes it, and read tolerantly.
 
-Conventions doc §1 and pitfalls 1, 2, 5:
+The layout (the package's own account is ``docs/bags.md``):
 
 * Header profile ``ros2``; chunked, uncompressed (``compression=""``), 768 KiB chunks, chunk
   CRC 0, ``DataEnd.crc`` 0; one Schema per type and one Channel per topic, registered up front
@@ -8,23 +8,31 @@ Conventions doc §1 and pitfalls 1, 2, 5:
   chunk holding the channel's first message; Message ``sequence = 0``; message indexes per
   chunk in channel order; summary = Schemas, Channels, Statistics (counting only written
   schemas / channels), ChunkIndexes, MetadataIndexes, SummaryOffsets, Footer with summary CRC.
+* Storage presets with rosbag2's names and meaning (:data:`PRESETS`): ``none`` (the default,
+  as rosbag2's: the layout above), ``fastwrite`` (no chunks, so no message index, and summary
+  CRC 0), ``zstd_fast`` (zstd chunks, level -5 = mcap's "Fastest"), ``zstd_small`` (zstd
+  level 19 = "Slowest", 4 MiB chunks). As mcap's writer does, a chunk below 1 KiB, or one that
+  compression shrinks by less than 2 %, is stored uncompressed (``compression=""``).
 * Before a Metadata record the open chunk is closed, as the C++ writer does.
-* **Bounded loss (pitfall 1).** A chunk is closed when it reaches ``chunk_size`` *or* when its
-  first message is ``flush_period`` (default 1 s) old; :meth:`McapFileWriter.tick` checks the
-  age from a timer, so idle topics are flushed too. Every closed chunk (and the Header + first
+* **Bounded loss.** A chunk is closed when it reaches ``chunk_size`` *or* when its first
+  message is ``flush_period`` (default 1 s) old; :meth:`McapFileWriter.tick` checks the age
+  from a timer, so idle topics are flushed too. Every closed chunk (and the Header + first
   metadata record) is ``write``-n, flushed and ``fsync``-ed, so a SIGKILL or a power cut loses
   at most the open chunk: the messages of the last ``flush_period`` plus one tick interval.
+  Without chunks (``fastwrite``) the same policy applies to the buffered records.
 * Reading (:func:`scan`, :func:`read_summary`, :func:`iter_messages`, tolerant of unindexed
-  and truncated files) lives in :mod:`.mcap_read` and is re-exported here.
+  and truncated files, every MCAP chunk compression: none, zstd, lz4) lives in
+  :mod:`.mcap_read` and is re-exported here.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 import os
 import struct
 import time
 import zlib
-from typing import Any, BinaryIO, Dict, List, Optional
+from typing import Any, BinaryIO, Dict, List, Optional, Tuple
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -38,6 +46,44 @@ CHUNK_SIZE = 786432          # mcap C++ DefaultChunkSize, rosbag2's default
 FLUSH_PERIOD = 1.0           # [s] oldest message age at which an open chunk is closed
 LIBRARY = 'collab_joint_force mcap_io (rosbag2_storage_mcap layout)'
 _MSG = struct.Struct('<BQHIQQ')          # opcode, record length, channel, sequence, times
+#: as mcap's writer: smaller chunks, or ones compressed by less than 2 %, stay uncompressed
+MIN_COMPRESSION_SIZE = 1024
+MIN_COMPRESSION_RATIO = 1.02
+
+
+@dataclass(frozen=True)
+class WriterOptions:
+    """How a file's records are laid out: rosbag2's MCAP writer options that matter here.
+
+    ``compression``: '' or 'zstd' (with ``zstd_level``, mcap's levels: Fastest -5, Default 1,
+    Slowest 19); ``chunked`` False writes the records straight into the data section (no
+    chunk, message index or chunk index); ``summary_crc`` False writes Footer CRC 0.
+    """
+
+    chunk_size: int = CHUNK_SIZE
+    compression: str = ''
+    zstd_level: int = 1
+    chunked: bool = True
+    summary_crc: bool = True
+
+
+#: rosbag2's ``--storage-preset-profile`` choices for MCAP, with the same meaning
+PRESETS: Dict[str, WriterOptions] = {
+    'none': WriterOptions(),
+    'fastwrite': WriterOptions(chunked=False, summary_crc=False),
+    'zstd_fast': WriterOptions(compression='zstd', zstd_level=-5),
+    'zstd_small': WriterOptions(compression='zstd', zstd_level=19, chunk_size=4 * 1024 * 1024),
+}
+DEFAULT_PRESET = 'none'
+
+
+def writer_options(preset: str = DEFAULT_PRESET, chunk_size: Optional[int] = None
+                   ) -> WriterOptions:
+    """A preset's options, ``chunk_size`` overriding its chunk size when given (> 0)."""
+    if preset not in PRESETS:
+        raise ValueError(f'unknown storage preset {preset!r}: use one of {", ".join(PRESETS)}')
+    opts = PRESETS[preset]
+    return replace(opts, chunk_size=int(chunk_size)) if chunk_size else opts
 
 
 def _bytes(record: Any) -> bytes:
@@ -54,11 +100,17 @@ class McapFileWriter:
     The file is created exclusively: an existing file is never overwritten.
     """
 
-    def __init__(self, path: str, chunk_size: int = CHUNK_SIZE,
+    def __init__(self, path: str, chunk_size: Optional[int] = None,
                  flush_period: float = FLUSH_PERIOD, fsync: bool = True,
-                 profile: str = 'ros2', library: str = LIBRARY) -> None:
+                 profile: str = 'ros2', library: str = LIBRARY,
+                 preset: str = DEFAULT_PRESET) -> None:
         self.path = str(path)
-        self.chunk_size = int(chunk_size)
+        self.options = writer_options(preset, chunk_size)
+        self.chunk_size = self.options.chunk_size
+        self._zstd: Any = None
+        if self.options.compression == 'zstd':
+            import zstandard
+            self._zstd = zstandard.ZstdCompressor(level=self.options.zstd_level)
         self.flush_period = float(flush_period)
         self.fsync = fsync
         self._f: BinaryIO = open(self.path, 'xb')
@@ -158,12 +210,28 @@ class McapFileWriter:
             return True
         return False
 
+    def _compress(self, data: bytes) -> Tuple[str, bytes]:
+        """(compression, payload) of a chunk, as mcap's writer decides it."""
+        if self._zstd is None or len(data) < MIN_COMPRESSION_SIZE:
+            return '', data
+        packed = self._zstd.compress(data)
+        if len(data) < MIN_COMPRESSION_RATIO * len(packed):
+            return '', data
+        return 'zstd', packed
+
     def close_chunk(self) -> None:
         """Write the open chunk and its message indexes, flush and fsync."""
         if self._chunk_msgs == 0:
             return
         data = bytes(self._chunk)
-        chunk = Chunk(compression='', data=data, message_start_time=self._chunk_start,
+        if not self.options.chunked:
+            self._chunk = bytearray()
+            self._chunk_msgs = 0
+            self._index = {}
+            self._emit(data)
+            return
+        comp, payload = self._compress(data)
+        chunk = Chunk(compression=comp, data=payload, message_start_time=self._chunk_start,
                       message_end_time=self._chunk_end, uncompressed_crc=0,
                       uncompressed_size=len(data))
         record = _bytes(chunk)
@@ -180,7 +248,7 @@ class McapFileWriter:
             message_start_time=self._chunk_start, message_end_time=self._chunk_end,
             chunk_start_offset=start, chunk_length=len(record),
             message_index_offsets=offsets, message_index_length=len(indexes),
-            compression='', compressed_size=len(data), uncompressed_size=len(data)))
+            compression=comp, compressed_size=len(payload), uncompressed_size=len(data)))
         self._chunk = bytearray()
         self._chunk_msgs = 0
         self._index = {}
@@ -239,7 +307,8 @@ class McapFileWriter:
         for o in offsets:
             summary += _bytes(o)
         footer_head = struct.pack('<BQQQ', Opcode.FOOTER, 20, summary_start, offset_start)
-        crc = zlib.crc32(footer_head, zlib.crc32(bytes(summary)))
+        crc = zlib.crc32(footer_head, zlib.crc32(bytes(summary))) \
+            if self.options.summary_crc else 0
         footer = _bytes(Footer(summary_start=summary_start, summary_offset_start=offset_start,
                                summary_crc=crc))
         self._emit(bytes(summary) + footer + MAGIC)

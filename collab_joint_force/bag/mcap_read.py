@@ -1,10 +1,12 @@
-"""Tolerant reading of MCAP files (conventions doc pitfall 2, §6 read order).
+"""Tolerant reading of MCAP files (``docs/bags.md``, "Reading").
 
 :func:`scan` walks the records sequentially and stops cleanly at a truncated or garbage tail
-(a SIGKILL or power cut); the whole records of a truncated *uncompressed* last chunk are
-salvaged. :func:`read_summary` uses the summary of a complete file and falls back to the scan;
-:func:`iter_messages` reads in log-time order through the message indexes when the file is
-complete and indexed, and in file order otherwise (as rosbag2's mcap plugin does).
+(a SIGKILL or power cut); the whole records of a truncated last chunk are salvaged (of a
+compressed one: those in its whole zstd / lz4 blocks). :func:`read_summary` uses the summary
+of a complete file and falls back to the scan; :func:`iter_messages` reads in log-time order
+through the message indexes when the file is complete and indexed, and in file order
+otherwise (as rosbag2's mcap plugin does). Chunks may be uncompressed, zstd or lz4 (every
+compression MCAP defines); one that does not decompress is a damaged record.
 """
 
 from __future__ import annotations
@@ -92,15 +94,42 @@ def _chunk_payload(body: bytes) -> Tuple[str, int, bytes]:
 
 
 def _inflate(compression: str, data: bytes, size: int) -> bytes:
+    """A chunk's records from its payload (MCAP's compressions: '', zstd, lz4); McapError
+    when the compression is unknown or the payload does not decompress to ``size`` bytes."""
     if compression == '':
         return data
-    if compression == 'zstd':
-        import zstandard
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-    if compression == 'lz4':
-        import lz4.frame
-        return lz4.frame.decompress(data)
-    raise McapError(f'unsupported chunk compression {compression!r}')
+    try:
+        if compression == 'zstd':
+            import zstandard
+            out = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        elif compression == 'lz4':
+            import lz4.frame
+            out = lz4.frame.decompress(data)
+        else:
+            raise McapError(f'unsupported chunk compression {compression!r}')
+    except McapError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zstd / lz4 errors: a damaged chunk
+        raise McapError(f'a {compression} chunk does not decompress ({exc})') from None
+    if len(out) != size:
+        raise McapError(f'a {compression} chunk holds {len(out)} bytes, its header says {size}')
+    return out
+
+
+def _inflate_partial(compression: str, data: bytes) -> bytes:
+    """As much of a truncated chunk's payload as decompresses (whole zstd / lz4 blocks)."""
+    if compression == '':
+        return data
+    try:
+        if compression == 'zstd':
+            import zstandard
+            return zstandard.ZstdDecompressor().decompressobj().decompress(data)
+        if compression == 'lz4':
+            import lz4.frame
+            return lz4.frame.LZ4FrameDecompressor().decompress(data)
+    except Exception:  # noqa: BLE001 - nothing whole in it
+        pass
+    return b''
 
 
 def scan(path: str, res: Optional[ScanResult] = None, salvage: bool = True
@@ -135,16 +164,20 @@ def scan(path: str, res: Optional[ScanResult] = None, salvage: bool = True
                             comp, _, avail = _chunk_payload(body)
                         except (struct.error, UnicodeDecodeError):
                             return
-                        if comp == '':
-                            res.salvaged_partial_chunk = True
-                            yield from _chunk_records(avail, res)
+                        res.salvaged_partial_chunk = True
+                        yield from _chunk_records(_inflate_partial(comp, avail), res)
                 return
             body = f.read(length)
             pos += 9 + length
             if opcode == Opcode.CHUNK:
                 comp, _, data = _chunk_payload(body)
                 (usize,) = struct.unpack_from('<Q', body, 16)
-                yield from _chunk_records(_inflate(comp, data, usize), res)
+                try:
+                    records = _inflate(comp, data, usize)
+                except McapError:
+                    res.truncated = True          # a damaged chunk: stop as at a bad tail
+                    return
+                yield from _chunk_records(records, res)
             elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
                 rec = _parse(opcode, body)
                 (res.schemas if opcode == Opcode.SCHEMA else res.channels)[rec.id] = rec
@@ -198,7 +231,8 @@ def read_summary(path: str) -> FileSummary:
             summary = reader.get_summary()
             if summary is not None and summary.statistics is not None:
                 metadata = list(reader.iter_metadata())
-                indexed = all(ci.message_index_length > 0 for ci in summary.chunk_indexes)
+                indexed = all(ci.message_index_length > 0 for ci in summary.chunk_indexes) \
+                    and (bool(summary.chunk_indexes) or not summary.statistics.message_count)
                 return FileSummary(path, header, dict(summary.schemas),
                                    dict(summary.channels), summary.statistics, metadata,
                                    True, indexed, list(summary.chunk_indexes))
@@ -262,7 +296,12 @@ def iter_messages(path: str, topics: Optional[Sequence[str]] = None,
             f.seek(ci.chunk_start_offset + 9)
             body = f.read(ci.chunk_length - 9)
             comp, _, data = _chunk_payload(body)
-            for msg in _chunk_records(_inflate(comp, data, ci.uncompressed_size), scratch):
+            try:
+                records = _inflate(comp, data, ci.uncompressed_size)
+            except McapError as exc:
+                raise McapError(f'{path}: chunk at offset {ci.chunk_start_offset}: {exc}') \
+                    from None
+            for msg in _chunk_records(records, scratch):
                 if msg.channel_id in ids and (start_time is None or msg.log_time >= start_time):
                     heapq.heappush(heap, (msg.log_time, seq, msg))
                     seq += 1

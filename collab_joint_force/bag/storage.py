@@ -25,8 +25,8 @@ from typing import Dict, Iterator, List, NamedTuple, Optional, Sequence, Tuple
 
 from . import msgdefs
 from .consistency import compare, files_listed, Mismatch
-from .mcap_io import (CHUNK_SIZE, check_magic, FileSummary, FLUSH_PERIOD, iter_messages,
-                      McapError, McapFileWriter, read_summary)
+from .mcap_io import (check_magic, DEFAULT_PRESET, FileSummary, FLUSH_PERIOD, iter_messages,
+                      McapError, McapFileWriter, read_summary, writer_options)
 from .metadata import (BagMetadata, FileInfo, INT64_MAX, metadata_yaml, MetadataError,
                        parse_metadata, parse_qos, qos_yaml, serialized_metadata, summarize,
                        TopicInfo)
@@ -76,12 +76,15 @@ class BagWriter:
     """A bag directory being recorded: topics, messages, splits, final metadata.
 
     ``max_bagfile_size`` [bytes] and ``max_bagfile_duration`` [ns] (0 = no limit) split like
-    rosbag2: checked before each message; the new file re-creates every topic.
+    rosbag2: checked before each message; the new file re-creates every topic. ``preset``:
+    rosbag2's storage preset (:data:`.mcap_io.PRESETS`); ``chunk_size`` (None = the preset's).
     """
 
     def __init__(self, uri: str, max_bagfile_size: int = 0, max_bagfile_duration: int = 0,
-                 chunk_size: int = CHUNK_SIZE, flush_period: float = FLUSH_PERIOD,
-                 fsync: bool = True, distro: Optional[str] = None) -> None:
+                 chunk_size: Optional[int] = None, flush_period: float = FLUSH_PERIOD,
+                 fsync: bool = True, distro: Optional[str] = None,
+                 preset: str = DEFAULT_PRESET) -> None:
+        writer_options(preset, chunk_size)         # an unknown preset: ValueError first
         self.dir = pathlib.Path(uri)
         if self.dir.exists():
             raise FileExistsError(f'Bag directory already exists ({self.dir}), can not '
@@ -90,7 +93,8 @@ class BagWriter:
         self.base = self.dir.resolve().name
         self.max_size = int(max_bagfile_size)
         self.max_duration = int(max_bagfile_duration)
-        self._opts = dict(chunk_size=chunk_size, flush_period=flush_period, fsync=fsync)
+        self._opts = dict(chunk_size=chunk_size, flush_period=flush_period, fsync=fsync,
+                          preset=preset)
         self.metadata = BagMetadata(ros_distro=distro if distro is not None else ros_distro())
         self.topics: List[TopicInfo] = []
         self._topic_ids: Dict[str, int] = {}

@@ -1,12 +1,14 @@
-"""Recorder at 1 kHz: ``python -m collab_joint_force.bench.bag_bench [--seconds 60] [--json]``.
+"""Recorder at 1 kHz: ``python -m collab_joint_force.bench.bag_bench [--seconds 60]
+[--preset none|fastwrite|zstd_fast|zstd_small] [--json]``.
 
 A separate publisher process publishes ``joint_states``, ``external_torque`` (both
 sensor_msgs/JointState) and ``position_command`` (std_msgs/Float64MultiArray) at ``--rate``
 (1 kHz) for ``--seconds`` with the package's control QoS (reliable, keep_last 1); a
 ``recorder`` process (``python -m collab_joint_force.nodes.recorder``, EventsExecutor) records
-them. Prints per topic the messages published vs recorded (target: no loss), the recorder's
-CPU while the publisher ran (user + system, % of one core), and the speed of the offline path
-(``bag reprocess``: the observer over the recorded joint_states) as a multiple of real time.
+them with the storage preset ``--preset`` (default ``none``). Prints per topic the messages
+published vs recorded (target: no loss), the recorder's CPU while the publisher ran (user +
+system, % of one core), the bag size, and the speed of the offline path (``bag reprocess``:
+the observer over the recorded joint_states) as a multiple of real time.
 """
 
 from __future__ import annotations
@@ -83,7 +85,8 @@ def publisher(seconds: float, rate: float, wait: float = 15.0) -> int:
     return 0
 
 
-def run(seconds: float, rate: float, workdir: Optional[str] = None) -> Dict[str, object]:
+def run(seconds: float, rate: float, workdir: Optional[str] = None,
+        preset: str = 'none') -> Dict[str, object]:
     """Run the benchmark; returns the figures."""
     from collab_joint_force.bag.reprocess import reprocess
     from collab_joint_force.bag.storage import Bag
@@ -93,7 +96,8 @@ def run(seconds: float, rate: float, workdir: Optional[str] = None) -> Dict[str,
     env.setdefault('PYTHONPATH', str(pathlib.Path(__file__).resolve().parents[2]))
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     rec = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.nodes.recorder',
-                            str(bag_dir), '--topics', *TOPICS], env=env,
+                            str(bag_dir), '--storage-preset-profile', preset,
+                            '--topics', *TOPICS], env=env,
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     pub = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.bench.bag_bench',
                             '--publisher', '--seconds', str(seconds), '--rate', str(rate)],
@@ -120,6 +124,7 @@ def run(seconds: float, rate: float, workdir: Optional[str] = None) -> Dict[str,
     recorded = {t.name: t.message_count for t in md.topics}
     published = report['published']
     result['seconds'] = seconds
+    result['preset'] = preset
     result['rate_hz'] = rate
     result['topics'] = {t: {'published': published[t], 'recorded': recorded.get(t, 0),
                             'lost': published[t] - recorded.get(t, 0)} for t in TOPICS}
@@ -141,16 +146,18 @@ def main(argv: Optional[List[str]] = None) -> int:
     p.add_argument('--seconds', type=float, default=60.0, help='publishing time (default 60)')
     p.add_argument('--rate', type=float, default=1000.0, help='rate per topic [Hz]')
     p.add_argument('--json', action='store_true', help='print JSON')
+    p.add_argument('--preset', default='none', help='recorder storage preset (default none)')
     p.add_argument('--workdir', help='where to write the bags (default: a temp dir)')
     p.add_argument('--publisher', action='store_true', help=argparse.SUPPRESS)
     ns = p.parse_args(argv)
     if ns.publisher:
         return publisher(ns.seconds, ns.rate)
-    res = run(ns.seconds, ns.rate, ns.workdir)
+    res = run(ns.seconds, ns.rate, ns.workdir, ns.preset)
     if ns.json:
         print(json.dumps(res))
         return 0
-    print(f'{ns.rate:g} Hz x {ns.seconds:g} s, recorder = EventsExecutor, raw subscriptions')
+    print(f'{ns.rate:g} Hz x {ns.seconds:g} s, recorder = EventsExecutor, raw subscriptions, '
+          f'preset {ns.preset}')
     print(f'{"topic":<20} {"published":>10} {"recorded":>10} {"lost":>6}')
     for t, c in res['topics'].items():
         print(f'{t:<20} {c["published"]:>10} {c["recorded"]:>10} {c["lost"]:>6}')

@@ -18,5 +18,7 @@ recorder:
     queue_depth: 1000
     # an open chunk is written and fsync-ed once its oldest message is this old: the most a SIGKILL or power cut can lose [s] [0.05, 60], read-only at run time
     flush_period: 1.0
-    # MCAP chunk size (rosbag2 default 768 KiB) [B] [1024, 2.14748e+09], read-only at run time
-    chunk_size: 786432
+    # rosbag2's MCAP storage presets: none (chunked, uncompressed, as rosbag2 by default), fastwrite (no chunks or message index), zstd_fast (zstd level -5), zstd_small (zstd level 19, 4 MiB chunks) (one of: none, fastwrite, zstd_fast, zstd_small), read-only at run time
+    storage_preset_profile: 'none'
+    # MCAP chunk size (0 = the preset's: 768 KiB as rosbag2, zstd_small 4 MiB) [B] [0, 2.14748e+09], read-only at run time
+    chunk_size: 0

@@ -1,20 +1,23 @@
 """``recorder``: record topics, raw, into a rosbag2-Jazzy-layout MCAP bag directory.
 
 ``recorder <bag_dir> [--topics T ...] [--all] [--max-duration S] [--max-size B]
-[--ros-args ...]``. Every message is recorded as the serialized CDR bytes the subscription
-received (``raw=True``, no re-serialization), ``log_time`` = receive time on the node clock (the
-wall clock, or /clock with ``use_sim_time``; conventions doc §4, pitfall 6), ``publish_time``
-= ``log_time`` (rclpy's EventsExecutor does not hand raw callbacks the rmw message info).
+[--storage-preset-profile none|fastwrite|zstd_fast|zstd_small] [--ros-args ...]``. Every
+message is recorded as the serialized CDR bytes the subscription received (``raw=True``, no
+re-serialization), ``log_time`` = receive time on the node clock (the wall clock, or /clock
+with ``use_sim_time``: under sim time nothing is subscribed before the first /clock, as
+rosbag2 does, so no message is stamped 0), ``publish_time`` = ``log_time`` (rclpy's
+EventsExecutor does not hand raw callbacks the rmw message info).
 
-Discovery (pitfall 7): a graph-polling timer (``discovery_period``) subscribes to each wanted
-topic once a publisher of it appears, so late publishers are recorded too. The subscription QoS
-is adapted to the offers as rosbag2 does (reliable only if every offer is reliable,
-transient_local only if every offer is), with a deep queue (``queue_depth``, default 1000:
-one second at 1 kHz) so a burst is never dropped; the *offered* profiles are what is stored.
-The file format, the bounded-loss flush policy (chunks closed every ``flush_period`` = 1 s
-and fsync-ed, so SIGKILL loses at most that window plus a tick) and splitting are
-:mod:`collab_joint_force.bag`. SIGINT / SIGTERM finalize a complete bag in :meth:`close`.
-An existing bag directory is refused (exit code 2).
+Discovery: a graph-polling timer (``discovery_period``) subscribes to each wanted topic once a
+publisher of it appears, so publishers that start after the recorder are recorded too. The
+subscription QoS is adapted to the offers as rosbag2 does (reliable only if every offer is
+reliable, transient_local only if every offer is), with a deep queue (``queue_depth``, default
+1000: one second at 1 kHz) so a burst is never dropped; the *offered* profiles are what is
+stored. The file format (``docs/bags.md``), the storage presets (``storage_preset_profile``,
+rosbag2's names; default ``none``: uncompressed, as rosbag2), the bounded-loss flush policy
+(chunks closed every ``flush_period`` = 1 s and fsync-ed, so SIGKILL loses at most that window
+plus a tick) and splitting are :mod:`collab_joint_force.bag`. SIGINT / SIGTERM finalize a
+complete bag in :meth:`close`. An existing bag directory is refused (exit code 2).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from collab_joint_force.bag import msgdefs
+from collab_joint_force.bag.mcap_io import DEFAULT_PRESET, PRESETS
 from collab_joint_force.bag.metadata import adapt_request_to_offers, qos_dict
 from collab_joint_force.bag.storage import BagWriter, MIN_SPLIT_SIZE
 from collab_joint_force.nodes.runtime import run
@@ -58,8 +62,12 @@ SCHEMA = [
     Param('flush_period', 1.0, 'an open chunk is written and fsync-ed once its oldest message '
           'is this old: the most a SIGKILL or power cut can lose', 's', 0.05, 60.0,
           read_only=True),
-    Param('chunk_size', 786432, 'MCAP chunk size (rosbag2 default 768 KiB)', 'B', 1024,
-          2 ** 31, read_only=True),
+    Param('storage_preset_profile', DEFAULT_PRESET, "rosbag2's MCAP storage presets: none "
+          '(chunked, uncompressed, as rosbag2 by default), fastwrite (no chunks or message '
+          'index), zstd_fast (zstd level -5), zstd_small (zstd level 19, 4 MiB chunks)',
+          read_only=True, choices=tuple(PRESETS)),
+    Param('chunk_size', 0, "MCAP chunk size (0 = the preset's: 768 KiB as rosbag2, "
+          'zstd_small 4 MiB)', 'B', 0, 2 ** 31, read_only=True),
 ]
 
 
@@ -68,6 +76,8 @@ def validate(cfg: Config) -> List[str]:
     reasons = []
     if not cfg['all_topics'] and not [t for t in cfg['topics'] if t]:
         reasons.append('nothing to record: give topics or all_topics')
+    if 0 < cfg['chunk_size'] < 1024:
+        reasons.append(f"chunk_size {cfg['chunk_size']} B is below 1024 B (0 = the preset's)")
     if 0 < cfg['max_bag_size'] < MIN_SPLIT_SIZE:
         reasons.append(f"max_bag_size {cfg['max_bag_size']} B is below rosbag2's minimum "
                        f'{MIN_SPLIT_SIZE} B')
@@ -120,8 +130,9 @@ class RecorderNode(Node):
         try:
             self.writer = BagWriter(self.uri, max_bagfile_size=cfg['max_bag_size'],
                                     max_bagfile_duration=int(cfg['max_bag_duration'] * 1e9),
-                                    chunk_size=cfg['chunk_size'],
-                                    flush_period=cfg['flush_period'])
+                                    chunk_size=cfg['chunk_size'] or None,
+                                    flush_period=cfg['flush_period'],
+                                    preset=cfg['storage_preset_profile'])
         except (FileExistsError, OSError) as exc:
             raise ConfigError(str(exc)) from None
         self.subscriptions_by_topic: Dict[str, Any] = {}
@@ -228,6 +239,8 @@ def _add_args(parser: Any) -> None:
                         help='split into files of at most S seconds')
     parser.add_argument('--max-size', type=int, metavar='B',
                         help='split into files of about B bytes')
+    parser.add_argument('--storage-preset-profile', choices=tuple(PRESETS), default=None,
+                        help=f'MCAP writer preset, as rosbag2 (default {DEFAULT_PRESET})')
 
 
 def _overrides(ns: Any) -> List[Any]:
@@ -243,6 +256,8 @@ def _overrides(ns: Any) -> List[Any]:
         out.append(Parameter('max_bag_duration', value=float(ns.max_duration)))
     if ns.max_size is not None:
         out.append(Parameter('max_bag_size', value=int(ns.max_size)))
+    if ns.storage_preset_profile is not None:
+        out.append(Parameter('storage_preset_profile', value=ns.storage_preset_profile))
     return out
 
 
