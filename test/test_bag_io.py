@@ -1,7 +1,7 @@
 """Bag files without ROS: layout, schema text, metadata.yaml v9, QoS, split, recover, reprocess.
 
-The rosbag2 conventions are ``../shared/docs/rosbag2-mcap-conventions.md``; the real rosbag2
-bags are ``../shared/fixtures/rosbag2/`` (``shared_dir`` fixture).
+The format is ``docs/bags.md``; the real rosbag2 bags are the team's fixtures
+(``shared_dir`` fixture, skipped when absent).
 """
 
 from __future__ import annotations

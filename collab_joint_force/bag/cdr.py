@@ -1,10 +1,11 @@
 """Exact CDR (XCDR1, little endian) for the few types the offline path reads and writes.
 
 ``rclpy.serialization.serialize_message`` returns a buffer longer than the message, with
-uninitialised padding at the end (conventions doc pitfall 10), which strict readers (rosbags)
-refuse; these encoders produce exactly the bytes a DDS writer puts on the wire (checked against
-rosbags' serializer and a raw subscription in the tests). The decoder is a fast path for
-``sensor_msgs/msg/JointState`` that yields the same values as ``deserialize_message``.
+uninitialised padding at the end (``docs/bags.md``, "Serialized bytes"), which strict readers
+(rosbags) refuse; these encoders produce exactly the bytes a DDS writer puts on the wire
+(checked against rosbags' serializer and a raw subscription in the tests). The decoder is a
+fast path for ``sensor_msgs/msg/JointState`` that yields the same values as
+``deserialize_message``.
 """
 
 from __future__ import annotations

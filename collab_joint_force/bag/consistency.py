@@ -1,11 +1,11 @@
 """metadata.yaml versus the data files of a bag directory: the files are the truth.
 
-rosbag2 reads a directory through its metadata.yaml (conventions doc §6), but the file can
+rosbag2 reads a directory through its metadata.yaml (``docs/bags.md``), but the file can
 disagree with the ``.mcap`` files it lists (edited by hand, copied from another run, a file
 rewritten or re-indexed). :func:`compare` checks it against what each file holds, taken from
 the file's summary (Statistics and Channels; a scan only for a file without one):
 
-* ``message_count``, ``starting_time`` and ``duration`` against all the files (§4: start =
+* ``message_count``, ``starting_time`` and ``duration`` against all the files (start =
   min(log_time), duration = max - min);
 * every ``topics_with_message_count`` entry: listed but in no file, in a file but not listed,
   another type, another message count;

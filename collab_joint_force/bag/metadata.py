@@ -1,18 +1,19 @@
 """rosbag2 bag metadata and QoS serialization, as Jazzy writes and reads them (pure, no ROS).
 
-Conventions doc (``../shared/docs/rosbag2-mcap-conventions.md``):
+``docs/bags.md``:
 
-* §3 QoS: one profile per discovered publisher; v9 writes string enums and ``{sec, nsec}``
+* "QoS profiles": one profile per discovered publisher; v9 writes string enums and ``{sec, nsec}``
   durations, as a YAML *string* in the Channel metadata ``offered_qos_profiles`` and as a YAML
   *sequence* in metadata.yaml and ``serialized_metadata``. :func:`qos_yaml` reproduces the exact
   channel string; :func:`parse_qos` reads every older form (int enums, QoS as a string, Foxy
   "infinite" durations).
-* §5 metadata.yaml v9: every key present (the rosbag2 decoder throws on a missing one),
+* "metadata.yaml" (version 9): every key present (the rosbag2 decoder throws on a missing one),
   ``custom_data: ~`` when empty, QoS as a sequence. :func:`serialized_metadata` is rosbag2's
   ``YAML::Dump`` of ``BagMetadata`` (the ``rosbag2`` Metadata record), :func:`metadata_yaml`
   the same under ``rosbag2_bagfile_information:``; both come from one :class:`BagMetadata`
-  so rosbags' connection matching (pitfall 3) never drops messages.
-* Pitfall 7 / §6: :func:`adapt_request_to_offers` (recorder) and
+  so rosbags' connection matching (a topic whose two QoS lists differ is dropped) never drops
+  messages.
+* "Recording" / "Playback": :func:`adapt_request_to_offers` (recorder) and
   :func:`adapt_offer_to_recorded_offers` (player) are rosbag2's QoS adaptation rules.
 """
 
@@ -24,7 +25,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 INT64_MAX = 2 ** 63 - 1
 INFINITE = {'sec': 9223372036, 'nsec': 854775807}
-#: Foxy-era spellings of an infinite duration (§3, "older formats on read").
+#: Foxy-era spellings of an infinite duration (read, never written).
 _FOXY_INFINITE = ((2147483647, 4294967295), (2147483647, 2147483647))
 
 HISTORY = ('system_default', 'keep_last', 'keep_all', 'unknown')
@@ -142,7 +143,7 @@ def _qos_lines(profiles: Sequence[QosDict], indent: int) -> List[str]:
 
 
 def qos_yaml(profiles: Sequence[QosDict]) -> str:
-    """The Channel metadata string of §3, byte for byte (``[]`` when empty, no final newline)."""
+    """The Channel metadata QoS string, byte for byte (``[]`` when empty, no final newline)."""
     if not profiles:
         return '[]'
     return '\n'.join(_qos_lines(profiles, 0))
@@ -203,7 +204,7 @@ class FileInfo:
 
 @dataclass
 class BagMetadata:
-    """rosbag2's ``BagMetadata`` (§5); times in ns since the epoch (or sim time)."""
+    """rosbag2's ``BagMetadata`` (metadata.yaml); times in ns since the epoch (or sim time)."""
 
     version: int = 9
     storage_identifier: str = 'mcap'
@@ -354,7 +355,7 @@ def parse_metadata(doc: Any, where: str = 'metadata') -> BagMetadata:
 
 
 def check_v9(doc: Any) -> List[str]:
-    """What the strict Jazzy decoder (§5) would throw on; empty when it would accept ``doc``."""
+    """What rosbag2 Jazzy's strict decoder would throw on; empty when it would accept ``doc``."""
     if isinstance(doc, dict) and 'rosbag2_bagfile_information' in doc:
         doc = doc['rosbag2_bagfile_information']
     problems = []

@@ -1,6 +1,6 @@
 """Schema text and type hash of a ROS type, built the way rosbag2 Jazzy builds them.
 
-Conventions doc §2 (``LocalMessageDefinitionSource::get_full_text``):
+As rosbag2's ``LocalMessageDefinitionSource::get_full_text`` (``docs/bags.md``, "Schema text"):
 
 * the root ``.msg`` verbatim, no header line; dependencies found with rosbag2's field-type
   regex (primitives skipped, ``wstring`` is not one of them, an unqualified ``Foo`` is

@@ -1,9 +1,9 @@
 """Rebuild a bag after a SIGKILL or power cut, like ``ros2 bag reindex`` / ``mcap recover``.
 
-Conventions doc pitfall 1: a killed recorder leaves files without summary and no
-metadata.yaml. :func:`recover` rewrites every file that lacks its summary from a sequential scan
-(:func:`.mcap_read.scan`: every whole record, including the whole messages of a truncated
-uncompressed chunk), appends a final ``rosbag2`` record describing what was kept, and writes
+A killed recorder leaves files without summary and no metadata.yaml (``docs/bags.md``, "Crash
+safety and recovery"). :func:`recover` rewrites every file that lacks its summary from a
+sequential scan (:func:`.mcap_read.scan`: every whole record, including the whole messages of a
+truncated chunk), appends a final ``rosbag2`` record describing what was kept, and writes
 metadata.yaml (version 9) from all the files, so the bag reads everywhere again.
 """
 

@@ -1,20 +1,21 @@
 """rosbag2 bag directories: write (with splitting) and open (a directory or a bare file).
 
-Conventions doc:
+``docs/bags.md``:
 
-* §1 "Files": ``<uri>/<basename(uri)>_<N>.mcap`` + ``metadata.yaml``; an existing directory is
+* "Files": ``<uri>/<basename(uri)>_<N>.mcap`` + ``metadata.yaml``; an existing directory is
   refused ("Bag directory already exists"). After a split each file gets its own Header, both
   ``rosbag2`` records and every topic re-created.
-* §1 "Metadata records": written at open (initial state, INT64_MAX start, no topics) and at
-  close (final state); metadata.yaml (§5, version 9) is written at close, from the same
-  :class:`~.metadata.BagMetadata` as the records and channel QoS (pitfall 3).
-* §6: a directory is read through its metadata.yaml (file list, topics, QoS); a directory
+* "Records in an MCAP file": the ``rosbag2`` metadata records are written at open (initial
+  state, INT64_MAX start, no topics) and at close (final state); metadata.yaml (version 9) is
+  written at close, from the same :class:`~.metadata.BagMetadata` as the records and channel
+  QoS (so the two QoS lists always parse equal).
+* "Reading": a directory is read through its metadata.yaml (file list, topics, QoS); a directory
   without one is not a bag. A bare ``.mcap`` is described from its summary (or a scan), the
   last ``rosbag2`` record (version, distro; none = version 8) and the Channels.
 * metadata.yaml against its files (:mod:`.consistency`): the files are the truth; every
   disagreement (counts, topics, types, times) is in ``Bag.mismatches``, a listed file that is
   missing or not MCAP is a :class:`BagError`.
-* Pitfall 1: :func:`.recover.recover` rebuilds a bag after a crash (its own module).
+* "Crash safety and recovery": :func:`.recover.recover` rebuilds a bag after a crash.
 """
 
 from __future__ import annotations

@@ -1,11 +1,11 @@
 """``bag info|recover|reprocess <bag>``: the ``ros2 bag info|reindex`` of this package.
 
 * ``info <bag>``: files, size, storage, distro, duration, start/end, per-topic counts, types,
-  QoS summary and whether each file is complete and indexed (conventions doc §6). Counts and
+  QoS summary and whether each file is complete and indexed (``docs/bags.md``). Counts and
   times are what the files hold; a ``Warning:`` line per field where metadata.yaml disagrees
   (:mod:`.consistency`), then a hint to run ``recover``, which rewrites it from the files.
 * ``recover <bag> [--no-backup]``: after a SIGKILL or power cut, rebuild every file that lacks
-  its summary from what is on disk and regenerate metadata.yaml (pitfall 1), like
+  its summary from what is on disk and regenerate metadata.yaml, like
   ``ros2 bag reindex`` / ``mcap recover``; originals are kept as ``*.mcap.orig``.
 * ``reprocess <bag> <out_dir> [--stages observer [controller]] [-p [STAGE.]NAME:=VALUE ...]
   [--params-file F] [--namespace NS] [--no-copy] [--json]``: the offline path

@@ -2,11 +2,12 @@
 
 ``player <bag> [--rate R] [--topics T ...] [--remap FROM:=TO ...] [--start-offset S] [--loop]
 [--clock [HZ]] [--delay S] [--ros-args ...]``. The bag is a directory (read through its
-metadata.yaml) or a bare ``.mcap`` file, written by our recorder or by rosbag2 (conventions
-doc §6): messages are published as the raw serialized bytes (``Publisher.publish(bytes)``,
-pitfall 10) in log-time order, message *k* at ``t0 + (log_time_k - start) / rate``, with the
-publisher QoS adapted from the recorded offers (``adapt_offer_to_recorded_offers``: the offer
-with keep_last(10) when all offers agree, else keep_last(10) / reliable / volatile).
+metadata.yaml) or a bare ``.mcap`` file, written by our recorder or by rosbag2
+(``docs/bags.md``, "Playback"): messages are published as the raw serialized bytes
+(``Publisher.publish(bytes)``, never re-serialized) in log-time order, message *k* at
+``t0 + (log_time_k - start) / rate``, with the publisher QoS adapted from the recorded offers
+(``adapt_offer_to_recorded_offers``: the offer with keep_last(10) when all offers agree, else
+keep_last(10) / reliable / volatile).
 
 * Topics whose type is not installed are skipped with a warning, as rosbag2 does ("Ignoring a
   topic ..."); service-event topics of an installed type are published like any topic;

@@ -90,7 +90,7 @@ def default_uri(now: Optional[datetime.datetime] = None) -> str:
 
 
 def offered_profile(qos: Any) -> dict:
-    """An endpoint's rclpy QoSProfile (from discovery) -> the stored v9 offer (§3)."""
+    """An endpoint's rclpy QoSProfile (from discovery) -> the stored v9 offer."""
     return qos_dict(qos.history.short_key, qos.depth, qos.reliability.short_key,
                     qos.durability.short_key, qos.deadline.nanoseconds,
                     qos.lifespan.nanoseconds, qos.liveliness.short_key,
@@ -160,7 +160,7 @@ class RecorderNode(Node):
         if self.writer is None or self.writer.closed:
             return
         if self._sim and self._clock.now().nanoseconds == 0:
-            return  # rosbag2 waits for /clock before subscribing under sim time (§4)
+            return  # rosbag2 waits for /clock before subscribing under sim time
         for topic, types in self.get_topic_names_and_types():
             if not self._want(topic):
                 continue
