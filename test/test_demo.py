@@ -250,7 +250,7 @@ def test_refusals_report_the_node_check() -> None:
 
 # ------------------------------------------------------------------ synthetic bags
 def _write_bag(path: pathlib.Path, t: np.ndarray, force: np.ndarray, fd: float,
-               metrics: dict) -> None:
+               metrics: dict, earlier: tuple = ()) -> None:
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, String
@@ -263,6 +263,8 @@ def _write_bag(path: pathlib.Path, t: np.ndarray, force: np.ndarray, fd: float,
     scen = w.create_topic('/scenario', 'std_msgs/msg/String')
     doc = {'name': 'synthetic', 'variant': 'v', 'role': 'ours', 'side': 1, 'threshold': 0.1,
            'metrics': metrics}
+    for other in earlier:                   # latched /scenario messages of earlier runs
+        w.write(scen, 0, serialize_message(String(data=json.dumps(other))))
     w.write(scen, 0, serialize_message(String(data=json.dumps(doc))))
     msg = JointState(name=list(TRUTH_FIELDS))
     for ti, fi in zip(t, force):
@@ -305,6 +307,37 @@ def test_synthetic_step_response_bag_scores_its_known_answers(tmp_path: pathlib.
     t_c = 0.502
     assert res['metrics']['settle_s'] == pytest.approx(last + 0.5 - t_c, abs=0.0021)
     assert res['metrics']['ss_mean_abs_ef'] < 1e-4
+
+
+def test_processes_runs_do_not_leak_into_each_other(tmp_path: pathlib.Path) -> None:
+    """Two --processes runs in a row: the second bag holds its own /scenario message only and
+    one publisher of each driver topic (the first run's driver used to live on)."""
+    from collab_joint_force.bag import Bag
+    sc = tmp_path / 'leak.yaml'
+    sc.write_text('name: leak\nduration: 0.5\ndesired_force: 1.0\n'
+                  'environment: {stiffness: 2000.0}\nmetrics: {peak_force: {}}\n')
+    res = _demo('--processes', '--scenarios', str(sc), '--no-plots', '--out',
+                str(tmp_path / 'o'), timeout=240)
+    assert res.returncode == 0, res.stdout + res.stderr
+    for variant in ('adaptive', 'constant'):
+        bag = Bag(str(tmp_path / 'o' / 'bags' / f'leak__{variant}'))
+        docs = [json.loads(m.data[8:].rstrip(b'\x00').decode())
+                for m in bag.messages(['/scenario'])]
+        assert [d['variant'] for d in docs] == [variant]
+        for topic in ('/desired_force', '/reference_position', '/scenario'):
+            assert len(bag.topics[topic].offered_qos_profiles) == 1, (variant, topic)
+
+
+def test_a_bag_with_disagreeing_scenario_messages_is_refused(tmp_path: pathlib.Path) -> None:
+    t = np.round(np.arange(1, 501) * 0.002, 6)
+    earlier = {'name': 'still_medium_0.8', 'variant': 'constant', 'metrics': {}}
+    _write_bag(tmp_path / 'bag', t, np.zeros_like(t), 1.0, {'peak_force': {}}, (earlier,))
+    res = _demo('score', str(tmp_path / 'bag'), timeout=60)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert '2 /scenario messages disagree (still_medium_0.8/constant, synthetic/v)' \
+        in res.stderr
+    _write_bag(tmp_path / 'same', t, np.zeros_like(t), 1.0, {'peak_force': {}})
+    assert score_bag(str(tmp_path / 'same'))['metrics']['peak_force'] == 0.0
 
 
 def test_score_cli_rejects_a_non_bag(tmp_path: pathlib.Path) -> None:

@@ -10,7 +10,10 @@ through its parameter service and steps in lockstep. (Unpaused from the start, a
 discovered here seconds after the others ran its first seconds with no reference, no desired
 force and nothing recorded.) The driver and the recorder run here; parameter changes go through
 the target node's parameter services, as ``ros2 param set`` does. A run that makes no progress
-for ``STALL_S`` seconds of wall time is stopped and reported.
+for ``STALL_S`` seconds of wall time is stopped and reported. At the end everything the run
+started is ended before the next run begins (:func:`_tear_down`): the node processes, gone from
+the graph, and this process's driver and recorder nodes with their publishers; a run whose
+nodes could not be ended cleanly is reported as an error.
 """
 
 from __future__ import annotations
@@ -53,17 +56,47 @@ def _spawn(node: str, params_file: pathlib.Path, log: pathlib.Path,
         return subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
 
 
-def _stop(procs: Dict[str, subprocess.Popen]) -> None:
+def _stop(procs: Dict[str, subprocess.Popen]) -> List[str]:
+    """SIGINT every node process, SIGKILL those still running after 5 s; the killed ones."""
     for p in procs.values():
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
     deadline = time.monotonic() + 5.0
-    for p in procs.values():
+    killed = []
+    for name, p in procs.items():
         try:
             p.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait()
+            killed.append(name)
+    return killed
+
+
+def _wait_gone(ex: Any, node: Any, names: List[str], timeout: float = 5.0) -> List[str]:
+    """Spin until none of the node ``names`` is on ``node``'s graph; those still there."""
+    def left() -> List[str]:
+        return sorted(set(names) & {n for n, _ in node.get_node_names_and_namespaces()})
+    spin_until(ex, lambda: not left(), timeout)
+    return left()
+
+
+def _tear_down(ex: Any, procs: Dict[str, subprocess.Popen], nodes: List[Any],
+               rec: Any) -> List[str]:
+    """End everything a run started, so nothing of it reaches the next run: the node
+    processes (and, seen from here, off the graph), then the recorder and the driver with their
+    publishers (the driver's latched /scenario was recorded by the next run otherwise).
+    Returns what could not be ended cleanly."""
+    problems = [f'{n} killed after 5 s' for n in _stop(procs)]
+    if nodes and procs:
+        problems += [f'{n} still on the graph 5 s after exiting'
+                     for n in _wait_gone(ex, nodes[0], list(procs))]
+    if rec is not None:
+        close_recorder(rec)
+    for node in nodes + ([rec] if rec is not None else []):
+        ex.remove_node(node)
+        node.destroy_node()
+    return problems
 
 
 #: topics of the bridge that this process subscribes (recorder) and how many publishers each
@@ -145,6 +178,7 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
     procs: Dict[str, subprocess.Popen] = {}
     clients: Dict[str, Any] = {}
     rec = None
+    driver = None
     t_wall = time.monotonic()
     try:
         def setter(node: str, values: Dict[str, Any], t: float) -> None:
@@ -227,9 +261,10 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
                             f'for {STALL_S:g} s; logs in {work / "logs"})')
     finally:
         result.wall_s = time.monotonic() - t_wall
-        _stop(procs)
+        problems = _tear_down(ex, procs, [driver] if driver is not None else [], rec)
         ex.shutdown()
-        if rec is not None:
-            close_recorder(rec)
         ctx.try_shutdown()
+        ctx.destroy()
+    if problems and not result.error:
+        result.error = 'not ended cleanly: ' + '; '.join(problems)
     return result

@@ -14,7 +14,8 @@ package's topics scores the same way, a real robot's included:
 * ``F`` is the ground truth's ``contact_force`` and ``tau`` its ``tau_ext``; without ground truth
   (a real robot) ``F = max(0, -side tau_hat)`` and the observer metrics are undefined (null);
 * which metrics to compute comes from the ``/scenario`` message the runner records (or
-  ``--scenario``). Only the first joint is scored.
+  ``--scenario``); a bag whose ``/scenario`` messages disagree holds more than one run and is
+  refused. Only the first joint is scored.
 """
 
 from __future__ import annotations
@@ -90,7 +91,7 @@ def read(path: str) -> Tuple[Dict[str, Any], Dict[str, Any]]:
     cols: Dict[str, Any] = {k: [] for k in ('truth_t', 'truth', 'js_t', 'js_q', 'et_t', 'et',
                                             'st_t', 'st', 'contact', 'fd', 'ref', 'cmd')}
     names: Dict[str, List[str]] = {}
-    scen: Dict[str, Any] = {}
+    scens: List[str] = []
     for topic, log_ns, m in messages(path, READ_TOPICS):
         lt = log_ns * 1e-9
         if topic == TRUTH:
@@ -116,13 +117,29 @@ def read(path: str) -> Tuple[Dict[str, Any], Dict[str, Any]]:
                    '/position_command': 'cmd'}[topic]
             if m.data:
                 cols[key].append((lt, m.data[0]))
-        elif topic == '/scenario' and not scen:
-            try:
-                scen = json.loads(m.data)
-            except ValueError:
-                scen = {}
+        elif topic == '/scenario':
+            scens.append(m.data)
     cols['names'] = names
-    return cols, scen
+    return cols, _scenario(path, scens)
+
+
+def _scenario(path: str, texts: List[str]) -> Dict[str, Any]:
+    """The one ``/scenario`` document of a bag; ScoreError when its messages disagree (the bag
+    holds more than one run, e.g. a latched message of an earlier run was recorded too)."""
+    docs = []
+    for text in texts:
+        try:
+            doc = json.loads(text)
+        except ValueError:
+            doc = {}
+        if doc not in docs:
+            docs.append(doc)
+    if len(docs) > 1:
+        runs = ', '.join(f"{d.get('name', '?')}/{d.get('variant', '?')}"
+                         if isinstance(d, dict) else '?' for d in docs)
+        raise ScoreError(f'{path}: {len(texts)} /scenario messages disagree ({runs}): the bag '
+                         'holds more than one run, not scoring it')
+    return docs[0] if docs and isinstance(docs[0], dict) else {}
 
 
 def _held(t: np.ndarray, events: List[Tuple[float, float]], initial: float) -> np.ndarray:
