@@ -38,7 +38,7 @@ bench: $(STAMP)
 	$(PY) -m collab_joint_force.bench $(ARGS)
 
 lint: $(STAMP)
-	$(PY) -m flake8 collab_joint_force test setup.py
+	$(PY) -m flake8 collab_joint_force test setup.py launch
 
 clean:
 	rm -rf $(VENV) build install log out

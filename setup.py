@@ -28,6 +28,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('collab_joint_force/config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ] + tree('msg_defs', 'msg_defs') + tree('collab_joint_force/scenarios/files', 'scenarios'),
     package_data={package_name: ['config/*.yaml', 'scenarios/files/*.yaml']},
     install_requires=['setuptools'],
@@ -36,7 +37,6 @@ setup(
     maintainer_email='maintainers@collab-joint-force.invalid',
     description='Sensorless force tracking for a collaborative joint (ICIRA 2021).',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'sim_bridge = collab_joint_force.nodes.sim_bridge:main',

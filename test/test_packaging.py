@@ -38,6 +38,7 @@ def install_tree(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
          '--event-handlers', 'console_cohesion+'],
         cwd=ws, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f'colcon build failed:\n{proc.stdout}\n{proc.stderr}'
+    assert 'tests_require' not in proc.stdout + proc.stderr, 'setuptools warns about setup.py'
     return ws / 'install' / PKG
 
 
@@ -55,6 +56,7 @@ def test_layout(install_tree: pathlib.Path) -> None:
     for node in ('sim_bridge', 'observer', 'impedance_controller', 'recorder', 'player'):
         assert (share / 'config' / f'{node}.yaml').is_file(), f'config/{node}.yaml missing'
     assert (share / 'scenarios' / 'paper_4_1.yaml').is_file(), 'scenario files missing'
+    assert (share / 'launch' / 'sim_loop.launch.py').is_file(), 'launch files missing'
     assert (share / 'msg_defs/sensor_msgs/msg/JointState.msg').is_file()
     assert (_site_packages(install_tree) / PKG / 'core' / 'observer.py').is_file()
     for exe in EXECUTABLES:
