@@ -43,7 +43,8 @@ from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError
 from collab_joint_force.core.impedance import (ImpedanceConfig, ImpedanceController,
                                                PHASE_HOLD, PHASE_NAMES)
 from collab_joint_force.core.impedance import check_params as check_law
-from collab_joint_force.nodes.runtime import Throttle, diagnostic_array, run
+from collab_joint_force.nodes.runtime import (diagnostic_array, LOG_WINDOW, Recurring, run,
+                                              Throttle)
 from collab_joint_force.params import Config, NodeParameters, Param
 
 STATUS_FIELDS = ('phase', 'ef', 'fd_eff', 'force', 'k_env', 'damping', 'phi', 'clamped',
@@ -144,8 +145,9 @@ class ImpedanceControllerNode(Node):
         self.et_matcher = JointMatcher(names)
         self._js_wall = time.monotonic()
         self._bad = Throttle(1.0)
-        self._log_gate = Throttle(1.0)     # hold / resume messages: at most one a second
-        self._log_missed = 0
+        self._holds = Recurring(LOG_WINDOW)    # hold episodes: the first in full, then a summary
+        self._hold_since: Optional[float] = None
+        self._hold_logged = False
         self._osc_seen = 0
         self._last_reason = ''
         self._cmd = Float64MultiArray()
@@ -276,23 +278,29 @@ class ImpedanceControllerNode(Node):
             self.get_logger().warning(reason)
 
     def _log_transition(self, level: str, text: str) -> None:
-        """Log a hold / resume, at most once a second (an rclpy log call costs 0.3-1.6 ms,
-        several cycles, when inputs flap); the diagnostics timer logs the state reached
-        when some were left out."""
-        if self._log_gate.hit(time.monotonic()):
-            if level == 'info':   # one severity per call site: rclpy raises otherwise
+        """A hold ('warning') or its resume ('info'): the first hold of a ``LOG_WINDOW`` and its
+        resume are logged, the others counted with their duration (wall time) and told in one
+        line by the diagnostics timer (an rclpy log call costs 0.3-1.6 ms, several cycles,
+        when inputs flap; the diagnostics count every hold)."""
+        now = time.monotonic()
+        if level == 'info':   # one severity per call site: rclpy raises otherwise
+            if self._hold_since is not None:
+                self._holds.length(now - self._hold_since)
+                self._hold_since = None
+            if self._hold_logged:
                 self.get_logger().info(text)
-            else:
-                self.get_logger().warning(text)
+            self._hold_logged = False
         else:
-            self._log_missed += 1
+            self._hold_since = now
+            self._hold_logged = self._holds.occur(now)
+            if self._hold_logged:
+                self.get_logger().warning(text)
 
     def _publish_diagnostics(self) -> None:
-        if self._log_missed:
+        folded = self._holds.summary(time.monotonic())
+        if folded:
             state = f'holding position: {self._stale}' if self._stale else 'running'
-            self.get_logger().warning(f'{state} ({self._log_missed} more hold / resume '
-                                      'transitions not logged)')
-            self._log_missed = 0
+            self.get_logger().warning(f'holds: {folded}; now {state}')
         st = self.core.last_status
         osc = self.core.osc_events
         if int(osc.sum()) > self._osc_seen:
@@ -310,6 +318,8 @@ class ImpedanceControllerNode(Node):
         else:
             message = self._last_reason or 'ok'
         values = {'cycles': self.cycles, 'holds': self.holds, 'rejected': self._bad.count,
+                  'hold_episodes': self._holds.count,
+                  'longest_hold_s': round(self._holds.longest, 4),
                   'law': self.params['law'],
                   'phase': [PHASE_NAMES[int(p)] for p in st.phase],
                   'force_error': list(np.round(st.ef, 4)),

@@ -29,7 +29,8 @@ from collab_joint_force.core.contact import ContactParams, check_contact_params
 from collab_joint_force.core.dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
 from collab_joint_force.core.observer import MomentumObserver, ObserverParams, check_gains
 from collab_joint_force.params import Config, NodeParameters, Param
-from collab_joint_force.nodes.runtime import Throttle, diagnostic_array, run
+from collab_joint_force.nodes.runtime import (diagnostic_array, LOG_WINDOW, Recurring, run,
+                                              Throttle)
 
 SCHEMA = [
     Param('joint_names', ['joint1'], 'joints to observe, matched by name', read_only=True),
@@ -116,7 +117,7 @@ class ObserverNode(Node):
         self._contact_msg = Bool()
         self._last_contact: Optional[bool] = None
         self._bad = Throttle(1.0)
-        self._reset_log = Throttle(1.0)
+        self._reset_log = Recurring(LOG_WINDOW)   # the first in full, then a summary line
         self._resets = 0
         self._held = 0
         self._received = 0
@@ -162,7 +163,10 @@ class ObserverNode(Node):
         if res.status == 'reset':
             self._resets += 1
             # gated here: an rclpy log call costs 0.3-1.6 ms even when it throttles itself
-            if self._reset_log.hit(time.monotonic()):
+            first = self._reset_log.occur(time.monotonic())
+            if math.isfinite(self._last_stamp):
+                self._reset_log.length(abs(t - self._last_stamp))
+            if first:
                 self.get_logger().warning(f'observer reset: {res.note}')
         self._last_stamp = t
         out = self._out
@@ -189,11 +193,15 @@ class ObserverNode(Node):
         self.contact_pub.publish(self._contact_msg)
 
     def _publish_diagnostics(self) -> None:
+        folded = self._reset_log.summary(time.monotonic())
+        if folded:
+            self.get_logger().warning(f'observer resets (sample gaps): {folded}')
         level = 0 if self._bad.count == 0 else 1
         msg = 'ok' if level == 0 else f'rejected inputs: {self._last_note}'
         last = self.core.last
         values = {'received': self._received, 'rejected': self._bad.count,
                   'held': self._held, 'resets': self._resets,
+                  'longest_reset_gap_s': f'{self._reset_log.longest:.6f}',
                   'last_stamp': f'{self._last_stamp:.6f}',
                   'last_dt': f'{last.dt:.6f}', 'estimate': list(last.r.round(4)),
                   'contact': list(last.contact)}

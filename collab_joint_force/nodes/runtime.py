@@ -201,6 +201,57 @@ class Throttle:
         return False
 
 
+#: holds and observer resets: the first of a window is logged in full, the rest in one line [s]
+LOG_WINDOW = 30.0
+
+
+class Recurring:
+    """Repeated occurrences (holds, observer resets) told as one line per ``window`` [s].
+
+    The first occurrence after a quiet window is logged in full (:meth:`occur` returns True);
+    the others of the window are only counted, with their length (a hold's duration, a
+    reset's sample gap: :meth:`length`), and :meth:`summary`, called from a timer, returns one
+    line for them once the window is over: how many, over what window, the longest and the
+    total length. ``count`` and ``longest`` never reset (for the diagnostics).
+    """
+
+    def __init__(self, window: float = 10.0) -> None:
+        self.window = window
+        self.count = 0
+        self.longest = 0.0
+        self._start: Optional[float] = None
+        self._folded = 0
+        self._long = 0.0
+        self._total = 0.0
+
+    def occur(self, now: float) -> bool:
+        """One occurrence at ``now`` [s]; True when it opens a window (log it in full)."""
+        self.count += 1
+        if self._start is not None and now - self._start < self.window:
+            self._folded += 1
+            return False
+        self._start, self._folded, self._long, self._total = now, 0, 0.0, 0.0
+        return True
+
+    def length(self, seconds: float) -> None:
+        """The length [s] of the latest occurrence (a hold's duration, a reset's gap)."""
+        self.longest = max(self.longest, seconds)
+        self._long = max(self._long, seconds)
+        self._total += seconds
+
+    def summary(self, now: float) -> Optional[str]:
+        """Once the window is over: ``'N more in the last W s (longest L s, T s in all)'`` for
+        the occurrences not logged, else None."""
+        if self._start is None or now - self._start < self.window:
+            return None
+        start, folded = self._start, self._folded
+        self._start = None
+        if not folded:
+            return None
+        return (f'{folded} more in the last {now - start:.1f} s (longest {self._long:.3g} s, '
+                f'{self._total:.3g} s in all)')
+
+
 def diagnostic_array(stamp: Any, name: str, hardware_id: str, level: int, message: str,
                      values: dict) -> Any:
     """A diagnostic_msgs/DiagnosticArray with one status (level 0 OK, 1 WARN, 2 ERROR, 3 STALE)."""
