@@ -1,10 +1,15 @@
 """PNG plots of the runs, the paper's Figs. 5-7 and 13-16 redrawn from the bags (matplotlib Agg).
 
 * observer scenario (Fig. 5): true vs estimated external torque of both observers with the
-  collision threshold, the estimation error, the contact flags;
-* force scenarios (Figs. 6, 7, 13-16): desired vs actual (true) contact force, ours and the
-  baseline overlaid; the force error; the true stiffness and our online estimate; the position
-  command, the link angle, the reference and the surface;
+  collision threshold, a zoom on each onset (as many panels as onsets, none left empty), the
+  estimation error, the contact flags;
+* force scenarios (Figs. 6, 7, 13-16): desired vs actual (true) contact force, every variant
+  overlaid; the force error, drawn only while tracking a real contact (onset and contact
+  phases with a true force > 0; spans where the controller tracks with no true contact are
+  shaded as false contacts); the true stiffness and our online estimate; the position command,
+  the link angle, the reference and the surface;
+* every figure marks the scenario's parameter changes (a vertical line each, labelled with
+  what was set); ours is blue, the baseline orange, any other variant a colour of its own;
 * ``still_overview.png`` (Figs. 13-14): the nine still surfaces side by side.
 """
 
@@ -16,10 +21,17 @@ from typing import Dict, Optional
 
 import numpy as np
 
+from collab_joint_force.core.impedance import PHASE_NAMES
 from collab_joint_force.scenarios.measures import Series
 from collab_joint_force.scenarios.spec import Scenario
 
 OURS, BASE, TRUE = 'tab:blue', 'tab:orange', 'black'
+#: other variants (none of the colours used for truth, threshold, surface or markers)
+OTHERS = ('tab:purple', 'tab:brown', 'tab:pink', 'tab:olive', 'tab:cyan', 'navy', 'maroon',
+          'darkgoldenrod')
+MARK = 'tab:gray'
+#: the controller phases in which the force error is the tracking error
+TRACKING = tuple(float(PHASE_NAMES.index(p)) for p in ('onset', 'contact'))
 
 
 def _plt() -> object:
@@ -35,7 +47,38 @@ def _label(sc: Scenario, variant: str) -> str:
 
 
 def _color(sc: Scenario, variant: str) -> str:
-    return OURS if variant == sc.ours else BASE
+    """Ours blue, the baseline orange, every other variant its own colour (in name order)."""
+    if variant == sc.ours:
+        return OURS
+    if variant == sc.baseline:
+        return BASE
+    others = sorted(v for v in sc.variants if v not in (sc.ours, sc.baseline))
+    i = others.index(variant) if variant in others else len(others)
+    return OTHERS[i % len(OTHERS)]
+
+
+def _changes(sc: Scenario, axes: list) -> None:
+    """A vertical line at each parameter change on every panel, labelled on the first."""
+    for k, ch in enumerate(sc.changes):
+        what = ', '.join(f'{p}={v:g}' if isinstance(v, float) else f'{p}={v}'
+                         for p, v in ch.params.items())
+        for a in axes:
+            a.axvline(ch.time, color=MARK, ls='-', lw=0.9, alpha=0.7,
+                      label='parameter change' if a is axes[0] and k == 0 else None)
+        axes[0].annotate(f'{ch.node}: {what}', (ch.time, 1.0), xycoords=('data', 'axes fraction'),
+                         xytext=(3, -3), textcoords='offset points', rotation=90, va='top',
+                         fontsize=7, color=MARK)
+
+
+def tracking_error(s: Series) -> np.ndarray:
+    """ef = Fd - F where it is a tracking error (onset or contact phase, true force > 0), nan
+    elsewhere: free motion, release, hold, and false contacts (tracking with no true force)."""
+    return np.where(np.isin(s.phase, TRACKING) & (s.force > 0.0), s.ef, np.nan)
+
+
+def false_contact(s: Series) -> np.ndarray:
+    """Where the controller tracks (onset or contact phase) with no true contact force."""
+    return np.isin(s.phase, TRACKING) & (s.force <= 0.0)
 
 
 def _title(sc: Scenario) -> str:
@@ -49,17 +92,30 @@ def _order(sc: Scenario, runs: Dict[str, Series]) -> list:
 
 def plot_observer(sc: Scenario, runs: Dict[str, Series], path: pathlib.Path,
                   threshold: float) -> None:
-    """Fig. 5: estimated vs true torque with the threshold, zooms on the onsets, the
-    estimation error, the contact flags."""
+    """Fig. 5, saved to ``path`` (:func:`observer_figure`)."""
     plt = _plt()
-    fig = plt.figure(figsize=(10, 11))
-    gs = fig.add_gridspec(4, 2, height_ratios=[3, 2.2, 2, 1])
-    top = fig.add_subplot(gs[0, :])
-    zooms = [fig.add_subplot(gs[1, 0]), fig.add_subplot(gs[1, 1])]
-    err = fig.add_subplot(gs[2, :], sharex=top)
-    flags = fig.add_subplot(gs[3, :], sharex=top)
+    fig = observer_figure(sc, runs, threshold)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def observer_figure(sc: Scenario, runs: Dict[str, Series], threshold: float) -> object:
+    """Fig. 5: estimated vs true torque with the threshold, a zoom on each onset (one panel
+    per onset, two at most: no empty panel), the estimation error, the contact flags."""
+    plt = _plt()
     any_run = next(iter(runs.values()))
     onsets = _onsets(any_run, threshold)
+    fig = plt.figure(figsize=(10, 11 if onsets else 8.5))
+    ratios = [3, 2.2, 2, 1] if onsets else [3, 2, 1]
+    gs = fig.add_gridspec(len(ratios), 2, height_ratios=ratios)
+    top = fig.add_subplot(gs[0, :])
+    if len(onsets) == 1:
+        zooms = [fig.add_subplot(gs[1, :])]
+    else:
+        zooms = [fig.add_subplot(gs[1, i]) for i in range(len(onsets))]
+    row = 2 if onsets else 1
+    err = fig.add_subplot(gs[row, :], sharex=top)
+    flags = fig.add_subplot(gs[row + 1, :], sharex=top)
     for a in [top] + zooms:
         if any_run.tau_true is not None:
             a.plot(any_run.t, any_run.tau_true, color=TRUE, ls='--', lw=1.2,
@@ -70,33 +126,32 @@ def plot_observer(sc: Scenario, runs: Dict[str, Series], path: pathlib.Path,
         for sign in (1, -1):
             a.axhline(sign * threshold, color='tab:red', ls=':', lw=1.0,
                       label=f'threshold +-{threshold:g} Nm' if sign > 0 else None)
-    for v in _order(sc, runs):
+    for k, v in enumerate(_order(sc, runs)):
         s = runs[v]
         if s.tau_true is not None:
             err.plot(s.t, s.est - s.tau_true, color=_color(sc, v), lw=0.8, label=_label(sc, v))
-        flags.step(s.t, s.flag.astype(float) * (1.0 if v == sc.ours else 0.9), where='post',
-                   color=_color(sc, v), label=_label(sc, v))
+        flags.step(s.t, s.flag.astype(float) * (1.0 if v == sc.ours else 0.9 - 0.05 * k),
+                   where='post', color=_color(sc, v), label=_label(sc, v))
     for a, t0 in zip(zooms, onsets):
         a.set_xlim(t0 - 0.02, t0 + 0.12)
         a.set_ylim(-0.3, 3.4 if t0 < 2.5 else 1.2)
         a.set_title(f'zoom: onset at {t0:.3f} s', fontsize=9)
         a.set_xlabel('time [s]')
-    for a in zooms[len(onsets):]:
-        a.set_visible(False)
     top.set_ylabel('torque [Nm]')
     top.set_title(_title(sc), fontsize=10)
-    zooms[0].set_ylabel('torque [Nm]')
+    if zooms:
+        zooms[0].set_ylabel('torque [Nm]')
     err.set_ylabel('estimate - true [Nm]')
     flags.set_ylabel('contact flag')
     flags.set_yticks([0, 1])
     flags.set_xlabel('time [s]')
+    _changes(sc, [top, err, flags])
     for a in [top, err, flags] + zooms:
         a.grid(alpha=0.3)
     for a in (top, err, flags):
         a.legend(loc='upper right', fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def _onsets(s: Series, threshold: float) -> list:
@@ -109,6 +164,14 @@ def _onsets(s: Series, threshold: float) -> list:
 
 
 def plot_force(sc: Scenario, runs: Dict[str, Series], path: pathlib.Path) -> None:
+    """Figs. 6, 7, 13-16, saved to ``path`` (:func:`force_figure`)."""
+    plt = _plt()
+    fig = force_figure(sc, runs)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def force_figure(sc: Scenario, runs: Dict[str, Series]) -> object:
     """Figs. 6, 7, 13-16: force tracking, force error, stiffness, position."""
     plt = _plt()
     fig, ax = plt.subplots(4, 1, figsize=(10, 11), sharex=True,
@@ -119,8 +182,13 @@ def plot_force(sc: Scenario, runs: Dict[str, Series], path: pathlib.Path) -> Non
         s = runs[v]
         c = _color(sc, v)
         ax[0].plot(s.t, s.force, color=c, lw=1.0, label=f'contact force, {_label(sc, v)}')
-        ef = np.where((s.phase == 0.0) & (s.force <= 0.0), np.nan, s.ef)   # free motion: none
-        ax[1].plot(s.t, ef, color=c, lw=0.9, label=f'ef = Fd - F in contact, {_label(sc, v)}')
+        ax[1].plot(s.t, tracking_error(s), color=c, lw=0.9,
+                   label=f'ef = Fd - F while tracking, {_label(sc, v)}')
+        fake = false_contact(s)
+        if fake.any():
+            ax[1].fill_between(s.t, 0, 1, where=fake, transform=ax[1].get_xaxis_transform(),
+                               color=c, alpha=0.12, step='post',
+                               label=f'false contact (tracking, F = 0), {_label(sc, v)}')
         if np.any(np.isfinite(s.k_est)):
             ax[2].plot(s.t, s.k_est, color=c, lw=1.0, label=f'stiffness estimate, '
                                                             f'{_label(sc, v)}')
@@ -148,12 +216,12 @@ def plot_force(sc: Scenario, runs: Dict[str, Series], path: pathlib.Path) -> Non
     ax[2].set_yscale('log')
     ax[3].set_ylabel('angle [rad]')
     ax[3].set_xlabel('time [s]')
+    _changes(sc, list(ax))
     for a in ax:
         a.grid(alpha=0.3)
         a.legend(loc='best', fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def _surface(sc: Scenario, s: Series) -> Optional[np.ndarray]:
