@@ -12,8 +12,9 @@ force and nothing recorded.) The driver and the recorder run here; parameter cha
 the target node's parameter services, as ``ros2 param set`` does. A run that makes no progress
 for ``STALL_S`` seconds of wall time is stopped and reported. At the end everything the run
 started is ended before the next run begins (:func:`_tear_down`): the node processes, gone from
-the graph, and this process's driver and recorder nodes with their publishers; a run whose
-nodes could not be ended cleanly is reported as an error.
+the graph (a node that had to be killed, after its DDS lease ran out), and this process's
+driver and recorder nodes with their publishers; a run whose nodes stay on the graph is
+reported as an error.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from collab_joint_force.scenarios.runner import (
 from collab_joint_force.scenarios.spec import Scenario
 
 STALL_S = 20.0            # no /clock for this long [s of wall time] = stalled
+KILLED_GONE_S = 25.0      # how long a killed node may stay on the graph [s]: its lease + 5 s
 
 
 def _params_file(path: pathlib.Path, node: str, params: Dict[str, Any]) -> pathlib.Path:
@@ -87,10 +89,15 @@ def _tear_down(ex: Any, procs: Dict[str, subprocess.Popen], nodes: List[Any],
     processes (and, seen from here, off the graph), then the recorder and the driver with their
     publishers (the driver's latched /scenario was recorded by the next run otherwise).
     Returns what could not be ended cleanly."""
-    problems = [f'{n} killed after 5 s' for n in _stop(procs)]
+    killed = _stop(procs)
+    problems = []
     if nodes and procs:
-        problems += [f'{n} still on the graph 5 s after exiting'
-                     for n in _wait_gone(ex, nodes[0], list(procs))]
+        # a killed process announces nothing: its participant leaves the graph only when its
+        # DDS lease (20 s) runs out, and until then the next run would discover it
+        wait = KILLED_GONE_S if killed else 5.0
+        problems = [f'{n} still on the graph {wait:g} s after it ended'
+                    + (' (killed: no exit within 5 s of SIGINT)' if n in killed else '')
+                    for n in _wait_gone(ex, nodes[0], list(procs), wait)]
     if rec is not None:
         close_recorder(rec)
     for node in nodes + ([rec] if rec is not None else []):
