@@ -149,6 +149,11 @@ def make_driver(sc: Scenario, variant: str, context: Any, setter: Callable,
     return Driver()
 
 
+#: the demo's bags: zstd chunks (rosbag2's zstd_fast preset), a third of the size for 0.4 ms of
+#: compression a chunk; the recorder's own default stays rosbag2's (uncompressed)
+BAG_PRESET = 'zstd_fast'
+
+
 def make_recorder(context: Any, bag_dir: pathlib.Path) -> Any:
     import rclpy.logging
     from rclpy.parameter import Parameter
@@ -158,7 +163,8 @@ def make_recorder(context: Any, bag_dir: pathlib.Path) -> Any:
     from collab_joint_force.nodes.recorder import RecorderNode
     return RecorderNode(context=context, parameter_overrides=[
         Parameter('uri', value=str(bag_dir)), Parameter('topics', value=TOPICS),
-        Parameter('use_sim_time', value=True), Parameter('discovery_period', value=0.02)])
+        Parameter('use_sim_time', value=True), Parameter('discovery_period', value=0.02),
+        Parameter('storage_preset_profile', value=BAG_PRESET)])
 
 
 def _params(node: str, params: Dict[str, Any], sim_time: bool) -> List[Any]:
