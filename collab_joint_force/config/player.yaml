@@ -17,4 +17,4 @@ player:
     # wait this long before playing [s] [0, 1e+06], read-only at run time
     delay: 0.0
     # wait up to this long for subscribers to the played topics to be discovered and matched before the first message (0 = do not wait) [s] [0, 60], read-only at run time
-    wait_for_subscribers: 2.0
+    wait_for_subscribers: 5.0

@@ -13,7 +13,7 @@ keep_last(10) / reliable / volatile).
   topic ..."); service-event topics of an installed type are published like any topic;
   unindexed and truncated files play what is whole (file order when there is no index).
 * Before the first message (after ``delay``) the player waits up to ``wait_for_subscribers``
-  (2 s) for the subscribers to be discovered and matched (:meth:`PlayerNode.wait_for_matching`;
+  (5 s) for the subscribers to be discovered and matched (:meth:`PlayerNode.wait_for_matching`;
   a message published before its subscriber is matched is lost); a timeout warns.
 * ``--clock`` publishes /clock (the bag time at the current playback position) at the given
   rate (default 40 Hz, as rosbag2), so a graph with ``use_sim_time`` runs on the bag's time.
@@ -56,7 +56,7 @@ SCHEMA = [
     Param('clock_rate', 0.0, 'publish /clock at this rate (0 = off)', 'Hz', 0.0, 1e4,
           read_only=True),
     Param('delay', 0.0, 'wait this long before playing', 's', 0.0, 1e6, read_only=True),
-    Param('wait_for_subscribers', 2.0, 'wait up to this long for subscribers to the played '
+    Param('wait_for_subscribers', 5.0, 'wait up to this long for subscribers to the played '
           'topics to be discovered and matched before the first message (0 = do not wait)',
           's', 0.0, 60.0, read_only=True),
 ]
@@ -212,6 +212,9 @@ class PlayerNode(Node):
             seen = any(graph for _, graph, _ in state)
             if seen and all(matched >= graph for _, graph, matched in state) \
                     and now - since >= settle:
+                self.get_logger().info(
+                    f'{sum(m for _, _, m in state)} subscription(s) matched after '
+                    f'{now - deadline + timeout:.2f} s; playing')
                 return True
             if now >= deadline:
                 self.get_logger().warning(_unmatched_text(state, timeout))
