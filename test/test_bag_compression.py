@@ -153,3 +153,29 @@ def test_recorder_writes_its_preset(context: object, executor: object,
     chunks, _, indexed = _layout(tmp_path / 'rec' / 'rec_0.mcap')
     assert chunks == ['zstd'] and indexed
     assert len(list(Bag(str(tmp_path / 'rec')).messages())) == 500
+
+
+def test_compressed_chunks_are_written_off_the_caller_in_order(tmp_path: pathlib.Path) -> None:
+    """Many small zstd chunks, each compressed in the writer's thread while the next fills:
+    every reader gets every message in order, the chunk index matches the file."""
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+    msgs = _messages(3000)
+    w = BagWriter(str(tmp_path / 'm'), preset='zstd_small', chunk_size=4096)
+    tid = w.create_topic('/joint_states', 'sensor_msgs/msg/JointState')
+    in_flight = 0
+    for t, data in msgs:
+        w.write(tid, t, data)
+        in_flight += w.writer._inflight is not None
+    w.close()
+    assert in_flight > 0                       # chunks were handed to the writer's thread
+    path = tmp_path / 'm' / 'm_0.mcap'
+    chunks, _, indexed = _layout(path)
+    assert len(chunks) > 20 and set(chunks) == {'zstd'} and indexed
+    with open(path, 'rb') as f:
+        theirs = [(m.log_time, m.data) for _, _, m in make_reader(f).iter_messages(
+            log_time_order=False)]
+    with AnyReader([tmp_path / 'm']) as r:
+        third = [(t, bytes(raw)) for _, t, raw in r.messages()]
+    ours = [(m.log_time, m.data) for m in Bag(str(tmp_path / 'm')).messages()]
+    assert ours == theirs == third == msgs

@@ -19,7 +19,10 @@ The layout (the package's own account is ``docs/bags.md``):
   from a timer, so idle topics are flushed too. Every closed chunk (and the Header + first
   metadata record) is ``write``-n, flushed and ``fsync``-ed, so a SIGKILL or a power cut loses
   at most the open chunk: the messages of the last ``flush_period`` plus one tick interval.
-  Without chunks (``fastwrite``) the same policy applies to the buffered records.
+  Without chunks (``fastwrite``) the same policy applies to the buffered records. With
+  compression a closed chunk is compressed and written in the writer's own thread (zstd
+  releases the GIL), one at a time, so the caller is not stalled: a crash can then also lose
+  the chunk being compressed.
 * Reading (:func:`scan`, :func:`read_summary`, :func:`iter_messages`, tolerant of unindexed
   and truncated files, every MCAP chunk compression: none, zstd, lz4) lives in
   :mod:`.mcap_read` and is re-exported here.
@@ -27,6 +30,7 @@ The layout (the package's own account is ``docs/bags.md``):
 
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 import os
 import struct
@@ -108,9 +112,15 @@ class McapFileWriter:
         self.options = writer_options(preset, chunk_size)
         self.chunk_size = self.options.chunk_size
         self._zstd: Any = None
+        # compression (zstd releases the GIL) and the write run in a thread of their own, so
+        # the caller (the recorder's callbacks) is not stalled: level 19 takes ~0.3 s for a
+        # second of 3 x 1 kHz; one chunk at a time is in flight
+        self._worker: Optional[ThreadPoolExecutor] = None
+        self._inflight: Optional[Future] = None
         if self.options.compression == 'zstd':
             import zstandard
             self._zstd = zstandard.ZstdCompressor(level=self.options.zstd_level)
+            self._worker = ThreadPoolExecutor(1, thread_name_prefix='mcap_chunk')
         self.flush_period = float(flush_period)
         self.fsync = fsync
         self._f: BinaryIO = open(self.path, 'xb')
@@ -220,44 +230,54 @@ class McapFileWriter:
         return 'zstd', packed
 
     def close_chunk(self) -> None:
-        """Write the open chunk and its message indexes, flush and fsync."""
+        """Write the open chunk and its message indexes, flush and fsync (with compression:
+        in the writer's thread, after the chunk before it; :meth:`drain` waits for it)."""
         if self._chunk_msgs == 0:
             return
-        data = bytes(self._chunk)
+        data, t0, t1, index = bytes(self._chunk), self._chunk_start, self._chunk_end, self._index
+        self._chunk = bytearray()
+        self._chunk_msgs = 0
+        self._index = {}
         if not self.options.chunked:
-            self._chunk = bytearray()
-            self._chunk_msgs = 0
-            self._index = {}
             self._emit(data)
-            return
+        elif self._worker is None:
+            self._write_chunk(data, t0, t1, index)
+        else:
+            self.drain()          # one chunk in flight at most: what a crash can lose more
+            self._inflight = self._worker.submit(self._write_chunk, data, t0, t1, index)
+
+    def drain(self) -> None:
+        """Wait until the chunk being compressed is written (its error, if any, raised here)."""
+        if self._inflight is not None:
+            done, self._inflight = self._inflight, None
+            done.result()
+
+    def _write_chunk(self, data: bytes, t0: int, t1: int, index: Dict[int, List[int]]) -> None:
         comp, payload = self._compress(data)
-        chunk = Chunk(compression=comp, data=payload, message_start_time=self._chunk_start,
-                      message_end_time=self._chunk_end, uncompressed_crc=0,
-                      uncompressed_size=len(data))
-        record = _bytes(chunk)
+        record = _bytes(Chunk(compression=comp, data=payload, message_start_time=t0,
+                              message_end_time=t1, uncompressed_crc=0,
+                              uncompressed_size=len(data)))
         start = self._pos
         indexes = bytearray()
         offsets: Dict[int, int] = {}
-        for cid in sorted(self._index):
-            flat = self._index[cid]
+        for cid in sorted(index):
+            flat = index[cid]
             offsets[cid] = start + len(record) + len(indexes)
             n = len(flat) * 8
             indexes += struct.pack('<BQHI', Opcode.MESSAGE_INDEX, 6 + n, cid, n)
             indexes += struct.pack(f'<{len(flat)}Q', *flat)
         self._chunk_indexes.append(ChunkIndex(
-            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
-            chunk_start_offset=start, chunk_length=len(record),
-            message_index_offsets=offsets, message_index_length=len(indexes),
-            compression=comp, compressed_size=len(payload), uncompressed_size=len(data)))
-        self._chunk = bytearray()
-        self._chunk_msgs = 0
-        self._index = {}
+            message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
+            chunk_length=len(record), message_index_offsets=offsets,
+            message_index_length=len(indexes), compression=comp, compressed_size=len(payload),
+            uncompressed_size=len(data)))
         self.chunk_count += 1
         self._emit(record + bytes(indexes))
 
     def add_metadata(self, name: str, data: Dict[str, str]) -> None:
         """Close the open chunk, then write a Metadata record (indexed in the summary)."""
         self.close_chunk()
+        self.drain()
         record = _bytes(Metadata(name=name, metadata=dict(data)))
         self._metadata_indexes.append(MetadataIndex(offset=self._pos, length=len(record),
                                                     name=name))
@@ -286,6 +306,9 @@ class McapFileWriter:
         if self.closed:
             return
         self.close_chunk()
+        self.drain()
+        if self._worker is not None:
+            self._worker.shutdown()
         self._emit(_bytes(DataEnd(data_section_crc=0)), sync=False)
         summary_start = self._pos
         summary = bytearray()
@@ -318,5 +341,7 @@ class McapFileWriter:
     def abandon(self) -> None:
         """Close the file as it is (no summary), e.g. after a write error."""
         if not self.closed:
+            if self._worker is not None:
+                self._worker.shutdown()        # let a chunk in flight finish (or fail)
             self._f.close()
             self.closed = True
