@@ -71,12 +71,31 @@ def tune_process(timer_slack_ns: int = 0, rt_priority: int = 0) -> List[str]:
     return failed
 
 
+def ros_sections(argv: Sequence[str]) -> tuple:
+    """``argv`` -> (this package's own arguments, ``argv[0]`` + the ``--ros-args`` sections).
+
+    A section runs from ``--ros-args`` to ``--`` or the end. Only the sections go to rcl: it
+    would also take a bare ``FROM:=TO`` outside them as a (deprecated) global remap, which
+    swallowed the player's and recorder's own ``--remap FROM:=TO`` values.
+    """
+    own: List[str] = []
+    ros: List[str] = list(argv[:1])
+    inside = False
+    for arg in argv[1:]:
+        if arg == '--ros-args':
+            inside = True
+        (ros if inside else own).append(arg)
+        if inside and arg == '--':
+            inside = False
+    return own, ros
+
+
 def split_args(argv: Optional[Sequence[str]], description: str,
                add_args: Optional[Callable[[argparse.ArgumentParser], None]] = None
                ) -> tuple:
-    """Parse this package's own options; return (namespace, full argv for rclpy.init)."""
-    from rclpy.utilities import remove_ros_args
+    """Parse this package's own options; return (namespace, argv for rclpy.init)."""
     argv = list(sys.argv if argv is None else argv)
+    own, ros = ros_sections(argv)
     parser = argparse.ArgumentParser(prog=os.path.basename(argv[0]) if argv else None,
                                      description=description)
     parser.add_argument('--executor', choices=EXECUTORS,
@@ -99,8 +118,8 @@ def split_args(argv: Optional[Sequence[str]], description: str,
                         'collection never walks the startup objects (default: freeze)')
     if add_args is not None:
         add_args(parser)
-    ns = parser.parse_args(remove_ros_args(args=argv)[1:])
-    return ns, argv
+    ns = parser.parse_args(own)
+    return ns, ros
 
 
 def run(node_factory: Callable[[argparse.Namespace], Any], description: str,
@@ -180,6 +199,57 @@ class Throttle:
             return True
         self.suppressed += 1
         return False
+
+
+#: holds and observer resets: the first of a window is logged in full, the rest in one line [s]
+LOG_WINDOW = 30.0
+
+
+class Recurring:
+    """Repeated occurrences (holds, observer resets) told as one line per ``window`` [s].
+
+    The first occurrence after a quiet window is logged in full (:meth:`occur` returns True);
+    the others of the window are only counted, with their length (a hold's duration, a
+    reset's sample gap: :meth:`length`), and :meth:`summary`, called from a timer, returns one
+    line for them once the window is over: how many, over what window, the longest and the
+    total length. ``count`` and ``longest`` never reset (for the diagnostics).
+    """
+
+    def __init__(self, window: float = 10.0) -> None:
+        self.window = window
+        self.count = 0
+        self.longest = 0.0
+        self._start: Optional[float] = None
+        self._folded = 0
+        self._long = 0.0
+        self._total = 0.0
+
+    def occur(self, now: float) -> bool:
+        """One occurrence at ``now`` [s]; True when it opens a window (log it in full)."""
+        self.count += 1
+        if self._start is not None and now - self._start < self.window:
+            self._folded += 1
+            return False
+        self._start, self._folded, self._long, self._total = now, 0, 0.0, 0.0
+        return True
+
+    def length(self, seconds: float) -> None:
+        """The length [s] of the latest occurrence (a hold's duration, a reset's gap)."""
+        self.longest = max(self.longest, seconds)
+        self._long = max(self._long, seconds)
+        self._total += seconds
+
+    def summary(self, now: float) -> Optional[str]:
+        """Once the window is over: ``'N more in the last W s (longest L s, T s in all)'`` for
+        the occurrences not logged, else None."""
+        if self._start is None or now - self._start < self.window:
+            return None
+        start, folded = self._start, self._folded
+        self._start = None
+        if not folded:
+            return None
+        return (f'{folded} more in the last {now - start:.1f} s (longest {self._long:.3g} s, '
+                f'{self._total:.3g} s in all)')
 
 
 def diagnostic_array(stamp: Any, name: str, hardware_id: str, level: int, message: str,
