@@ -22,6 +22,8 @@ impedance_controller:
     k_design: 10000.0
     # free-motion stiffness toward the reference [Nm/rad] [0, 100000]
     K_free: 300.0
+    # surface velocity feedforward: the surface's own motion, estimated from the link and force rates, fed forward and predicted (0 = off, the law as before it) [0, 1]
+    ve_ff: 1.0
     # guarded approach: with a desired force set and no contact flagged, the command moves toward the surface at most this fast (0.01 rad/s = 2.5 mm/s at 0.25 m) [rad/s] [0.0001, 1]
     approach_speed: 0.01
     # time constant of the desired-force ramp at onset and on steps [s] [0.001, 10]

@@ -66,6 +66,9 @@ SCHEMA = [
     Param('sigma', 0.01, 'adaptive damping update rate', '1/sample', 0.0, 10.0),
     Param('k_design', 10000.0, 'stiffness at which M and B apply unscaled', 'N/m', 10.0, 1e7),
     Param('K_free', 300.0, 'free-motion stiffness toward the reference', 'Nm/rad', 0.0, 1e5),
+    Param('ve_ff', 1.0, "surface velocity feedforward: the surface's own motion, estimated "
+          'from the link and force rates, fed forward and predicted (0 = off, the law as '
+          'before it)', '', 0.0, 1.0),
     Param('approach_speed', 0.01, 'guarded approach: with a desired force set and no contact '
           'flagged, the command moves toward the surface at most this fast (0.01 rad/s = '
           '2.5 mm/s at 0.25 m)', 'rad/s', 1e-4, 1.0),
