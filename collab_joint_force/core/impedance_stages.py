@@ -213,15 +213,21 @@ def estimator_update(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
     (the estimator learnt in an earlier contact) the estimate stays within a factor
     ``est_recontact`` of the stiffness scheduled at that onset: a surface coming back at
     the joint reads stiff (``dF = k (dx - dx_e)``, ``dx`` small), and an overestimate by 10
-    slows the loop tenfold while the surface presses in.
+    slows the loop tenfold while the surface presses in.  A moving ``Fd`` opens no window
+    where the surface is seen moving (a surface velocity fed forward last cycle): ``dF = k
+    (dx - dx_e)`` with ``dx_e`` unknown biases every increment, and with the velocity fed
+    forward the loop does not need a better estimate than the one it has (onsets and
+    stiffness breaks still open it).
     """
     c, e = p.cfg, st.est
     edt = st.est_dt
     act = st.tracking & (cy.F > c.est_f_gate)
     if cy.nbad:
         act = act & ~cy.hold
-    st.est_open = np.where(np.abs(cy.dfd_ok) > c.est_fd_rate * dt, c.est_open_time,
-                           st.est_open - edt)
+    # a moving Fd opens the window only on a surface not seen moving (ve fed forward last
+    # cycle): there dF = k (dx - dx_e) with dx_e unknown biases every increment
+    fd_moves = (np.abs(cy.dfd_ok) > c.est_fd_rate * dt) & (st.ve_used == 0.0)
+    st.est_open = np.where(fd_moves, c.est_open_time, st.est_open - edt)
     e.update(cy.y[1], cy.F, act, edt, st.est_open > 0.0)
     known = st.recontact & (st.since_onset <= c.est_open_time)
     if np.count_nonzero(known):
@@ -305,6 +311,7 @@ def surface_velocity(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
     st.ve_var = np.where(st.tracking, st.ve_var + b * (dev * dev - st.ve_var), 0.0)
     dead = c.ve_dead + c.ve_noise_k * np.sqrt(st.ve_var * (a / (2.0 - a)))
     cy.ve = np.sign(st.ve) * np.maximum(np.abs(st.ve) - dead, 0.0) * c.ve_ff
+    st.ve_used = cy.ve
 
 
 def force_errors(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:

@@ -98,7 +98,8 @@ class ImpedanceState:
     onset, the lagged link angle filtered like the force) and its input buffer ``u`` (4, n).
     Guard: ``osc`` the oscillation detector, ``osc_events`` its firings per joint.  Surface
     velocity: ``ve`` the estimate [rad/s, +side], 0 outside contact, ``ve_var`` the variance
-    of its input about it [(rad/s)^2], ``since_onset`` the
+    of its input about it [(rad/s)^2], ``ve_used`` what was fed forward last cycle,
+    ``since_onset`` the
     time since the last onset [s].  Guarded approach:
     ``approach`` the speed limit in force per joint (0: none), ``guarding`` any.
     """
@@ -135,6 +136,7 @@ class ImpedanceState:
     osc_events: np.ndarray
     ve: np.ndarray
     ve_var: np.ndarray
+    ve_used: np.ndarray
     since_onset: np.ndarray
     learnt: np.ndarray
     recontact: np.ndarray
@@ -185,7 +187,7 @@ def initial_state(p: LawConstants, est: StiffnessEstimator, q_now: Any) -> Imped
         est=est, k_sched=est.k.copy(), est_dt=0.0, est_count=0, est_open=z, est_hold=z,
         est_holding=False, n_onset=np.zeros(n, dtype=np.int64), lag=lag, u=np.zeros((4, n)),
         osc=OscillationDetector((n,), c.osc_band, c.osc_half_max, c.osc_count),
-        osc_events=np.zeros(n, dtype=np.int64), ve=z, ve_var=z, since_onset=z,
+        osc_events=np.zeros(n, dtype=np.int64), ve=z, ve_var=z, ve_used=z, since_onset=z,
         learnt=np.zeros(n, bool), recontact=np.zeros(n, bool), k_onset=z,
         approach=z, guarding=False)
     st.set_phase(np.full(n, PHASE_FREE, dtype=np.int8))
