@@ -124,8 +124,8 @@ def heatmap(results: List[Dict[str, Any]], metric: str, path: pathlib.Path) -> b
     cols = [f'{int(k)}' for k in STIFFNESS]
     by = {(r['cell']['motion'], r['cell']['stiffness'], r['cell']['force'],
            r['cell']['approach']): r for r in results}
-    fig, axes = plt.subplots(len(APPROACH), len(FORCES), figsize=(4.2 * len(FORCES),
-                             2.6 * len(APPROACH) + 0.6), squeeze=False)
+    fig, axes = plt.subplots(len(APPROACH), len(FORCES), figsize=(4.4 * len(FORCES) + 1.6,
+                             2.8 * len(APPROACH) + 0.8), squeeze=False, layout='constrained')
     norm = LogNorm(vmin=0.05, vmax=20.0)
     im = None
     for i, app in enumerate(APPROACH):
@@ -150,13 +150,14 @@ def heatmap(results: List[Dict[str, Any]], metric: str, path: pathlib.Path) -> b
             im = ax.imshow(z, cmap='RdYlGn_r', norm=norm, aspect='auto')
             ax.set_xticks(range(len(cols)), cols, fontsize=7)
             ax.set_yticks(range(len(rows)),
-                          [m if m != 'ramp' else 'ramp 3k-30k' for m in rows], fontsize=7)
+                          [m if m != 'ramp' else 'ramp 3k-30k' for m in rows] if j == 0
+                          else [], fontsize=7)
             ax.set_title(f'{force}, approach {app}', fontsize=9)
             if i == len(APPROACH) - 1:
                 ax.set_xlabel('stiffness [N/m] (ramp row: first column)', fontsize=7)
     fig.suptitle(f'{metric}: ours / baseline (green < 1; * = ours unstable)', fontsize=10)
     if im is not None:
-        fig.colorbar(im, ax=axes, shrink=0.8)
+        fig.colorbar(im, ax=axes, shrink=0.8, label='ours / baseline')
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return True
