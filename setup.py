@@ -46,6 +46,7 @@ setup(
             'player = collab_joint_force.nodes.player:main',
             'bag = collab_joint_force.bag.tool:main',
             'demo = collab_joint_force.demo:main',
+            'stack = collab_joint_force.nodes.stack:main',
         ],
     },
 )

@@ -1,0 +1,189 @@
+"""The composed executable ``stack``: names, parameters, remapping and the closed loop in one
+process, and the executable itself started, seen on the graph and stopped with SIGINT."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+from typing import Any, List
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import REPO, spin_future, spin_until
+
+ALL = ['sim_bridge', 'observer', 'impedance_controller']
+
+
+def _params_file(path: pathlib.Path, sections: dict) -> str:
+    path.write_text(yaml.safe_dump({n: {'ros__parameters': p} for n, p in sections.items()}))
+    return str(path)
+
+
+def _compose(ctx: Any, names: List[str]) -> List[Any]:
+    from collab_joint_force.nodes.stack import build
+    return build(argparse.Namespace(nodes=names, decode='cdr'), context=ctx)
+
+
+def _teardown(executor: Any, nodes: List[Any]) -> None:
+    added = executor.get_nodes()
+    for node in nodes:
+        if node in added:
+            executor.remove_node(node)
+        node.destroy_node()
+
+
+def test_default_is_observer_and_controller() -> None:
+    from collab_joint_force.nodes.stack import DEFAULT_NODES, node_order
+    assert list(DEFAULT_NODES) == ['observer', 'impedance_controller']
+    assert node_order(['impedance_controller', 'observer', 'observer']) == list(DEFAULT_NODES)
+
+
+def test_params_file_sections_and_p_scoping(tmp_path: pathlib.Path) -> None:
+    """Node-name sections go to their node only, ``/**`` and ``-p`` to every node declaring
+    the name (``expected_period``: observer and controller), ignored by the others."""
+    import rclpy
+    f = _params_file(tmp_path / 'p.yaml', {'observer': {'Ka': 3000.0},
+                                           'impedance_controller': {'M': 1.5},
+                                           '/**': {'joint_names': ['joint1']}})
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=['stack', '--ros-args', '--params-file', f,
+                                  '-p', 'expected_period:=0.001', '-p', 'Kb:=0.03'])
+    nodes: List[Any] = []
+    try:
+        nodes = _compose(ctx, ALL)
+        bridge, obs, ctrl = nodes
+        assert [n.get_name() for n in nodes] == ALL
+        assert obs.params['Ka'] == 3000.0 and obs.params['Kb'] == 0.03
+        assert ctrl.params['M'] == 1.5
+        assert obs.params['expected_period'] == ctrl.params['expected_period'] == 0.001
+        assert not ctrl.has_parameter('Ka') and not bridge.has_parameter('expected_period')
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        ctx.try_shutdown()
+
+
+def test_rejected_parameters_name_the_node(tmp_path: pathlib.Path) -> None:
+    import rclpy
+
+    from collab_joint_force.params import ConfigError
+    f = _params_file(tmp_path / 'bad.yaml', {'impedance_controller': {'M': -1.0}})
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=['stack', '--ros-args', '--params-file', f])
+    try:
+        with pytest.raises(ConfigError, match='^impedance_controller: .*M'):
+            _compose(ctx, ALL)
+    finally:
+        ctx.try_shutdown()
+
+
+def test_graph_names_parameter_service_and_scoped_remap() -> None:
+    """The composed nodes are on the graph under their own names, their parameter services
+    answer (``ros2 param set /observer Ka 8000.0``), a node-scoped remap changes one node."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    import rclpy
+
+    from collab_joint_force.nodes.runtime import make_executor
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=['stack', '--ros-args', '-r',
+                                  'observer:joint_states:=/js_observer'])
+    ex = make_executor('events', context=ctx)
+    nodes: List[Any] = []
+    tool = Node('param_tool', context=ctx, use_global_arguments=False)
+    try:
+        nodes = _compose(ctx, ['observer', 'impedance_controller'])
+        for node in nodes + [tool]:
+            ex.add_node(node)
+        assert spin_until(ex, lambda: {'observer', 'impedance_controller'}
+                          <= set(tool.get_node_names()), 10.0)
+        obs, ctrl = nodes
+        js_subs = {i.node_name for i in tool.get_subscriptions_info_by_topic('/joint_states')}
+        alt = {i.node_name for i in tool.get_subscriptions_info_by_topic('/js_observer')}
+        assert js_subs == {'impedance_controller'} and alt == {'observer'}
+        client = AsyncParameterClient(tool, 'observer')
+        assert spin_until(ex, client.services_are_ready, 10.0)
+        res = spin_future(ex, client.set_parameters([Parameter('Ka', value=8000.0)]), 10.0)
+        assert all(r.successful for r in res.results)
+        assert obs.params['Ka'] == 8000.0 and np.all(obs.core.params.Ka == 8000.0)
+        res = spin_future(ex, AsyncParameterClient(tool, 'impedance_controller')
+                          .set_parameters([Parameter('B', value=50.0)]), 10.0)
+        assert all(r.successful for r in res.results) and ctrl.params['B'] == 50.0
+    finally:
+        _teardown(ex, nodes + [tool])
+        ex.shutdown()
+        ctx.try_shutdown()
+
+
+def test_loop_closes_in_lockstep(tmp_path: pathlib.Path) -> None:
+    """All three composed on one executor: the lockstep bridge only advances on commands, so
+    steps counted by the bridge are commands computed by the composed controller."""
+    import rclpy
+
+    from collab_joint_force.nodes.runtime import make_executor
+    f = _params_file(tmp_path / 'p.yaml', {
+        'sim_bridge': {'mode': 'lockstep', 'lockstep_timeout': 5.0},
+        'observer': {'use_sim_time': True}, 'impedance_controller': {'use_sim_time': True}})
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=['stack', '--ros-args', '--params-file', f])
+    ex = make_executor('events', context=ctx)
+    nodes: List[Any] = []
+    try:
+        nodes = _compose(ctx, ALL)
+        bridge, obs, ctrl = nodes
+        for node in nodes:
+            ex.add_node(node)
+        assert spin_until(ex, lambda: bridge.steps >= 200, 30.0), (bridge.steps, ctrl.cycles)
+        assert ctrl.cycles >= 150 and bridge.commands >= 150, (ctrl.cycles, bridge.commands)
+        assert obs._received >= 150
+    finally:
+        _teardown(ex, nodes)
+        ex.shutdown()
+        ctx.try_shutdown()
+
+
+def test_stack_executable_starts_and_stops_on_sigint(tmp_path: pathlib.Path, context: Any,
+                                                     executor: Any) -> None:
+    """``python -m collab_joint_force.nodes.stack`` with all three nodes, each renamed by a
+    node-scoped remap: every node is seen on the graph, SIGINT exits 0 within 2 s."""
+    from rclpy.node import Node
+    tag = f'_{os.getpid()}'
+    want = {n + tag for n in ALL}
+    remaps = [a for n in ALL for a in ('-r', f'{n}:__node:={n}{tag}')]
+    env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED='1')
+    proc = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.nodes.stack',
+                             '--nodes', *ALL, '--ros-args', *remaps], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    probe = Node('stack_probe', context=context)
+    executor.add_node(probe)
+    try:
+        seen = spin_until(executor, lambda: want <= set(probe.get_node_names()) or
+                          proc.poll() is not None, timeout=20.0)
+        assert proc.poll() is None, f'stack exited early:\n{proc.communicate()[0]}'
+        assert seen, f'not on the graph: {want - set(probe.get_node_names())}'
+        proc.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        try:
+            out, _ = proc.communicate(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+            pytest.fail(f'stack did not exit within 2 s of SIGINT:\n{out}')
+        assert proc.returncode == 0, f'exit code {proc.returncode}:\n{out}'
+        assert time.monotonic() - t0 < 2.0
+        assert 'Traceback' not in out, out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        executor.remove_node(probe)
+        probe.destroy_node()
