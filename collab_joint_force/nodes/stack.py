@@ -81,7 +81,8 @@ def build(ns: argparse.Namespace, factories: Optional[Dict[str, Factory]] = None
           **node_kwargs: Any) -> List[Any]:
     """The nodes named by ``ns.nodes``, each built by its factory (``factories`` overrides
     :data:`FACTORIES`, as the benchmark does to time them); ``node_kwargs`` go to every
-    node (``context=`` in tests). A node whose parameters are rejected raises :class:`ConfigError` naming it; the nodes already built are destroyed."""
+    node (``context=`` in tests). A node whose parameters are rejected raises
+    :class:`ConfigError` naming it; the nodes already built are destroyed."""
     table = FACTORIES if factories is None else factories
     nodes: List[Any] = []
     name = ''
