@@ -27,9 +27,10 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('collab_joint_force/config/*.yaml')),
+        ('share/' + package_name + '/config', glob('collab_joint_force/config/*.yaml')
+         + glob('collab_joint_force/config/*.xml')),
     ] + tree('msg_defs', 'msg_defs') + tree('collab_joint_force/scenarios/files', 'scenarios'),
-    package_data={package_name: ['config/*.yaml', 'scenarios/files/*.yaml']},
+    package_data={package_name: ['config/*.yaml', 'config/*.xml', 'scenarios/files/*.yaml']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='collab_joint_force maintainers',

@@ -22,7 +22,8 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 PKG = 'collab_joint_force'
 NODES = ['sim_bridge', 'observer', 'impedance_controller', 'recorder']
 TOOLS = ['player', 'bag', 'demo']   # need an argument (a bag) or run a job: --help only
-EXECUTABLES = NODES + TOOLS
+COMPOSED = ['stack']   # several nodes: run for real by test_stack.py; installed + --help here
+EXECUTABLES = NODES + TOOLS + COMPOSED
 COPY_IGNORE = shutil.ignore_patterns('.venv', 'build', 'install', 'log', 'out', '.git',
                                      '__pycache__', '*.egg-info', '.pytest_cache')
 
@@ -55,6 +56,7 @@ def test_layout(install_tree: pathlib.Path) -> None:
     for node in ('sim_bridge', 'observer', 'impedance_controller', 'recorder', 'player'):
         assert (share / 'config' / f'{node}.yaml').is_file(), f'config/{node}.yaml missing'
     assert (share / 'scenarios' / 'paper_4_1.yaml').is_file(), 'scenario files missing'
+    assert (share / 'config' / 'fastdds_low_latency.xml').is_file(), 'DDS profile missing'
     assert (share / 'msg_defs/sensor_msgs/msg/JointState.msg').is_file()
     assert (_site_packages(install_tree) / PKG / 'core' / 'observer.py').is_file()
     for exe in EXECUTABLES:
@@ -72,7 +74,7 @@ def _env(install_tree: pathlib.Path) -> dict:
     return env
 
 
-@pytest.mark.parametrize('exe', TOOLS)
+@pytest.mark.parametrize('exe', TOOLS + COMPOSED)
 def test_installed_tool_answers_help(install_tree: pathlib.Path, exe: str) -> None:
     proc = subprocess.run([str(install_tree / 'lib' / PKG / exe), '--help'],
                           env=_env(install_tree), capture_output=True, text=True, timeout=60)

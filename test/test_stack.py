@@ -187,3 +187,25 @@ def test_stack_executable_starts_and_stops_on_sigint(tmp_path: pathlib.Path, con
             proc.wait()
         executor.remove_node(probe)
         probe.destroy_node()
+
+
+def _start_with_profile(profile: pathlib.Path) -> subprocess.CompletedProcess:
+    code = ('import rclpy; rclpy.init(); n = rclpy.create_node("profile_check"); '
+            'n.destroy_node(); rclpy.shutdown()')
+    env = dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile),
+               FASTDDS_DEFAULT_PROFILES_FILE=str(profile))
+    return subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                          text=True, timeout=60)
+
+
+def test_shipped_dds_profile_parses(tmp_path: pathlib.Path) -> None:
+    """Fast DDS loads the shipped profile without a parser error; the same check catches a
+    broken copy (Fast DDS only logs a bad profile and carries on with its defaults)."""
+    shipped = REPO / 'collab_joint_force' / 'config' / 'fastdds_low_latency.xml'
+    ok = _start_with_profile(shipped)
+    assert ok.returncode == 0 and 'XMLPARSER' not in ok.stderr + ok.stdout, ok.stderr
+    broken = tmp_path / 'broken.xml'
+    broken.write_text(shipped.read_text().replace('<kind>SYNCHRONOUS</kind>',
+                                                  '<kind>NEVER</kind>'))
+    bad = _start_with_profile(broken)
+    assert 'XMLPARSER' in bad.stderr + bad.stdout
