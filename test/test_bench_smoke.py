@@ -16,7 +16,8 @@ FIELDS = ('rate_ratio', 'miss_ratio', 'period_err_p99_s', 'latency_p50_s', 'late
 def test_quick_bench_writes_the_contract(tmp_path):
     out = tmp_path / 'bench.json'
     cmd = [sys.executable, '-m', 'collab_joint_force.bench', '--quick', '--rates', '1000',
-           '--kinds', '3proc,1proc,floor', '--seconds', '0.5', '--warmup', '1.5',
+           '--kinds', '3proc,1proc,floor,composed2,composed1,rosfloor',
+           '--seconds', '0.5', '--warmup', '1.5',
            '--core-steps', '20', '--domain-id', os.environ['ROS_DOMAIN_ID'], '--out', str(out)]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
@@ -25,12 +26,17 @@ def test_quick_bench_writes_the_contract(tmp_path):
                 'machine'):
         assert key in rep, key
     assert set(CONTRACT_CONFIGS) <= set(rep['configs'])
-    for name in ('3proc_1000hz', '1proc_1000hz', 'floor_1000hz'):
+    for name in ('3proc_1000hz', '1proc_1000hz', 'floor_1000hz', 'composed2_1000hz',
+                 'composed1_1000hz'):
         cfg = rep['configs'][name]
         assert 'error' not in cfg, cfg
         for field in FIELDS:
             assert field in cfg, (name, field)
         assert cfg['ticks'] > 0 and cfg['latency_p50_s'] is not None, (name, cfg)
+        assert set(cfg['vs_floor']) >= {'miss_ratio', 'latency_p99'}, (name, cfg)
+    assert rep['extra_configs']['rosfloor_1000hz']['ticks'] > 0
+    assert set(rep['node_us_per_cycle']) == {'observer', 'controller', 'bridge'}
+    assert rep['node_us_per_cycle']['observer']['callback'] > 0
     assert set(rep['core_us_per_step']) == {'1', '7'}
     for n in ('1', '7'):
         assert rep['core_us_per_step'][n]['observer'] > 0

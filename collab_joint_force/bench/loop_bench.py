@@ -3,13 +3,19 @@
 Runs ``sim_bridge`` (wall clock, rate R), ``observer`` and ``impedance_controller``
 
 * ``3proc``: as three processes over DDS on localhost,
-* ``1proc``: as three nodes of one process on one executor,
+* ``1proc``: as three nodes of one process on one executor (the probe's own composition),
+* ``composed2``: the bridge alone, observer + controller composed by the ``stack`` executable
+  (two processes),
+* ``composed1``: all three composed by the ``stack`` executable (one process),
 * ``floor``: the same three-process loop in plain Python, no ROS (:mod:`.floor`),
 * ``rosfloor`` (extra): the three hops over rclpy with no work (:mod:`.ros_floor`),
 
-at R = 500 Hz and 1 kHz, each for ``--seconds`` (30) after ``--warmup`` (4 s), on the idle
-machine and with a second process burning one core (``loaded``). The nodes are the real
+at R = 500 Hz and 1 kHz, each for ``windows`` (3) consecutive windows of ``--seconds`` (10)
+after ``--warmup`` (4 s), on the idle machine and with a second process burning one core
+(``loaded``); each figure is the median over the windows. The nodes are the real
 classes with a few timestamps added (:mod:`.probe`); the figures are :mod:`.loop_stats`.
+The composed configurations run the ``stack`` executable's ``main`` with those classes,
+parameters through ``--params-file`` sections as a user passes them.
 Then, if the recorder is there, the three-process loop at 1 kHz once more with
 ``nodes.recorder`` recording it (``recorder_loss_1khz``: joint states and commands the
 recorder missed), and ``bag tool reprocess`` over that bag (``replay_speed_x``).
@@ -32,7 +38,7 @@ import numpy as np
 from collab_joint_force.bench.loop_stats import cpu_ticks, loop_figures
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-KINDS = ('3proc', '1proc', 'floor')      # the contract's
+KINDS = ('3proc', '1proc', 'floor', 'composed2', 'composed1')      # the contract's
 EXTRA_KINDS = ('rosfloor',)              # informative: the loop's hops over rclpy, no work
 ROLES = ('observer', 'controller', 'bridge')        # start order: consumers first
 CONTRACT_FIELDS = ('rate_ratio', 'miss_ratio', 'period_err_p99_s', 'latency_p50_s',
@@ -82,18 +88,56 @@ class Group:
         return [n for n, p in self.procs.items() if p.poll() is not None]
 
 
-def _window(group: Group, names: Sequence[str], warmup: float, seconds: float
-            ) -> Tuple[int, int, Dict[str, Optional[float]]]:
-    """Sleep the warm-up, then time a window of ``seconds``: (t0, t1, CPU % per process)."""
+def _windows(group: Group, names: Sequence[str], warmup: float, seconds: float,
+             count: int = 1) -> List[Tuple[int, int, Dict[str, Optional[float]]]]:
+    """Sleep the warm-up, then time ``count`` consecutive windows of ``seconds``: each
+    (t0, t1, CPU % per process)."""
     time.sleep(warmup)
-    c0 = {n: cpu_ticks(group.procs[n].pid) for n in names}
-    w0, t0 = time.monotonic(), time.time_ns()
-    time.sleep(seconds)
-    c1 = {n: cpu_ticks(group.procs[n].pid) for n in names}
-    wall, t1 = time.monotonic() - w0, time.time_ns()
-    cpu = {n: (None if c0[n] is None or c1[n] is None
-               else round(100.0 * (c1[n] - c0[n]) / CLK_TCK / wall, 1)) for n in names}
-    return t0, t1, cpu
+    out = []
+    for _ in range(max(1, count)):
+        c0 = {n: cpu_ticks(group.procs[n].pid) for n in names}
+        w0, t0 = time.monotonic(), time.time_ns()
+        time.sleep(seconds)
+        c1 = {n: cpu_ticks(group.procs[n].pid) for n in names}
+        wall, t1 = time.monotonic() - w0, time.time_ns()
+        out.append((t0, t1, {n: (None if c0[n] is None or c1[n] is None
+                                 else round(100.0 * (c1[n] - c0[n]) / CLK_TCK / wall, 1))
+                             for n in names}))
+    return out
+
+
+def median_figures(runs: List[Dict[str, Any]]) -> Dict[str, Any]:
+    """Per-window figures -> one set: the median of each numeric field over the windows;
+    anything else (the latency breakdown) from the window of median miss ratio."""
+    if len(runs) == 1:
+        return dict(runs[0])
+    order = sorted(range(len(runs)), key=lambda i: runs[i].get('miss_ratio') or 0.0)
+    out = dict(runs[order[len(order) // 2]])
+    for key, value in out.items():
+        vals = [r.get(key) for r in runs]
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and \
+                all(isinstance(v, (int, float)) for v in vals):
+            out[key] = float(np.median(vals))
+    keep = ('miss_ratio', 'latency_p99_period', 'rate_ratio')
+    out['windows'] = [{k: r.get(k) for k in keep} for r in runs]
+    return out
+
+
+def _stack_cmd(nodes: Sequence[str], out: pathlib.Path, params: pathlib.Path,
+               node_opts: Sequence[str]) -> List[str]:
+    return [sys.executable, '-m', 'collab_joint_force.bench.probe', '--stack', '--out',
+            str(out), *node_opts, '--nodes', *nodes, '--ros-args', '--params-file',
+            str(params)]
+
+
+def _stack_params(path: pathlib.Path, rate: float) -> pathlib.Path:
+    """The composed runs' parameters, node-name sections as a user writes them."""
+    import yaml
+    sections = {'sim_bridge': {'mode': 'wall', 'rate': float(rate)},
+                'observer': {'expected_period': 1.0 / rate},
+                'impedance_controller': {'expected_period': 1.0 / rate}}
+    path.write_text(yaml.safe_dump({n: {'ros__parameters': p} for n, p in sections.items()}))
+    return path
 
 
 def _probe_cmd(roles: Sequence[str], rate: float, out: pathlib.Path, node_opts: Sequence[str]
@@ -104,12 +148,14 @@ def _probe_cmd(roles: Sequence[str], rate: float, out: pathlib.Path, node_opts: 
 
 def run_config(kind: str, rate: float, work: pathlib.Path, domain: int, warmup: float,
                seconds: float, node_opts: Sequence[str] = (),
-               recorder: Optional[pathlib.Path] = None) -> Dict[str, Any]:
-    """One configuration; the figures of :func:`loop_figures` plus CPU and machine load."""
+               recorder: Optional[pathlib.Path] = None, windows: int = 1,
+               env: Optional[Dict[str, str]] = None) -> Dict[str, Any]:
+    """One configuration; the figures of :func:`loop_figures` (median over ``windows``)
+    plus CPU and machine load. ``env`` is added to the children's environment."""
     name = f'{kind}_{int(rate)}hz' + ('_rec' if recorder else '')
     run_dir = work / name
     run_dir.mkdir(parents=True, exist_ok=True)
-    group = Group(child_env(domain), run_dir)
+    group = Group(dict(child_env(domain), **(env or {})), run_dir)
     load_before = os.getloadavg()
     files: List[pathlib.Path] = []
     try:
@@ -128,6 +174,17 @@ def run_config(kind: str, rate: float, work: pathlib.Path, domain: int, warmup: 
                                    '--role', role, '--rate', str(rate), '--out', str(out),
                                    *extra, *node_opts])
                 time.sleep(0.2)
+        elif kind in ('composed1', 'composed2'):
+            params = _stack_params(run_dir / 'params.yaml', rate)
+            files.append(run_dir / 'stack.npz')
+            group.start('stack', _stack_cmd(('observer', 'impedance_controller') if
+                                            kind == 'composed2' else
+                                            ('sim_bridge', 'observer', 'impedance_controller'),
+                                            files[-1], params, node_opts))
+            if kind == 'composed2':
+                time.sleep(0.2)
+                files.append(run_dir / 'bridge.npz')
+                group.start('bridge', _probe_cmd(('bridge',), rate, files[-1], node_opts))
         elif kind == '1proc':
             files.append(run_dir / 'all.npz')
             group.start('all', _probe_cmd(('bridge', 'observer', 'controller'), rate,
@@ -137,9 +194,9 @@ def run_config(kind: str, rate: float, work: pathlib.Path, domain: int, warmup: 
                 files.append(run_dir / f'{role}.npz')
                 group.start(role, _probe_cmd((role,), rate, files[-1], node_opts))
         loop = [n for n in group.procs if n != 'recorder']
-        t0, t1, cpu = _window(group, list(group.procs), warmup, seconds)
+        spans = _windows(group, list(group.procs), warmup, seconds, windows)
         died = group.dead()
-        order = ['bridge', 'relay1', 'relay2', 'all', 'observer', 'controller']
+        order = ['bridge', 'relay1', 'relay2', 'all', 'stack', 'observer', 'controller']
         group.stop([n for n in order if n in loop])
         if recorder is not None:
             time.sleep(1.0)
@@ -153,9 +210,15 @@ def run_config(kind: str, rate: float, work: pathlib.Path, domain: int, warmup: 
                 rec.update({k: d[k] for k in d.files})
     if 'bridge.tick' not in rec:
         raise RuntimeError(f'{name}: no timestamps (logs in {run_dir}); died early: {died}')
-    res = loop_figures(rec, rate, t0, t1)
-    res['cpu_by_process'] = {n: cpu[n] for n in loop}
-    res['cpu_percent'] = round(sum(v for n, v in cpu.items() if n in loop and v is not None), 1)
+    runs = []
+    for t0, t1, cpu in spans:
+        r = loop_figures(rec, rate, t0, t1)
+        r['cpu_by_process'] = {n: cpu[n] for n in loop}
+        r['cpu_percent'] = round(sum(v for n, v in cpu.items() if n in loop and v is not None),
+                                 1)
+        runs.append(r)
+    res = median_figures(runs)
+    t0, t1, cpu = spans[0][0], spans[-1][1], spans[-1][2]
     if recorder is not None:
         res['cpu_recorder'] = cpu.get('recorder')
         res['recorder'] = recorder_loss(recorder, rec, t0, t1)

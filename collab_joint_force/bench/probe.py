@@ -6,6 +6,11 @@
 spins them with :func:`collab_joint_force.nodes.runtime.run` (one executor for every role in
 the process) and, on SIGINT, writes what it timed to ``FILE.npz``.
 
+``python -m collab_joint_force.bench.probe --stack --out FILE.npz --nodes ... --ros-args
+--params-file P``: the composed executable's own ``main`` (:mod:`collab_joint_force.nodes.stack`:
+its options, ``--ros-args`` and ``--params-file`` sections, one executor) building these timed
+classes in place of the plain ones; the parameters come from the params file, as a user's do.
+
 What is timed (``time.time_ns()``, CLOCK_REALTIME like the stamps, so processes compare):
 
 * bridge: each tick's joint-state stamp (``tick``), the times its publish was called and
@@ -140,12 +145,46 @@ def overrides_for(role: str, rate: float) -> List[Any]:
 
 
 MAKERS = {'bridge': make_bridge, 'observer': make_observer, 'controller': make_controller}
+#: node name in the stack -> probe role
+STACK_ROLES = {'sim_bridge': 'bridge', 'observer': 'observer',
+               'impedance_controller': 'controller'}
+
+
+def save(nodes: List[Any], out: str) -> None:
+    """What the probed ``nodes`` timed, as ``<role>.<key>`` arrays in ``out`` (.npz)."""
+    arrays = {f'{n.probe_role}.{k}': np.asarray(v, dtype=np.int64)
+              for n in nodes for k, v in n.rec.items()}
+    np.savez(out, **arrays)
+
+
+def stack_main(argv: List[str]) -> int:
+    """``[prog, --out FILE, stack options..., --ros-args ...]``: the stack with timed nodes."""
+    from collab_joint_force.nodes import stack
+    args = list(argv)
+    i = args.index('--out')
+    out = args[i + 1]
+    del args[i:i + 2]
+    nodes: List[Any] = []
+
+    def factory(role: str) -> Any:
+        def build(ns: argparse.Namespace, **node_kwargs: Any) -> Any:
+            node = MAKERS[role]([], ns.decode)
+            node.probe_role = role
+            nodes.append(node)
+            return node
+        return build
+    code = stack.main(args, {name: factory(role) for name, role in STACK_ROLES.items()})
+    if nodes:
+        save(nodes, out)
+    return code
 
 
 def main(argv: List[str] | None = None) -> int:
     from collab_joint_force.nodes.runtime import run
 
     argv = list(sys.argv if argv is None else argv)
+    if argv[1:2] == ['--stack']:
+        return stack_main(argv[:1] + argv[2:])
     nodes: List[Any] = []
     state: Dict[str, Any] = {}
 
@@ -173,9 +212,7 @@ def main(argv: List[str] | None = None) -> int:
         prof.disable()
         prof.dump_stats(f'{profile}.{os.getpid()}')
     if nodes:
-        arrays = {f'{n.probe_role}.{k}': np.asarray(v, dtype=np.int64)
-                  for n in nodes for k, v in n.rec.items()}
-        np.savez(state['ns'].out, **arrays)
+        save(nodes, state['ns'].out)
     return code
 
 
