@@ -4,18 +4,14 @@
 
 The real node classes are built in one context with a matched subscriber of every output
 (so each publish pays delivery to a reader, as in the loop), and their callbacks are called
-directly with serialized messages, as a raw subscription hands them over. In us per cycle,
-median over ``--cycles`` (2000) cycles; 1 joint:
-
-* ``observer``: ``decode`` (:func:`decode_joint_state`), ``arrays``
-  (:func:`joint_state_arrays`), ``core`` (:meth:`MomentumObserver.step`), ``encode`` (fill the
-  reused output JointState), ``publish`` (rclpy serialization + rmw write), and ``callback``:
-  the node's own ``_on_joint_state`` end to end (its sum plus the node's bookkeeping).
-* ``controller``: ``decode`` (both inputs), ``arrays`` (joint state + estimate),
-  ``cycle`` (:class:`ControlCycle` + the law, without the publish), ``publish`` (fill and
-  publish the command, status skipped when nobody listens), ``callback``: ``_on_joint_state``
-  + ``_on_estimate`` end to end.
-* ``bridge``: ``step`` (plant), ``publish`` (the joint state), ``callback``: the wall tick.
+directly with serialized messages, as a raw subscription hands them over. The functions the
+node calls are wrapped with timers where it calls them, so the parts follow the node's code:
+``decode`` (:func:`decode_joint_state`), ``arrays`` (:func:`joint_state_arrays`,
+:func:`estimate_array`), ``core`` (the observer's or the law's ``step``), ``publish``
+(``Publisher.publish``: serialization if handed a message, and the rmw write), ``step`` (the
+bridge's plant), ``callback`` (the cycle's callbacks end to end) and ``node`` (callback minus
+the parts: the wrapper's own work, filling and serializing messages, bookkeeping). In us per
+cycle, median over ``--cycles`` (2000); 1 joint; the wrappers add ~0.1 us per part.
 """
 
 from __future__ import annotations
@@ -45,15 +41,6 @@ def _joint_state_bytes(stamp_ns: int, q: float, effort: float) -> bytes:
     return serialize_message(js)
 
 
-def _timed(fn: Callable[..., Any], into: List[int]) -> Callable[..., Any]:
-    def wrapper(*args: Any) -> Any:
-        t0 = time.perf_counter_ns()
-        out = fn(*args)
-        into.append(time.perf_counter_ns() - t0)
-        return out
-    return wrapper
-
-
 def _sinks(ctx: Any) -> Any:
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
@@ -67,101 +54,106 @@ def _sinks(ctx: Any) -> Any:
     return sink
 
 
+class Parts:
+    """Time spent per cycle in wrapped functions, by part name."""
+
+    def __init__(self, names: List[str]) -> None:
+        self.names = names
+        self.acc = dict.fromkeys(names, 0)
+        self.samples: Dict[str, List[int]] = {k: [] for k in names + ['callback', 'node']}
+
+    def wrap(self, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        acc = self.acc
+
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            t0 = time.perf_counter_ns()
+            out = fn(*args, **kwargs)
+            acc[name] += time.perf_counter_ns() - t0
+            return out
+        return wrapper
+
+    def cycle(self, callback: Callable[[], Any]) -> None:
+        """Run one cycle's callbacks; record each part, the whole, and the rest ('node')."""
+        t0 = time.perf_counter_ns()
+        callback()
+        total = time.perf_counter_ns() - t0
+        for k in self.names:
+            self.samples[k].append(self.acc[k])
+            self.acc[k] = 0
+        self.samples['callback'].append(total)
+        self.samples['node'].append(total - sum(self.samples[k][-1] for k in self.names))
+
+    def medians(self) -> Dict[str, float]:
+        return {k: _median_us(v) for k, v in self.samples.items()}
+
+
+def _patch(module: Any, names: List[str], parts: Parts) -> Dict[str, Any]:
+    """Wrap the functions ``names`` as ``module`` calls them; the originals, to restore."""
+    saved = {n: getattr(module, n) for n in names}
+    for n in names:
+        part = 'decode' if n == 'decode_joint_state' else 'arrays'
+        setattr(module, n, parts.wrap(part, saved[n]))
+    return saved
+
+
 def observer_cost(ctx: Any, cycles: int, t0_ns: int) -> Dict[str, float]:
-    from collab_joint_force.conversions import decode_joint_state, joint_state_arrays
-    from collab_joint_force.nodes.observer import ObserverNode
-    obs = ObserverNode(context=ctx)
-    parts: Dict[str, List[int]] = {k: [] for k in ('decode', 'arrays', 'core', 'encode',
-                                                   'publish', 'callback')}
+    """``decode`` / ``arrays`` / ``core`` / ``publish`` as the node calls them; ``node``: the
+    rest of its callback (filling and serializing the output, bookkeeping)."""
+    from collab_joint_force.nodes import observer as mod
+    obs = mod.ObserverNode(context=ctx)
+    parts = Parts(['decode', 'arrays', 'core', 'publish'])
+    saved = _patch(mod, ['decode_joint_state', 'joint_state_arrays'], parts)
     try:
-        clock = time.perf_counter_ns
+        obs.core.step = parts.wrap('core', obs.core.step)
+        obs.pub.publish = parts.wrap('publish', obs.pub.publish)
         for k in range(cycles):
             data = _joint_state_bytes(t0_ns + k * PERIOD_NS, 0.19, 0.1 * np.sin(k * 0.01))
-            a = clock()
-            msg = decode_joint_state(data)
-            b = clock()
-            t, q, qd, tau = joint_state_arrays(msg, obs.matcher)
-            c = clock()
-            res = obs.core.step(t, q, qd, tau)
-            d = clock()
-            out = obs._out
-            out.header.stamp.sec, out.header.stamp.nanosec = (msg.header.stamp.sec,
-                                                              msg.header.stamp.nanosec)
-            out.effort = res.r.tolist()
-            e = clock()
-            obs.pub.publish(out)
-            f = clock()
-            for name, v in zip(('decode', 'arrays', 'core', 'encode', 'publish'),
-                               (b - a, c - b, d - c, e - d, f - e)):
-                parts[name].append(v)
-        cb = _timed(obs._on_joint_state, parts['callback'])
-        for k in range(cycles, 2 * cycles):
-            cb(_joint_state_bytes(t0_ns + k * PERIOD_NS, 0.19, 0.1 * np.sin(k * 0.01)))
+            parts.cycle(lambda: obs._on_joint_state(data))
     finally:
+        for n, fn in saved.items():
+            setattr(mod, n, fn)
         obs.destroy_node()
-    return {k: _median_us(v) for k, v in parts.items()}
+    return parts.medians()
 
 
 def controller_cost(ctx: Any, cycles: int, t0_ns: int) -> Dict[str, float]:
-    from collab_joint_force.conversions import (decode_joint_state, estimate_array,
-                                                joint_state_arrays, stamp_key)
-    from collab_joint_force.nodes.impedance_controller import ImpedanceControllerNode
-    ctrl = ImpedanceControllerNode(context=ctx)
-    parts: Dict[str, List[int]] = {k: [] for k in ('decode', 'arrays', 'cycle', 'publish',
-                                                   'callback')}
-    publish_ns: List[int] = []
-    real_publish = ctrl.cyc.publish           # the node's _publish, as the cycle calls it
-    ctrl.cyc.publish = _timed(real_publish, publish_ns)
+    """The joint state and the estimate of one stamp: ``decode`` (both), ``arrays`` (both),
+    ``core`` (the law), ``publish``; ``node``: the rest (pairing, watchdog, serializing)."""
+    from collab_joint_force.nodes import impedance_controller as mod
+    ctrl = mod.ImpedanceControllerNode(context=ctx)
+    parts = Parts(['decode', 'arrays', 'core', 'publish'])
+    saved = _patch(mod, ['decode_joint_state', 'joint_state_arrays', 'estimate_array'], parts)
     try:
-        clock = time.perf_counter_ns
+        ctrl.core.step = parts.wrap('core', ctrl.core.step)
+        ctrl.cmd_pub.publish = parts.wrap('publish', ctrl.cmd_pub.publish)
         for k in range(cycles):
             stamp = t0_ns + k * PERIOD_NS
-            js_data = _joint_state_bytes(stamp, 0.19, 0.0)
-            et_data = _joint_state_bytes(stamp, 0.0, -0.5)
-            a = clock()
-            js, et = decode_joint_state(js_data), decode_joint_state(et_data)
-            b = clock()
-            t, q, qd, _ = joint_state_arrays(js, ctrl.matcher, need=('position',))
-            tau = estimate_array(et, ctrl.et_matcher)
-            key = stamp_key(js.header.stamp)
-            c = clock()
-            ctrl.cyc.joint_state(key, t, q, qd)
-            ctrl.cyc.estimate(stamp_key(et.header.stamp), tau)
-            d = clock()
-            pub = publish_ns[-1] if len(publish_ns) > k else 0
-            parts['decode'].append(b - a)
-            parts['arrays'].append(c - b)
-            parts['cycle'].append(d - c - pub)
-            parts['publish'].append(pub)
-        on_js = ctrl._on_joint_state
-        on_et = ctrl._on_estimate
-        for k in range(cycles, 2 * cycles):
-            stamp = t0_ns + k * PERIOD_NS
-            js_data = _joint_state_bytes(stamp, 0.19, 0.0)
-            et_data = _joint_state_bytes(stamp, 0.0, -0.5)
-            a = time.perf_counter_ns()
-            on_js(js_data)
-            on_et(et_data)
-            parts['callback'].append(time.perf_counter_ns() - a)
+            js = _joint_state_bytes(stamp, 0.19, 0.0)
+            et = _joint_state_bytes(stamp, 0.0, -0.5)
+            parts.cycle(lambda: (ctrl._on_joint_state(js), ctrl._on_estimate(et)))
     finally:
-        ctrl.cyc.publish = real_publish
+        for n, fn in saved.items():
+            setattr(mod, n, fn)
         ctrl.destroy_node()
-    return {k: _median_us(v) for k, v in parts.items()}
+    return parts.medians()
 
 
 def bridge_cost(ctx: Any, cycles: int) -> Dict[str, float]:
+    """A wall tick one period after the last: ``step`` (the plant), ``publish`` (the joint
+    state); ``node``: the rest (measuring, filling, serializing)."""
     from collab_joint_force.nodes.sim_bridge import SimBridge
     bridge = SimBridge(context=ctx)
-    parts: Dict[str, List[int]] = {k: [] for k in ('step', 'publish', 'callback')}
+    parts = Parts(['step', 'publish'])
     try:
-        bridge._advance = _timed(bridge._advance, parts['step'])
-        bridge.js_pub.publish = _timed(bridge.js_pub.publish, parts['publish'])
-        tick = _timed(bridge._on_wall_tick, parts['callback'])
+        bridge._advance = parts.wrap('step', bridge._advance)
+        bridge.js_pub.publish = parts.wrap('publish', bridge.js_pub.publish)
+        clock = bridge.get_clock()
         for _ in range(cycles):
-            tick()
+            bridge._wall_last = clock.now().nanoseconds * 1e-9 - bridge.period
+            parts.cycle(bridge._on_wall_tick)
     finally:
         bridge.destroy_node()
-    return {k: _median_us(v) for k, v in parts.items()}
+    return parts.medians()
 
 
 def node_costs(cycles: int = 2000) -> Dict[str, Dict[str, float]]:
