@@ -19,7 +19,9 @@ Every node gets the process's ``--ros-args`` (rcl's global arguments), with rcl'
   ``--params-file`` each.
 * ``-p name:=value`` goes to *every* node that declares ``name`` (``-p expected_period:=0.001``
   sets the observer's and the controller's alike; ``-p Ka:=8000.0`` only the observer's, the
-  one node declaring ``Ka``); a node ignores an override it does not declare.
+  one node declaring ``Ka``); a node ignores an override it does not declare. Every rclpy
+  node declares ``use_sim_time``: with the bridge composed too, give it in the observer's
+  and the controller's sections, not with ``-p`` (the bridge stamps with its own clock).
 * ``-r from:=to`` remaps in every node; ``-r observer:joint_states:=/js`` only in the node
   named ``observer``. ``-r __node:=x`` would give every node the same name: rename one node
   with ``-r observer:__node:=x`` instead.
