@@ -21,9 +21,9 @@ import pytest
 REPO = pathlib.Path(__file__).resolve().parents[1]
 PKG = 'collab_joint_force'
 NODES = ['sim_bridge', 'observer', 'impedance_controller', 'recorder']
-TOOLS = ['player', 'bag', 'demo']   # need an argument (a bag) or run a job: --help only
+TOOLS = ['player', 'bag', 'demo', 'drive_sim']   # need an argument or run a job: --help only
 COMPOSED = ['stack']   # several nodes: run for real by test_stack.py; installed + --help here
-EXECUTABLES = NODES + TOOLS + COMPOSED
+EXECUTABLES = NODES + TOOLS + COMPOSED + ['drive_bridge']   # drive_bridge needs a CAN bus
 COPY_IGNORE = shutil.ignore_patterns('.venv', 'build', 'install', 'log', 'out', '.git',
                                      '__pycache__', '*.egg-info', '.pytest_cache')
 
@@ -58,6 +58,8 @@ def test_layout(install_tree: pathlib.Path) -> None:
     assert (share / 'scenarios' / 'paper_4_1.yaml').is_file(), 'scenario files missing'
     assert (share / 'config' / 'fastdds_low_latency.xml').is_file(), 'DDS profile missing'
     assert (share / 'msg_defs/sensor_msgs/msg/JointState.msg').is_file()
+    assert (share / 'eds' / 'cia402_joint.eds').is_file(), 'the simulated drive EDS missing'
+    assert (_site_packages(install_tree) / PKG / 'drive' / 'eds' / 'cia402_joint.eds').is_file()
     assert (_site_packages(install_tree) / PKG / 'core' / 'observer.py').is_file()
     for exe in EXECUTABLES:
         path = install_tree / 'lib' / PKG / exe

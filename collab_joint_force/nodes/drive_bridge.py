@@ -1,0 +1,303 @@
+"""``drive_bridge``: CiA 402 joint drives over CANopen behind the same topics as ``sim_bridge``.
+
+Publishes ``joint_states`` (sensor_msgs/JointState, stamped at the SYNC: position = link encoder
+0x60E4 [rad], velocity 0x606C [rad/s], effort = joint torque [Nm] from ``effort_source``:
+``dual_encoder`` K_t (motor angle / N - link angle), or ``torque_actual`` 0x6077 scaled) and
+``/diagnostics``; subscribes ``position_command`` (std_msgs/Float64MultiArray, one entry per
+joint). Services (std_srvs/Trigger, as ros2_canopen's): ``~/recover`` (fault reset, re-enable
+from the actual position), ``~/enable``, ``~/disable``.
+
+The bus work is :class:`collab_joint_force.drive.master.DriveMaster` (python-canopen), the
+per-joint rules :class:`collab_joint_force.core.cia402.Axis`; this node declares parameters,
+converts messages and publishes. A joint whose heartbeat is lost is left out of
+``joint_states`` (the controller's watchdog then holds) and its diagnostics go ERROR until
+``~/recover``. On SIGINT/SIGTERM ``close()`` runs the shutdown sequence: quick stop, disable
+voltage, NMT pre-operational. A bring-up failure prints one line naming the node id and the
+object and exits with code 2; nothing has been enabled then.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, List, Optional, Tuple
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from collab_joint_force import qos
+from collab_joint_force.conversions import MessageError, float_array, sec_to_stamp
+from collab_joint_force.core.cia402 import Envelope, Sample, Scaling
+from collab_joint_force.drive.bringup import DriveError, interpolation_period
+from collab_joint_force.drive.master import DriveMaster, EFFORT_SOURCES, MasterConfig
+from collab_joint_force.drive.sim import EDS
+from collab_joint_force.nodes.runtime import diagnostic_array, run, Throttle
+from collab_joint_force.params import Config, NodeParameters, Param
+
+SWITCH_INTERVAL = 2e-4   # s, sys.setswitchinterval of the drive_bridge process
+SIGNAL_POLL = 0.02       # s, longest the executor waits before a signal is handled
+
+#: parameters given once for every joint or once per joint
+PER_JOINT = ('motor_cpr', 'link_cpr', 'gear_ratio', 'rated_torque', 'polarity', 'motor_offset',
+             'link_offset', 'transmission_stiffness', 'q_min', 'q_max')
+
+SCHEMA = [
+    Param('joint_names', ['joint1'], 'one name per drive, in node_ids order', read_only=True),
+    Param('interface', 'socketcan', 'python-can interface: socketcan on a robot; virtual, '
+          'udp_multicast for tests', read_only=True),
+    Param('channel', 'can0', 'python-can channel (can0; a name for virtual; a multicast group '
+          'for udp_multicast)', read_only=True),
+    Param('bitrate', 1000000, 'CAN bit rate (SocketCAN: set by ip link)', 'bit/s', 10000,
+          1000000, read_only=True),
+    Param('node_ids', [1], 'CANopen node id of each joint drive', '', 1, 127, read_only=True),
+    Param('eds', '', "the drives' EDS/DCF file ('' = the package's simulated drive)",
+          read_only=True),
+    Param('sync_period', 0.002, 'SYNC period, also written to 0x60C2 (the paper: 2 ms)', 's',
+          2.5e-4, 0.1, read_only=True),
+    Param('heartbeat_period', 0.05, 'producer heartbeat time written to 0x1017', 's', 0.001,
+          10.0, read_only=True),
+    Param('heartbeat_timeout', 0.2, 'no heartbeat for this long: the joint is lost', 's',
+          0.002, 60.0, read_only=True),
+    Param('sdo_timeout', 0.3, 'SDO response timeout at bring-up', 's', 0.01, 10.0,
+          read_only=True),
+    # per joint: one value for every joint, or one per joint in node_ids order
+    Param('motor_cpr', [131072], 'motor encoder increments per motor revolution (position '
+          'units of 0x6064, 0x607A), per joint', '', 1, 2 ** 31 - 1, read_only=True),
+    Param('link_cpr', [2097152], 'link encoder increments per revolution (0x60E4:1), per '
+          'joint', '', 1, 2 ** 31 - 1, read_only=True),
+    Param('gear_ratio', [100.0], 'gear ratio N (motor turns per link turn), per joint', '',
+          1e-3, 1e4, read_only=True),
+    Param('rated_torque', [0.4], 'rated motor torque 0x6076 (0x6077 is in 1/1000 of it), per '
+          'joint', 'Nm', 1e-6, 1e4, read_only=True),
+    Param('polarity', [1], '+1, or -1 when the drive counts the other way, per joint', '', -1,
+          1, read_only=True),
+    Param('motor_offset', [0], 'motor increments at link angle 0, per joint', '', -2 ** 31,
+          2 ** 31 - 1, read_only=True),
+    Param('link_offset', [0], 'link increments at link angle 0, per joint', '', -2 ** 31,
+          2 ** 31 - 1, read_only=True),
+    Param('transmission_stiffness', [1.0e4], 'K_t of the dual_encoder joint torque, per joint',
+          'Nm/rad', 1.0, 1e8, read_only=True),
+    Param('effort_source', 'dual_encoder', 'effort: dual_encoder = K_t (theta / N - q); '
+          'torque_actual = 0x6077 scaled', read_only=True, choices=EFFORT_SOURCES),
+    Param('q_min', [-math.pi], 'lowest target position (envelope), per joint', 'rad',
+          -2 * math.pi, 2 * math.pi, read_only=True),
+    Param('q_max', [math.pi], 'highest target position (envelope), per joint', 'rad',
+          -2 * math.pi, 2 * math.pi, read_only=True),
+    Param('max_step', 0.002, 'largest target change per SYNC (envelope; 1 rad/s at 2 ms)',
+          'rad', 1e-6, 0.1, read_only=True),
+    Param('command_timeout', 0.1, 'no command for this long: hold the position and say so',
+          's', 1e-3, 60.0, read_only=True),
+]
+
+
+def per_joint(cfg: Config, name: str, n: int) -> List[Any]:
+    """``cfg[name]`` as one value per joint (a single value serves every joint)."""
+    values = list(cfg[name])
+    return values * n if len(values) == 1 else values
+
+
+def validate(cfg: Config) -> List[str]:
+    """Whole-configuration check (element types and ranges are the schema's)."""
+    reasons = []
+    ids = list(cfg['node_ids'])
+    n = len(ids)
+    if not ids:
+        reasons.append('node_ids must name at least one drive')
+    elif len(set(ids)) != n:
+        reasons.append(f'node_ids repeat an id: {ids}')
+    if len(cfg['joint_names']) != n:
+        reasons.append(f"joint_names ({len(cfg['joint_names'])}) and node_ids ({n}) "
+                       'must have one entry per joint')
+    for name in PER_JOINT:
+        if len(cfg[name]) not in (1, n):
+            reasons.append(f'{name} has {len(cfg[name])} values: give 1 (every joint) or '
+                           f'{n} (one per joint)')
+    if reasons:
+        return reasons
+    if 0 in cfg['polarity']:
+        reasons.append(f"polarity must be +1 or -1, got {list(cfg['polarity'])}")
+    for i, (lo, hi) in enumerate(zip(per_joint(cfg, 'q_min', n), per_joint(cfg, 'q_max', n))):
+        if lo >= hi:
+            reasons.append(f'q_min {lo:g} must be below q_max {hi:g} rad (joint {i + 1})')
+    try:
+        interpolation_period(cfg['sync_period'])
+    except ValueError as exc:
+        reasons.append(str(exc))
+    if cfg['heartbeat_timeout'] <= cfg['heartbeat_period']:
+        reasons.append('heartbeat_timeout must exceed heartbeat_period')
+    return reasons
+
+
+def master_config(cfg: Config) -> MasterConfig:
+    """The bus side of a node configuration."""
+    n = len(cfg['node_ids'])
+    v = {name: per_joint(cfg, name, n) for name in PER_JOINT}
+    scalings = [Scaling(v['motor_cpr'][i], v['link_cpr'][i], v['gear_ratio'][i],
+                        v['rated_torque'][i], v['polarity'][i], v['motor_offset'][i],
+                        v['link_offset'][i], v['transmission_stiffness'][i]) for i in range(n)]
+    envelopes = [Envelope(v['q_min'][i], v['q_max'][i], cfg['max_step']) for i in range(n)]
+    return MasterConfig(cfg['interface'], cfg['channel'], cfg['bitrate'],
+                        tuple(cfg['node_ids']), cfg['eds'] or EDS, cfg['sync_period'],
+                        cfg['heartbeat_period'], cfg['heartbeat_timeout'], cfg['sdo_timeout'],
+                        scalings, envelopes, cfg['command_timeout'], cfg['effort_source'])
+
+
+class DriveBridge(Node):
+    """The bridge; raises :class:`DriveError` when bring-up fails (nothing enabled)."""
+
+    def __init__(self, node_name: str = 'drive_bridge', **node_kwargs: Any) -> None:
+        super().__init__(node_name, **node_kwargs)
+        self.params = NodeParameters(self, SCHEMA, validate)
+        cfg = self.params.values
+        self.names = list(cfg['joint_names'])
+        self.published = 0
+        self.latency: List[float] = []        # s from SYNC to the command's arrival
+        self._bad = Throttle(1.0)
+        self._last_reason = ''
+        self.js_pub = self.create_publisher(JointState, 'joint_states', qos.CONTROL_PUB)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+        self.master = DriveMaster(master_config(cfg), self._on_state)
+        self.master.on_event = self._on_event
+        self._stale = False
+        try:
+            self.master.open()
+            self.master.bring_up()
+        except DriveError:
+            self.master.close()
+            self.destroy_node()
+            raise
+        self.cmd_sub = self.create_subscription(Float64MultiArray, 'position_command',
+                                                self._on_command, qos.CONTROL_SUB)
+        self.create_service(Trigger, '~/recover', self._srv(self._recover))
+        self.create_service(Trigger, '~/enable', self._srv(self._enable))
+        self.create_service(Trigger, '~/disable', self._srv(self._disable))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        # spin_once returns after each callback: Ctrl-C is seen within SIGNAL_POLL, so the
+        # shutdown sequence ends well within 100 ms even with no other traffic
+        self.create_timer(SIGNAL_POLL, lambda: None, clock=steady)
+        self.master.start()
+
+    # ---------------------------------------------------------------- bus -> ROS
+    def _on_state(self, stamp: float, samples: List[Tuple[int, Sample]]) -> None:
+        js = JointState()
+        sec_to_stamp(stamp, js.header.stamp)
+        js.name = [self.names[i] for i, _ in samples]
+        js.position = [s.position for _, s in samples]
+        js.velocity = [s.velocity for _, s in samples]
+        js.effort = [self.master.effort(s) for _, s in samples]
+        self.js_pub.publish(js)
+        self.published += 1
+
+    def _on_event(self, what: str) -> None:
+        # one call site per severity: rclpy refuses a call site that changes severity
+        if any(w in what for w in ('EMCY', 'fault', '0x603F', 'lost')):
+            self.get_logger().error(what)
+        else:
+            self.get_logger().info(what)
+
+    # ---------------------------------------------------------------- ROS -> bus
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        self.latency.append(time.monotonic() - self.master.sync_mono)
+        if len(self.latency) > 100000:
+            del self.latency[:50000]
+        try:
+            q = float_array(msg, len(self.names), 'position_command')
+        except MessageError as exc:
+            self._last_reason = str(exc)
+            if self._bad.hit(time.monotonic()):
+                self.get_logger().warning(str(exc))
+            return
+        self.master.set_command([float(v) for v in q])
+
+    @staticmethod
+    def _srv(fn: Any) -> Any:
+        def handler(request: Any, response: Any) -> Any:
+            response.success, response.message = fn()
+            return response
+        return handler
+
+    def _recover(self) -> Tuple[bool, str]:
+        problems = self.master.recover()
+        return (not problems, '; '.join(problems) or 'fault reset, enabling from the actual '
+                'position')
+
+    def _enable(self) -> Tuple[bool, str]:
+        self.master.enable()
+        return True, 'enabling from the actual position'
+
+    def _disable(self) -> Tuple[bool, str]:
+        self.master.disable()
+        return True, 'quick stop, then disable voltage'
+
+    # ---------------------------------------------------------------- diagnostics
+    def joint_status(self, i: int) -> Tuple[int, str]:
+        """(level, message) of joint ``i``: 2 ERROR lost/fault, 1 WARN stale/limited/off."""
+        j = self.master.joints[i]
+        if j.lost:
+            return 2, f'node {j.id}: heartbeat lost, joint_states stopped (~/recover)'
+        if j.axis.state in ('FAULT', 'FAULT REACTION ACTIVE'):
+            return 2, f'node {j.id}: fault {j.error or "(error code unknown)"}, holding'
+        if not j.axis.enabled:
+            return 1, f'node {j.id}: {j.axis.state.lower()}'
+        if j.axis.stale:
+            return 1, f'node {j.id}: command stale, holding the position'
+        return 0, self._last_reason or 'operation enabled'
+
+    def _publish_diagnostics(self) -> None:
+        stamp = self.get_clock().now().to_msg()
+        arr = DiagnosticArray()
+        arr.header.stamp = stamp
+        stale = any(j.axis.stale for j in self.master.joints)
+        if stale and not self._stale:
+            self.get_logger().warning(f'no position_command for {self.params["command_timeout"]:g}'
+                                      ' s: holding the position')
+        self._stale = stale
+        stats = self.master.stats()
+        lat = np.asarray(self.latency[-30000:] or [math.nan]) * 1e6
+        timing = {'syncs': stats['syncs'], 'late_cycles': stats['late'],
+                  'sync_err_p50_us': f"{stats['sync_err_p50_us']:.0f}",
+                  'sync_err_p99_us': f"{stats['sync_err_p99_us']:.0f}",
+                  'tpdo_after_sync_p50_us': f"{stats['tpdo_after_sync_p50_us']:.0f}",
+                  'tpdo_after_sync_p99_us': f"{stats['tpdo_after_sync_p99_us']:.0f}",
+                  'command_after_sync_p50_us': f'{np.percentile(lat, 50):.0f}',
+                  'command_after_sync_p99_us': f'{np.percentile(lat, 99):.0f}'}
+        for i, j in enumerate(self.master.joints):
+            level, message = self.joint_status(i)
+            values = {'node_id': j.id, 'state': j.axis.state, 'error': j.error,
+                      'emcy': j.emcy_count, 'missed_cycles': j.missed,
+                      'limited': j.axis.limited, **timing}
+            arr.status += diagnostic_array(stamp, f'{self.get_name()}: {self.names[i]}',
+                                           f'canopen/{j.id}', level, message, values).status
+        self.diag_pub.publish(arr)
+
+    def close(self) -> None:
+        """Quick stop, disable voltage, NMT pre-operational; release the bus."""
+        self.master.close()
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """``ros2 run collab_joint_force drive_bridge [--ros-args ...]``."""
+    def factory(ns: Any) -> DriveBridge:
+        try:
+            return DriveBridge()
+        except DriveError as exc:
+            print(f'drive_bridge: {exc}', file=sys.stderr)
+            raise SystemExit(2) from None
+    # the SYNC thread must get the GIL back within a fraction of a cycle when its sleep ends,
+    # not after CPython's default 5 ms switch interval
+    sys.setswitchinterval(SWITCH_INTERVAL)
+    try:
+        return run(factory, 'CiA 402 drives over CANopen (python-canopen).', argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
