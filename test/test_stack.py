@@ -19,6 +19,7 @@ import yaml
 from conftest import REPO, spin_future, spin_until
 
 ALL = ['sim_bridge', 'observer', 'impedance_controller']
+BUILT = ['observer', 'impedance_controller', 'sim_bridge']     # the order build() uses
 
 
 def _params_file(path: pathlib.Path, sections: dict) -> str:
@@ -43,6 +44,7 @@ def test_default_is_observer_and_controller() -> None:
     from collab_joint_force.nodes.stack import DEFAULT_NODES, node_order
     assert list(DEFAULT_NODES) == ['observer', 'impedance_controller']
     assert node_order(['impedance_controller', 'observer', 'observer']) == list(DEFAULT_NODES)
+    assert node_order(['drive_bridge', 'observer']) == ['observer', 'drive_bridge']
 
 
 def test_params_file_sections_and_p_scoping(tmp_path: pathlib.Path) -> None:
@@ -58,8 +60,8 @@ def test_params_file_sections_and_p_scoping(tmp_path: pathlib.Path) -> None:
     nodes: List[Any] = []
     try:
         nodes = _compose(ctx, ALL)
-        bridge, obs, ctrl = nodes
-        assert [n.get_name() for n in nodes] == ALL
+        obs, ctrl, bridge = nodes
+        assert [n.get_name() for n in nodes] == BUILT
         assert obs.params['Ka'] == 3000.0 and obs.params['Kb'] == 0.03
         assert ctrl.params['M'] == 1.5
         assert obs.params['expected_period'] == ctrl.params['expected_period'] == 0.001
@@ -139,7 +141,7 @@ def test_loop_closes_in_lockstep(tmp_path: pathlib.Path) -> None:
     nodes: List[Any] = []
     try:
         nodes = _compose(ctx, ALL)
-        bridge, obs, ctrl = nodes
+        obs, ctrl, bridge = nodes
         for node in nodes:
             ex.add_node(node)
         assert spin_until(ex, lambda: bridge.steps >= 200, 30.0), (bridge.steps, ctrl.cycles)
@@ -209,3 +211,69 @@ def test_shipped_dds_profile_parses(tmp_path: pathlib.Path) -> None:
                                                   '<kind>NEVER</kind>'))
     bad = _start_with_profile(broken)
     assert 'XMLPARSER' in bad.stderr + bad.stdout
+
+
+@pytest.fixture
+def drive_bus() -> Any:
+    """A virtual CAN bus with the simulated CiA 402 drive (node id 7) on it."""
+    import uuid
+
+    import canopen
+
+    from collab_joint_force.drive.sim import DriveSim, make_plant
+    channel = f'h15s-{uuid.uuid4().hex[:8]}'
+    net = canopen.Network()
+    net.NOTIFIER_CYCLE = 0.1
+    net.connect(interface='virtual', channel=channel)
+    sim = DriveSim(net, 7, make_plant(0.25, 0.3, 0.0))
+    try:
+        yield channel
+    finally:
+        sim.close()
+        net.disconnect()
+
+
+def _drive_context(tmp_path: pathlib.Path, channel: str, node_id: int, timeout: float) -> Any:
+    import rclpy
+    f = _params_file(tmp_path / 'drive.yaml', {'drive_bridge': {
+        'interface': 'virtual', 'channel': channel, 'node_ids': [node_id],
+        'sdo_timeout': timeout}})
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=['stack', '--ros-args', '--params-file', f])
+    return ctx
+
+
+def test_drive_bridge_composes_and_closes_the_loop(tmp_path: pathlib.Path,
+                                                   drive_bus: str) -> None:
+    """The CANopen bridge composed with the observer and the controller: the drive's joint
+    states reach the observer, the controller's commands go back to the drive."""
+    from collab_joint_force.nodes.runtime import make_executor
+    ctx = _drive_context(tmp_path, drive_bus, 7, 1.0)
+    ex = make_executor('events', context=ctx)
+    nodes: List[Any] = []
+    try:
+        nodes = _compose(ctx, ['drive_bridge', 'observer', 'impedance_controller'])
+        obs, ctrl, drive = nodes
+        assert drive.get_name() == 'drive_bridge'
+        for node in nodes:
+            ex.add_node(node)
+        assert spin_until(ex, lambda: ctrl.cycles >= 50, 20.0), (drive.published, ctrl.cycles)
+        assert obs._received >= 50 and len(drive.latency) > 0
+    finally:
+        drive_nodes = [n for n in nodes if hasattr(n, 'close')]
+        for node in drive_nodes:
+            node.close()            # disable the drive, release the bus
+        _teardown(ex, nodes)
+        ex.shutdown()
+        ctx.try_shutdown()
+
+
+def test_drive_bridge_bring_up_failure_is_one_error_naming_it(tmp_path: pathlib.Path,
+                                                              drive_bus: str) -> None:
+    from collab_joint_force.params import ConfigError
+    ctx = _drive_context(tmp_path, drive_bus, 9, 0.05)     # no drive answers at node id 9
+    try:
+        with pytest.raises(ConfigError, match='^drive_bridge: bring-up failed'):
+            _compose(ctx, ['drive_bridge', 'observer'])
+    finally:
+        ctx.try_shutdown()

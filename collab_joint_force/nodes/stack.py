@@ -1,7 +1,7 @@
 """``stack``: several of the package's nodes composed in one process, on one executor.
 
-``ros2 run collab_joint_force stack [--nodes sim_bridge observer impedance_controller]
-[runtime options] [--ros-args ...]`` builds each named node (default: ``observer
+``ros2 run collab_joint_force stack [--nodes observer impedance_controller sim_bridge |
+drive_bridge] [runtime options] [--ros-args ...]`` builds each named node (default: ``observer
 impedance_controller``) as a separate rclpy node of this process and spins them all on one
 executor (:func:`collab_joint_force.nodes.runtime.run`: ``EventsExecutor`` by default, the same
 ``--executor``, ``--decode``, ``--gc``, ``--rt-priority`` options as every node). It is what
@@ -55,11 +55,22 @@ def _impedance_controller(ns: argparse.Namespace, **kw: Any) -> Any:
     return ImpedanceControllerNode(decode=ns.decode, **kw)
 
 
-#: the composable nodes, by node name; a new bridge (hardware, CANopen) composes by an entry here
+def _drive_bridge(ns: argparse.Namespace, **kw: Any) -> Any:
+    from collab_joint_force.nodes.drive_bridge import DriveBridge, DriveError, SWITCH_INTERVAL
+    sys.setswitchinterval(SWITCH_INTERVAL)     # as its own main does, for its SYNC thread
+    try:
+        return DriveBridge(**kw)
+    except DriveError as exc:
+        raise ConfigError(f'bring-up failed: {exc}') from None
+
+
+#: the composable nodes, by node name, in the order they are built: the bridges last, so a
+#: consumer whose parameters are rejected never leaves a drive brought up
 FACTORIES: Dict[str, Factory] = {
-    'sim_bridge': _sim_bridge,
     'observer': _observer,
     'impedance_controller': _impedance_controller,
+    'sim_bridge': _sim_bridge,
+    'drive_bridge': _drive_bridge,
 }
 DEFAULT_NODES = ('observer', 'impedance_controller')
 DESCRIPTION = "The package's nodes composed in one process on one executor."
@@ -74,8 +85,7 @@ def add_args(parser: argparse.ArgumentParser) -> None:
 
 
 def node_order(names: Sequence[str]) -> List[str]:
-    """``names`` without repeats, in the order of :data:`FACTORIES` (all exist before the
-    executor spins, so the order only decides the order of startup log lines)."""
+    """``names`` without repeats, in the order of :data:`FACTORIES`."""
     return [n for n in FACTORIES if n in set(names)]
 
 
@@ -84,7 +94,8 @@ def build(ns: argparse.Namespace, factories: Optional[Dict[str, Factory]] = None
     """The nodes named by ``ns.nodes``, each built by its factory (``factories`` overrides
     :data:`FACTORIES`, as the benchmark does to time them); ``node_kwargs`` go to every
     node (``context=`` in tests). A node whose parameters are rejected raises
-    :class:`ConfigError` naming it; the nodes already built are destroyed."""
+    :class:`ConfigError` naming it; the nodes already built are closed (a drive bridge
+    disables its drives) and destroyed."""
     table = FACTORIES if factories is None else factories
     nodes: List[Any] = []
     name = ''
@@ -92,7 +103,10 @@ def build(ns: argparse.Namespace, factories: Optional[Dict[str, Factory]] = None
         for name in node_order(ns.nodes):
             nodes.append(table[name](ns, **node_kwargs))
     except BaseException as exc:
-        for node in nodes:
+        for node in reversed(nodes):
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
             node.destroy_node()
         if isinstance(exc, ConfigError):
             raise ConfigError(f'{name}: {exc}') from None
