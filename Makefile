@@ -41,7 +41,7 @@ sweep: $(STAMP)
 	$(PY) -m collab_joint_force.sweep $(ARGS)
 
 lint: $(STAMP)
-	$(PY) -m flake8 collab_joint_force test setup.py
+	$(PY) -m flake8 collab_joint_force test setup.py launch
 
 clean:
 	rm -rf $(VENV) build install log out

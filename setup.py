@@ -30,6 +30,7 @@ setup(
         ('share/' + package_name + '/config', glob('collab_joint_force/config/*.yaml')
          + glob('collab_joint_force/config/*.xml')),
         ('share/' + package_name + '/eds', glob('collab_joint_force/drive/eds/*.eds')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ] + tree('msg_defs', 'msg_defs') + tree('collab_joint_force/scenarios/files', 'scenarios'),
     package_data={package_name: ['config/*.yaml', 'config/*.xml', 'scenarios/files/*.yaml',
                                  'drive/eds/*.eds']},
@@ -39,7 +40,6 @@ setup(
     maintainer_email='maintainers@collab-joint-force.invalid',
     description='Sensorless force tracking for a collaborative joint (ICIRA 2021).',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'sim_bridge = collab_joint_force.nodes.sim_bridge:main',

@@ -175,6 +175,12 @@ def _base() -> dict:
     ({'desired_force': {'type': 'sine', 'freq': 1}}, 'desired_force: profile sine: unknown key'),
     ({'environment': {'stiffness': 'hard'}}, "'stiffness' must be a finite number"),
     ({'environment': {'side': 0}}, 'environment.side must be +1 or -1'),
+    ({'environment': {'stiffness': -500.0}}, 'environment.stiffness: must be >= 0 N/m'),
+    ({'environment': {'stiffness': {'type': 'steps', 'times': [0.5], 'values': [-5.0],
+                                    'initial': 1000.0}}},
+     'environment.stiffness: the schedule goes down to -5 N/m'),
+    ({'environment': {'stiffness': 2.0e9}}, 'environment.stiffness: surface_stiffness = '
+                                            '2000000000.0 is outside its range'),
     ({'nodes': {'observer': {'Ka': -1.0}}}, 'nodes.observer: Ka = -1.0 is outside its range'),
     ({'nodes': {'observer': {'Kaa': 1.0}}}, "nodes.observer: unknown parameter 'Kaa'"),
     ({'nodes': {'planner': {}}}, "nodes: unknown key(s) ['planner']"),
@@ -213,6 +219,27 @@ def test_file_errors_are_one_line(tmp_path: pathlib.Path) -> None:
     assert res.returncode == 2 and 'not valid YAML' in res.stderr
 
 
+def test_a_bad_scenario_file_exits_2_before_any_output(tmp_path: pathlib.Path) -> None:
+    for name, env in (('negative', 'stiffness: -500.0'),
+                      ('schedule', 'stiffness: {type: steps, times: [0.5], values: [-5.0]}')):
+        bad = tmp_path / f'{name}.yaml'
+        bad.write_text(f'name: {name}\nduration: 1.0\nenvironment: {{{env}}}\n'
+                       'variants: {a: {}}\nours: a\nbaseline: a\n')
+        out = tmp_path / f'out_{name}'
+        res = _demo('--scenarios', str(bad), '--out', str(out), timeout=60)
+        assert res.returncode == 2, res.stderr
+        assert res.stderr.count('\n') == 1 and str(bad) in res.stderr \
+            and 'environment.stiffness' in res.stderr, res.stderr
+        assert not out.exists()
+    unstable = tmp_path / 'unstable.yaml'
+    unstable.write_text('name: unstable\nduration: 1.0\nvariants: {a: {impedance_controller: '
+                        '{M: 0.01}}}\nours: a\nbaseline: a\n')
+    res = _demo('--scenarios', str(unstable), '--out', str(tmp_path / 'o'), timeout=60)
+    assert res.returncode == 2 and res.stderr.count('\n') == 1, res.stderr
+    assert f'{unstable}: variants.a: the nodes would refuse to start' in res.stderr
+    assert not (tmp_path / 'o').exists()
+
+
 def test_refusals_report_the_node_check() -> None:
     doc = _base()
     doc['nodes'] = {'impedance_controller': {'M': 0.01}}      # T B / M = 9: unstable
@@ -223,7 +250,7 @@ def test_refusals_report_the_node_check() -> None:
 
 # ------------------------------------------------------------------ synthetic bags
 def _write_bag(path: pathlib.Path, t: np.ndarray, force: np.ndarray, fd: float,
-               metrics: dict) -> None:
+               metrics: dict, earlier: tuple = ()) -> None:
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, String
@@ -236,6 +263,8 @@ def _write_bag(path: pathlib.Path, t: np.ndarray, force: np.ndarray, fd: float,
     scen = w.create_topic('/scenario', 'std_msgs/msg/String')
     doc = {'name': 'synthetic', 'variant': 'v', 'role': 'ours', 'side': 1, 'threshold': 0.1,
            'metrics': metrics}
+    for other in earlier:                   # latched /scenario messages of earlier runs
+        w.write(scen, 0, serialize_message(String(data=json.dumps(other))))
     w.write(scen, 0, serialize_message(String(data=json.dumps(doc))))
     msg = JointState(name=list(TRUTH_FIELDS))
     for ti, fi in zip(t, force):
@@ -278,6 +307,37 @@ def test_synthetic_step_response_bag_scores_its_known_answers(tmp_path: pathlib.
     t_c = 0.502
     assert res['metrics']['settle_s'] == pytest.approx(last + 0.5 - t_c, abs=0.0021)
     assert res['metrics']['ss_mean_abs_ef'] < 1e-4
+
+
+def test_processes_runs_do_not_leak_into_each_other(tmp_path: pathlib.Path) -> None:
+    """Two --processes runs in a row: the second bag holds its own /scenario message only and
+    one publisher of each driver topic (the first run's driver used to live on)."""
+    from collab_joint_force.bag import Bag
+    sc = tmp_path / 'leak.yaml'
+    sc.write_text('name: leak\nduration: 0.5\ndesired_force: 1.0\n'
+                  'environment: {stiffness: 2000.0}\nmetrics: {peak_force: {}}\n')
+    res = _demo('--processes', '--scenarios', str(sc), '--no-plots', '--out',
+                str(tmp_path / 'o'), timeout=240)
+    assert res.returncode == 0, res.stdout + res.stderr
+    for variant in ('adaptive', 'constant'):
+        bag = Bag(str(tmp_path / 'o' / 'bags' / f'leak__{variant}'))
+        docs = [json.loads(m.data[8:].rstrip(b'\x00').decode())
+                for m in bag.messages(['/scenario'])]
+        assert [d['variant'] for d in docs] == [variant]
+        for topic in ('/desired_force', '/reference_position', '/scenario'):
+            assert len(bag.topics[topic].offered_qos_profiles) == 1, (variant, topic)
+
+
+def test_a_bag_with_disagreeing_scenario_messages_is_refused(tmp_path: pathlib.Path) -> None:
+    t = np.round(np.arange(1, 501) * 0.002, 6)
+    earlier = {'name': 'still_medium_0.8', 'variant': 'constant', 'metrics': {}}
+    _write_bag(tmp_path / 'bag', t, np.zeros_like(t), 1.0, {'peak_force': {}}, (earlier,))
+    res = _demo('score', str(tmp_path / 'bag'), timeout=60)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert '2 /scenario messages disagree (still_medium_0.8/constant, synthetic/v)' \
+        in res.stderr
+    _write_bag(tmp_path / 'same', t, np.zeros_like(t), 1.0, {'peak_force': {}})
+    assert score_bag(str(tmp_path / 'same'))['metrics']['peak_force'] == 0.0
 
 
 def test_score_cli_rejects_a_non_bag(tmp_path: pathlib.Path) -> None:

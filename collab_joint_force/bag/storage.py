@@ -1,20 +1,21 @@
 """rosbag2 bag directories: write (with splitting) and open (a directory or a bare file).
 
-Conventions doc:
+``docs/bags.md``:
 
-* §1 "Files": ``<uri>/<basename(uri)>_<N>.mcap`` + ``metadata.yaml``; an existing directory is
+* "Files": ``<uri>/<basename(uri)>_<N>.mcap`` + ``metadata.yaml``; an existing directory is
   refused ("Bag directory already exists"). After a split each file gets its own Header, both
   ``rosbag2`` records and every topic re-created.
-* §1 "Metadata records": written at open (initial state, INT64_MAX start, no topics) and at
-  close (final state); metadata.yaml (§5, version 9) is written at close, from the same
-  :class:`~.metadata.BagMetadata` as the records and channel QoS (pitfall 3).
-* §6: a directory is read through its metadata.yaml (file list, topics, QoS); a directory
+* "Records in an MCAP file": the ``rosbag2`` metadata records are written at open (initial
+  state, INT64_MAX start, no topics) and at close (final state); metadata.yaml (version 9) is
+  written at close, from the same :class:`~.metadata.BagMetadata` as the records and channel
+  QoS (so the two QoS lists always parse equal).
+* "Reading": a directory is read through its metadata.yaml (file list, topics, QoS); a directory
   without one is not a bag. A bare ``.mcap`` is described from its summary (or a scan), the
   last ``rosbag2`` record (version, distro; none = version 8) and the Channels.
 * metadata.yaml against its files (:mod:`.consistency`): the files are the truth; every
   disagreement (counts, topics, types, times) is in ``Bag.mismatches``, a listed file that is
   missing or not MCAP is a :class:`BagError`.
-* Pitfall 1: :func:`.recover.recover` rebuilds a bag after a crash (its own module).
+* "Crash safety and recovery": :func:`.recover.recover` rebuilds a bag after a crash.
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ from typing import Dict, Iterator, List, NamedTuple, Optional, Sequence, Tuple
 
 from . import msgdefs
 from .consistency import compare, files_listed, Mismatch
-from .mcap_io import (CHUNK_SIZE, check_magic, FileSummary, FLUSH_PERIOD, iter_messages,
-                      McapError, McapFileWriter, read_summary)
+from .mcap_io import (check_magic, DEFAULT_PRESET, FileSummary, FLUSH_PERIOD, iter_messages,
+                      McapError, McapFileWriter, read_summary, writer_options)
 from .metadata import (BagMetadata, FileInfo, INT64_MAX, metadata_yaml, MetadataError,
                        parse_metadata, parse_qos, qos_yaml, serialized_metadata, summarize,
                        TopicInfo)
@@ -76,12 +77,15 @@ class BagWriter:
     """A bag directory being recorded: topics, messages, splits, final metadata.
 
     ``max_bagfile_size`` [bytes] and ``max_bagfile_duration`` [ns] (0 = no limit) split like
-    rosbag2: checked before each message; the new file re-creates every topic.
+    rosbag2: checked before each message; the new file re-creates every topic. ``preset``:
+    rosbag2's storage preset (:data:`.mcap_io.PRESETS`); ``chunk_size`` (None = the preset's).
     """
 
     def __init__(self, uri: str, max_bagfile_size: int = 0, max_bagfile_duration: int = 0,
-                 chunk_size: int = CHUNK_SIZE, flush_period: float = FLUSH_PERIOD,
-                 fsync: bool = True, distro: Optional[str] = None) -> None:
+                 chunk_size: Optional[int] = None, flush_period: float = FLUSH_PERIOD,
+                 fsync: bool = True, distro: Optional[str] = None,
+                 preset: str = DEFAULT_PRESET) -> None:
+        writer_options(preset, chunk_size)         # an unknown preset: ValueError first
         self.dir = pathlib.Path(uri)
         if self.dir.exists():
             raise FileExistsError(f'Bag directory already exists ({self.dir}), can not '
@@ -90,7 +94,8 @@ class BagWriter:
         self.base = self.dir.resolve().name
         self.max_size = int(max_bagfile_size)
         self.max_duration = int(max_bagfile_duration)
-        self._opts = dict(chunk_size=chunk_size, flush_period=flush_period, fsync=fsync)
+        self._opts = dict(chunk_size=chunk_size, flush_period=flush_period, fsync=fsync,
+                          preset=preset)
         self.metadata = BagMetadata(ros_distro=distro if distro is not None else ros_distro())
         self.topics: List[TopicInfo] = []
         self._topic_ids: Dict[str, int] = {}
@@ -271,7 +276,10 @@ class Bag:
             try:
                 doc = _load_yaml(meta.read_text(encoding='utf-8'))
                 self.metadata = parse_metadata(doc, str(meta))
-            except (MetadataError, OSError, UnicodeDecodeError) as exc:
+            except UnicodeDecodeError as exc:
+                raise BagError(f'{meta}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at '
+                               f'offset {exc.start}); is it a metadata.yaml?') from None
+            except (MetadataError, OSError) as exc:
                 raise BagError(str(exc)) from None
             if self.metadata.storage_identifier not in ('mcap', ''):
                 raise BagError(f'{meta}: storage {self.metadata.storage_identifier!r} is not '
@@ -294,6 +302,13 @@ class Bag:
         else:
             raise BagError(f'{p}: no such file or directory')
         self.topics: Dict[str, TopicInfo] = {t.name: t for t in self.metadata.topics}
+
+    def file_warnings(self) -> List[str]:
+        """One line per file that is not whole (no summary: truncated or still being written),
+        naming it; such a file is read as far as it is whole, in file order."""
+        return [f'{f}: no summary (truncated?): reading what is whole; `bag recover` rebuilds '
+                'the summary and index' for f, s in zip(self.files, self.summaries)
+                if not s.complete]
 
     @staticmethod
     def _check(path: str) -> None:

@@ -14,7 +14,8 @@ as ``position_command``);
 ``sensor``: the bridge's sensor parameters (``effort_noise_std``, ``effort_bias``,
 ``effort_source``, ``motor_encoder_bits``, ``link_encoder_bits``);
 ``nodes``: parameters per node (``sim_bridge``, ``observer``, ``impedance_controller``);
-``changes``: ``[{time, node, set: {param: value}}]`` applied at run time as ``ros2 param set``;
+``changes``: ``[{time, node, set: {param: value}}]`` applied at run time as ``ros2 param set``
+(or ``{time, node: observer, call: identify}``: a service call, as ``ros2 service call``);
 ``variants``: ``{name: {node: {param: value}}}`` the runs to compare on identical inputs, with
 ``ours`` and ``baseline`` naming two of them; ``metrics``: ``{name: {type?, params}}``
 (:mod:`.measures`); ``targets``: ``{metric: {max?, min?, vs_baseline?}}`` (``vs_baseline: r``:
@@ -51,6 +52,8 @@ SENSOR_KEYS = {'effort_noise_std', 'effort_bias', 'effort_source', 'motor_encode
                'link_encoder_bits'}
 TARGET_KEYS = {'max', 'min', 'vs_baseline'}
 #: bridge parameters the scenario sets itself (from environment, sensor, seed, q0)
+#: the services a change may call, per node
+CALLS = {'observer': ('identify',)}
 _OWNED = {'mode', 'seed', 'q0', 'surface_position', 'surface_motion', 'surface_stiffness',
           'stiffness_schedule', 'surface_damping', 'surface_side', 'disturbance'}
 
@@ -80,6 +83,7 @@ class Change:
     time: float
     node: str
     params: Dict[str, Any]
+    call: str = ''     # a std_srvs/Trigger service of the node instead (see CALLS)
 
 
 @dataclass
@@ -147,7 +151,16 @@ class Scenario:
         for node, params in self.variants[variant].items():
             if node in out:
                 out[node].update(params)
+        # the observer checks its threshold against the resolution the bridge states
+        out['observer'].setdefault('torque_resolution', _resolution(out['sim_bridge']))
         return out
+
+
+def _resolution(bridge: Mapping[str, Any]) -> float:
+    from dataclasses import fields
+    from collab_joint_force.core.plant_config import PlantConfig, torque_resolution
+    names = {f.name for f in fields(PlantConfig)}
+    return torque_resolution(PlantConfig(**{k: v for k, v in bridge.items() if k in names}))
 
 
 def flow(spec: Any) -> str:
@@ -255,11 +268,7 @@ def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Sc
         raise _err(where, f"'controller' must be true or false, got {controller!r}")
     env_doc = _mapping(doc.get('environment'), f'{where}: environment')
     _check_keys(env_doc, ENV_KEYS, f'{where}: environment')
-    stiff = env_doc.get('stiffness', 0.0)
-    if isinstance(stiff, Mapping):
-        stiff = _profile(stiff, f'{where}: environment.stiffness')
-    else:
-        stiff = _number(env_doc, 'stiffness', f'{where}: environment', 0.0)
+    stiff = _stiffness(env_doc, where)
     side = env_doc.get('side', 1)
     if side not in (1, -1) or isinstance(side, bool):
         raise _err(where, f'environment.side must be +1 or -1, got {side!r}')
@@ -288,13 +297,19 @@ def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Sc
     for i, ch in enumerate(doc.get('changes') or []):
         w = f'{where}: changes[{i}]'
         ch = _mapping(ch, w)
-        _check_keys(ch, {'time', 'node', 'set'}, w)
+        _check_keys(ch, {'time', 'node', 'set', 'call'}, w)
         t = _number(ch, 'time', w)
         if not 0.0 <= t < duration:
             raise _err(w, f'time {t:g} s must be within [0, duration {duration:g}) s')
         node = ch.get('node')
         if node not in NODE_NAMES:
             raise _err(w, f'node must be one of {list(NODE_NAMES)}, got {node!r}')
+        if 'call' in ch:
+            if ch['call'] not in CALLS.get(node, ()) or 'set' in ch:
+                raise _err(w, f"call must be one of {CALLS} (without 'set'), got "
+                              f"{ch['call']!r} on {node}")
+            changes.append(Change(t, node, {}, ch['call']))
+            continue
         params = _mapping(ch.get('set'), f'{w}.set')
         if not params:
             raise _err(w, "'set' must name at least one parameter")
@@ -343,7 +358,45 @@ def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Sc
         sensor=sensor, nodes=nodes, changes=changes, variants=variants, ours=ours,
         baseline=baseline, metrics=metrics, targets=targets, claims=claims,
         raw=copy.deepcopy(dict(doc)))
+    _check_bridge(sc, sch['sim_bridge'], where)
     return sc
+
+
+def _stiffness(env_doc: Mapping[str, Any], where: str) -> Any:
+    """``environment.stiffness``: a number >= 0 or a schedule that never goes below 0."""
+    key = f'{where}: environment.stiffness'
+    stiff = env_doc.get('stiffness', 0.0)
+    if isinstance(stiff, Mapping):
+        prof = _profile(stiff, key)
+        low = prof.min_bound()
+        if low < 0.0:
+            raise ScenarioError(f'{key}: the schedule goes down to {low:g} N/m; a stiffness '
+                                'must be >= 0 at every time (0 = no surface)')
+        return prof
+    value = _number(env_doc, 'stiffness', f'{where}: environment', 0.0)
+    if value < 0.0:
+        raise ScenarioError(f'{key}: must be >= 0 N/m (0 = no surface), got {value:g}')
+    return value
+
+
+#: the scenario key each bridge parameter of :meth:`Scenario.bridge_params` comes from
+_SOURCE = {'surface_stiffness': 'environment.stiffness',
+           'stiffness_schedule': 'environment.stiffness',
+           'surface_damping': 'environment.damping',
+           'surface_position': 'environment.surface_position',
+           'surface_motion': 'environment.surface_motion', 'surface_side': 'environment.side',
+           'disturbance': 'disturbance', 'q0': 'q0', 'seed': 'seed'}
+
+
+def _check_bridge(sc: Scenario, schema: List[Param], where: str) -> None:
+    """The bridge parameters a scenario implies, against the bridge's ranges, each error
+    naming the scenario key it comes from (not the bridge parameter)."""
+    by_name = {p.name: p for p in schema}
+    for name, value in sc.bridge_params().items():
+        reason = check_value(by_name[name], value) if name in by_name else None
+        if reason:
+            key = _SOURCE.get(name, f'sensor.{name}')
+            raise ScenarioError(f'{where}: {key}: {reason} (the bridge parameter it sets)')
 
 
 def refusals(sc: Scenario, variant: str) -> List[str]:
@@ -352,6 +405,10 @@ def refusals(sc: Scenario, variant: str) -> List[str]:
     sch, val = schemas(), validators()
     out = []
     for node, params in sc.node_params(variant).items():
-        cfg = {**defaults(sch[node]), **_typed(sch[node], params, sc.name)}
+        try:
+            cfg = {**defaults(sch[node]), **_typed(sch[node], params, sc.name)}
+        except ScenarioError as exc:
+            out.append(f'{node}: {exc}')
+            continue
         out += [f'{node}: {r}' for r in val[node](cfg)]
     return out
