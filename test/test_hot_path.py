@@ -1,4 +1,4 @@
-"""The nodes' hot-path conversions give exactly what rclpy's serialization gives."""
+"""The nodes' hot-path decoder gives exactly what rclpy's deserialization gives."""
 
 from __future__ import annotations
 
@@ -6,9 +6,8 @@ import itertools
 
 import numpy as np
 import pytest
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from collab_joint_force import conversions as cv
 
@@ -61,36 +60,3 @@ def test_decoder_after_caching_a_layout_sees_other_names_and_truncation() -> Non
     assert _same(cv.decode_joint_state(serialize_message(ref)), ref)
     with pytest.raises(cv.MessageError):
         cv.decode_joint_state(data[:30])
-
-
-@pytest.mark.parametrize('names', [['joint1'], ['j1', 'joint_2', 'c']])
-@pytest.mark.parametrize('frame', ['', 'base'])
-def test_joint_state_encoder_gives_the_message(names: list, frame: str) -> None:
-    rng = np.random.default_rng(5)
-    for k in range(4):
-        for fields in itertools.combinations(FIELDS, k):
-            enc = cv.JointStateEncoder(names, fields, frame)
-            ref = _msg(rng, names, tuple(len(names) if f in fields else 0 for f in FIELDS),
-                       frame)
-            data = enc.encode(ref.header.stamp.sec, ref.header.stamp.nanosec,
-                              **{f: getattr(ref, f) for f in fields})
-            assert deserialize_message(data, JointState) == ref, fields
-            assert _same(cv.decode_joint_state(data), ref)
-
-
-def test_joint_state_encoder_refuses_a_wrong_length() -> None:
-    import struct
-    with pytest.raises(struct.error):
-        cv.JointStateEncoder(['a', 'b'], ('effort',)).encode(1, 2, effort=[1.0])
-    with pytest.raises(ValueError, match='unknown'):
-        cv.JointStateEncoder(['a'], ('torque',))
-
-
-@pytest.mark.parametrize('n', [1, 2, 7])
-def test_float64_array_encoder_gives_the_message(n: int) -> None:
-    enc = cv.Float64ArrayEncoder(n)
-    enc.data_offset = 12345
-    values = [0.1 * i - 0.3 for i in range(n)]
-    ref = Float64MultiArray(data=values)
-    ref.layout.data_offset = 12345
-    assert deserialize_message(enc.encode(values), Float64MultiArray) == ref

@@ -37,9 +37,9 @@ from std_msgs.msg import Bool, Float64MultiArray
 
 from collab_joint_force import qos
 from collab_joint_force.control_cycle import ControlCycle, status_table
-from collab_joint_force.conversions import (DECODERS, Float64ArrayEncoder, JointMatcher,
-                                            MessageError, decode_joint_state, estimate_array,
-                                            float_array, joint_state_arrays, stamp_key)
+from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
+                                            decode_joint_state, estimate_array, float_array,
+                                            joint_state_arrays, stamp_key)
 from collab_joint_force.core.impedance import (ImpedanceConfig, ImpedanceController,
                                                PHASE_HOLD, PHASE_NAMES)
 from collab_joint_force.core.impedance import check_params as check_law
@@ -157,7 +157,6 @@ class ImpedanceControllerNode(Node):
         self._osc_seen = 0
         self._last_reason = ''
         self._cmd = Float64MultiArray()
-        self._cmd_encoder = Float64ArrayEncoder(self.n)   # serializes _cmd: 1 us, not 4
         self._status = JointState()
         self._status.name = [f'{j}/{f}' for j in names for f in STATUS_FIELDS]
         # the input rules (pairing, watchdog, resume) live in control_cycle, shared with the
@@ -270,8 +269,7 @@ class ImpedanceControllerNode(Node):
 
     def _publish(self, q_cmd: np.ndarray, status: Any, t_stamp_ns: Optional[int]) -> None:
         self._cmd.data = q_cmd.tolist()
-        self._cmd_encoder.data_offset = self._cmd.layout.data_offset
-        self.cmd_pub.publish(self._cmd_encoder.encode(self._cmd.data))
+        self.cmd_pub.publish(self._cmd)
         st = self._status
         if t_stamp_ns is not None:
             st.header.stamp.sec, st.header.stamp.nanosec = divmod(t_stamp_ns, 1_000_000_000)

@@ -27,9 +27,8 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from collab_joint_force import qos
-from collab_joint_force.conversions import (DECODERS, JointMatcher, JointStateEncoder,
-                                            MessageError, decode_joint_state,
-                                            joint_state_arrays)
+from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
+                                            decode_joint_state, joint_state_arrays)
 from collab_joint_force.core.contact import ContactParams, check_contact_params
 from collab_joint_force.core.dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
 from collab_joint_force.core.observer import MomentumObserver, ObserverParams, check_gains
@@ -150,7 +149,6 @@ class ObserverNode(Node):
         self.matcher = JointMatcher(cfg['joint_names'])
         self._out = JointState()
         self._out.name = list(cfg['joint_names'])
-        self._encoder = JointStateEncoder(cfg['joint_names'], ('effort',))   # 1 us, not 4
         self._contact_msg = Bool()
         self._last_contact: Optional[bool] = None
         self._bad = Throttle(1.0)
@@ -219,7 +217,7 @@ class ObserverNode(Node):
         stamp, ostamp = msg.header.stamp, out.header.stamp
         ostamp.sec, ostamp.nanosec = stamp.sec, stamp.nanosec
         out.effort = res.r.tolist()
-        self.pub.publish(self._encoder.encode(stamp.sec, stamp.nanosec, effort=out.effort))
+        self.pub.publish(out)
         contact = bool(res.contact.any())
         if contact != self._last_contact:
             self._last_contact = contact

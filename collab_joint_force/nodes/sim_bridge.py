@@ -41,8 +41,7 @@ from std_msgs.msg import Float64MultiArray
 import yaml
 
 from collab_joint_force import qos
-from collab_joint_force.conversions import (JointStateEncoder, MessageError, float_array,
-                                            sec_to_stamp)
+from collab_joint_force.conversions import MessageError, float_array, sec_to_stamp
 from collab_joint_force.core.environment import Disturbance, Surface
 from collab_joint_force.core.plant import EFFORT_SOURCES, FlexibleJointPlant, PlantConfig
 from collab_joint_force.core.plant import check_params as check_plant
@@ -187,7 +186,6 @@ class SimBridge(Node):
         self._wall_last: Optional[float] = None
         self._js = JointState()
         self._js.name = list(cfg['joint_names'])
-        self._encoder = JointStateEncoder(self._js.name, ('position', 'velocity', 'effort'))
         self._truth = JointState()
         self._truth.name = list(TRUTH_FIELDS)
         self._clock_msg = ClockMsg()
@@ -234,9 +232,7 @@ class SimBridge(Node):
         if self.clock_pub is not None:
             self._clock_msg.clock = js.header.stamp
             self.clock_pub.publish(self._clock_msg)
-        stamp = js.header.stamp     # serialized here: 1 us where rclpy takes 4
-        self.js_pub.publish(self._encoder.encode(stamp.sec, stamp.nanosec, js.position,
-                                                 js.velocity, js.effort))
+        self.js_pub.publish(js)
         if not self.truth_pub.get_subscription_count():
             return   # nobody listens (volatile: nobody could later): 1 us, not 20
         g = self.plant.truth()
