@@ -27,11 +27,13 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('collab_joint_force/config/*.yaml')),
+        ('share/' + package_name + '/config', glob('collab_joint_force/config/*.yaml')
+         + glob('collab_joint_force/config/*.xml')),
         ('share/' + package_name + '/eds', glob('collab_joint_force/drive/eds/*.eds')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ] + tree('msg_defs', 'msg_defs') + tree('collab_joint_force/scenarios/files', 'scenarios'),
-    package_data={package_name: ['config/*.yaml', 'scenarios/files/*.yaml', 'drive/eds/*.eds']},
+    package_data={package_name: ['config/*.yaml', 'config/*.xml', 'scenarios/files/*.yaml',
+                                 'drive/eds/*.eds']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='collab_joint_force maintainers',
@@ -49,6 +51,7 @@ setup(
             'drive_sim = collab_joint_force.drive.sim:main',
             'bag = collab_joint_force.bag.tool:main',
             'demo = collab_joint_force.demo:main',
+            'stack = collab_joint_force.nodes.stack:main',
         ],
     },
 )
