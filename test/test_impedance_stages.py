@@ -604,3 +604,16 @@ def test_recontact_keeps_the_estimate_near_what_was_learnt():
                y=np.zeros((4, 2)))
     estimator_update(p, st, cy, DT)
     np.testing.assert_allclose(st.est.k, [1200.0, 6000.0])
+
+
+def test_surface_velocity_switched_off_at_run_time_feeds_nothing_forward():
+    p, st = law(phase=[PHASE_CONTACT, PHASE_CONTACT], ve_dead=0.0, ve_noise_k=0.0)
+    st.since_onset = np.full(2, 10.0)
+    _lag_rates(st, np.array([0.02, 0.02]), np.zeros(2))
+    for _ in range(50):
+        surface_velocity(p, st, cycle(k_s=np.full(2, 600.0)), DT)
+    assert np.count_nonzero(st.ve_used) == 2
+    ctl = ImpedanceController(ImpedanceConfig(ve_ff=0.0), 2, link_length=L, side=SIDE)
+    cy = cycle(k_s=np.full(2, 600.0))
+    surface_velocity(ctl.consts, st, cy, DT)
+    assert cy.ve is None and not st.ve_used.any() and not st.ve.any()

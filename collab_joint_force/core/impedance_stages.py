@@ -282,9 +282,9 @@ def surface_velocity(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
     ``VE_NOISE_TAU``, scaled by the filter's ``a / (2 - a)``) removed: a still surface
     reads still, whatever the torque sensor's noise.  0 outside contact, and for
     ``est_open_time`` after the first onset (the stiffness is still being learnt from the
-    prior there: with ``rho`` far from 1 the estimate would be
-    the joint's own motion, fed back); from a later onset on, on the stiffness learnt in the
-    earlier contact, it is on at once (a surface coming back).
+    prior there: with ``rho`` far from 1 the estimate would be the joint's own motion, fed
+    back); from a later onset on, on the stiffness learnt in the earlier contact, it is on at
+    once (a surface coming back).
     ``ve_ff`` scales it (0: off, ``cy.ve = None``).  With ``k_s = k / rho`` this is ``(1 -
     rho) H x' + rho H x_e'``: fed forward (:func:`force_errors`, ``gains_and_reference``)
     it makes the contact loop's crossover ``k_s / B_s = k_design L^2 / B`` whatever the
@@ -297,6 +297,8 @@ def surface_velocity(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
     st.learnt = st.learnt | settled
     if c.ve_ff <= 0.0 or not p.scheduled:
         cy.ve = None
+        if np.count_nonzero(st.ve_used):      # switched off at run time: nothing fed forward
+            st.ve, st.ve_var, st.ve_used = np.zeros(p.n), np.zeros(p.n), np.zeros(p.n)
         return
     lag = st.lag
     raw = lag.yd[3] - lag.yd[0] / cy.k_s
