@@ -52,6 +52,12 @@ RAMP = (3000.0, 30000.0, 4.0)   # from, to [N/m], half-period [s]: up for 4 s, d
 RIPPLE_WINDOW = 2.0        # s at the end of a run
 
 
+def force_max(force: str) -> float:
+    """The largest desired force of a ``FORCES`` entry [Nm]."""
+    f = FORCES[force]
+    return float(f) if not isinstance(f, dict) else f['offset'] + f['amplitude']
+
+
 @dataclass(frozen=True)
 class Cell:
     """One point of the grid; ``stiffness`` is None on the ramp row."""
@@ -73,8 +79,7 @@ class Cell:
 
     @property
     def fd_max(self) -> float:
-        f = FORCES[self.force]
-        return float(f) if not isinstance(f, dict) else f['offset'] + f['amplitude']
+        return force_max(self.force)
 
     @property
     def duration(self) -> float:

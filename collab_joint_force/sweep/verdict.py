@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from typing import Any, Dict, List, Optional, Tuple
 
-from collab_joint_force.sweep.grid import Cell, FORCES
+from collab_joint_force.sweep.grid import Cell, force_max as fd_max
 
 RATIO_ALL = 1.0
 RATIO_MOST = 0.5
@@ -33,11 +33,6 @@ ONSET_K_MAX = 30000.0
 
 def _v(x: Any) -> float:
     return float(x) if isinstance(x, (int, float)) and x is not None else math.nan
-
-
-def fd_max(force: str) -> float:
-    f = FORCES[force]
-    return float(f) if not isinstance(f, dict) else f['offset'] + f['amplitude']
 
 
 def stable(metrics: Dict[str, Any], info: Dict[str, Any], force: str) -> Tuple[bool, str]:
