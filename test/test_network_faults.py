@@ -15,7 +15,8 @@ Faults (loss on the observer's and the controller's links, input and output):
   than the DDS participant lease: the watchdogs hold the joint (the controller's status says
   stale, or the bridge reports the stale command and its servo holds one command), the contact
   force never exceeds Fd + ``FORCE_MARGIN``, and an Fd step given when the link is back is
-  tracked within ``RECOVERY_BOUND``.
+  tracked within ``RECOVERY_BOUND`` (plus ``REDISCOVERY`` after the cut beyond the lease: the
+  peers meet again at Fast DDS's next participant announcement).
 * Over the whole run, including the approach: no NaN or infinity in the ground truth or the
   controller status, the contact force below Fd + ``FORCE_MARGIN``.
 
@@ -49,6 +50,11 @@ RECOVERY_BOUND = 3.0        # link back -> tracking again within this [s]
 MEASURE = 10.0              # length of the loss / no-loss measurement windows [s]
 FAULT = 4.0                 # length of the 50 % loss and of each cut [s]
 LONG_CUT = 25.0             # a cut longer than the DDS participant lease (20 s) [s]
+# Fast DDS's participant announcement period (leaseDuration_announcementperiod, 3 s): after a
+# cut beyond the lease the peers have forgotten each other and meet again only at the next
+# announcement, so that recovery may take this much longer (measured: 3.27 s, the shorter
+# cuts 0.45-0.65 s) [s]
+REDISCOVERY = 3.0
 LOSSY = ('obs', 'ctl')      # hosts whose links lose packets
 SURFACE = ['-p', 'surface_position:=0.02', '-p', 'surface_stiffness:=10000.0']
 
@@ -326,7 +332,8 @@ def test_lossy_network(tmp_path: pathlib.Path) -> None:
         # -- faults: the watchdogs hold; recovery = tracking a new desired force given when
         # the link comes back
         def fault(name: str, start: Callable[[], None], stop: Callable[[], None],
-                  holds: Callable[[float, float], bool], duration: float = FAULT) -> None:
+                  holds: Callable[[float, float], bool], duration: float = FAULT,
+                  bound: float = RECOVERY_BOUND) -> None:
             ta = time.time()
             start()
             time.sleep(duration)
@@ -341,7 +348,7 @@ def test_lossy_network(tmp_path: pathlib.Path) -> None:
                           f'step after the link is back tracked after {back:.2f} s')
             assert holds(ta, tb), f'{name}: no watchdog held the joint\n' + '\n'.join(report)
             assert peak < FD + FORCE_MARGIN, '\n'.join(report)
-            assert back <= RECOVERY_BOUND, '\n'.join(report)
+            assert back <= bound, '\n'.join(report)
 
         def controller_held(ta: float, tb: float) -> bool:
             return 1.0 in rec.stale(ta, tb + 0.2)
@@ -361,7 +368,8 @@ def test_lossy_network(tmp_path: pathlib.Path) -> None:
         # longer than the DDS participant lease (Fast DDS: 20 s): the peers forget each other
         # and must rediscover when the link is back
         fault('controller link cut beyond the DDS lease', lambda: lab.set_link('ctl', False),
-              lambda: lab.set_link('ctl', True), bridge_held, LONG_CUT)
+              lambda: lab.set_link('ctl', True), bridge_held, LONG_CUT,
+              RECOVERY_BOUND + REDISCOVERY)
 
         rec.read()
         peak = max(rec.forces(0.0))
