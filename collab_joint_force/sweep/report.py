@@ -14,7 +14,7 @@ import pathlib
 from typing import Any, Dict, List, Optional
 
 from collab_joint_force.sweep.grid import APPROACH, FORCES, MOTIONS, STIFFNESS
-from collab_joint_force.sweep.run import finite
+from collab_joint_force.scenarios.score import clean
 from collab_joint_force.sweep.verdict import judge_cell, targets
 
 WORST = 12
@@ -27,10 +27,10 @@ def document(results: List[Dict[str, Any]], command: str,
     for r in results:
         v = judge_cell(r)
         cells.append({'cell': r['cell'], 'wall_s': round(r['wall_s'], 3),
-                      'metrics': {law: {k: finite(x) for k, x in m.items()}
+                      'metrics': {law: {k: clean(x) for k, x in m.items()}
                                   for law, m in r['metrics'].items()},
                       'info': r['info'],
-                      'verdict': {k: (finite(x) if isinstance(x, float) else x)
+                      'verdict': {k: (clean(x) if isinstance(x, float) else x)
                                   for k, x in v.items()}})
     return {'command': command, 'cells': cells, 'targets': targets(results),
             'versions': versions or {}}

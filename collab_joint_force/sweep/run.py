@@ -7,7 +7,6 @@ worker pool of spawned processes runs ``jobs`` cells at once.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import math
 import multiprocessing as mp
 import time
 from typing import Any, Callable, Dict, List, Optional
@@ -58,8 +57,3 @@ def run_cells(cells: List[Cell], jobs: int = 1,
             if progress:
                 progress(done, len(cells), time.monotonic() - t0)
     return [r for r in out if r is not None]
-
-
-def finite(v: Any) -> Optional[float]:
-    """A metric as a JSON number (None for nan/inf)."""
-    return float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None

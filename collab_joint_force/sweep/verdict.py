@@ -32,7 +32,7 @@ ONSET_K_MAX = 30000.0
 
 
 def _v(x: Any) -> float:
-    return float(x) if isinstance(x, (int, float)) and x is not None else math.nan
+    return float(x) if isinstance(x, (int, float)) else math.nan
 
 
 def stable(metrics: Dict[str, Any], info: Dict[str, Any], force: str) -> Tuple[bool, str]:
