@@ -539,12 +539,12 @@ def test_surface_velocity_is_link_rate_minus_force_rate_over_k_once_settled():
     k_s = np.array([600.0, 600.0])
     _lag_rates(st, np.array([0.02, 0.02]), np.array([6.0, 0.0]))
     st.since_onset = np.array([0.0, c.est_open_time + 0.1])   # joint 0 is still settling
-    cy = cycle(k_s=k_s)
+    cy = cycle(n_free=0, k_s=k_s)
     surface_velocity(p, st, cy, DT)
     a = DT / (c.ve_tau + DT)
     np.testing.assert_allclose(cy.ve, [0.0, a * 0.02], rtol=1e-12)
     for _ in range(400):
-        surface_velocity(p, st, cy := cycle(k_s=k_s), DT)
+        surface_velocity(p, st, cy := cycle(n_free=0, k_s=k_s), DT)
     # joint 1: the link moves 0.02 rad/s with no force change: the surface moves with it
     np.testing.assert_allclose(cy.ve[1], 0.02, rtol=1e-6)
     assert st.learnt[0] and st.learnt[1]                   # both contacts have lasted
@@ -557,15 +557,15 @@ def test_surface_velocity_dead_band_rate_limit_and_release():
     k_s = np.full(2, 600.0)
     st.since_onset = np.full(2, 10.0)
     _lag_rates(st, np.array([0.002, 0.05]), np.zeros(2))
-    cy = cycle(k_s=k_s)
+    cy = cycle(n_free=0, k_s=k_s)
     surface_velocity(p, st, cy, DT)
     assert st.ve[1] == pytest.approx(0.4 * DT)              # slew-limited
     for _ in range(400):
-        surface_velocity(p, st, cy := cycle(k_s=k_s), DT)
+        surface_velocity(p, st, cy := cycle(n_free=0, k_s=k_s), DT)
     assert cy.ve[0] == 0.0                                  # 2 mm/s-ish: inside the band
     assert cy.ve[1] == pytest.approx(0.05 - 0.003, rel=1e-6)
     st.set_phase(np.array([PHASE_RELEASE, PHASE_FREE], dtype=np.int8))
-    surface_velocity(p, st, cy := cycle(k_s=k_s), DT)
+    surface_velocity(p, st, cy := cycle(n_free=1, k_s=k_s), DT)
     np.testing.assert_array_equal(cy.ve, 0.0)
     np.testing.assert_array_equal(st.ve, 0.0)
 
@@ -579,7 +579,7 @@ def test_surface_velocity_noise_widens_the_dead_band():
     out = []
     for _ in range(2000):                                   # zero-mean noise on joint 0
         _lag_rates(st, np.array([0.02 * rng.standard_normal(), 0.0]), np.zeros(2))
-        surface_velocity(p, st, cy := cycle(k_s=k_s), DT)
+        surface_velocity(p, st, cy := cycle(n_free=0, k_s=k_s), DT)
         out.append(cy.ve[0])
     assert np.mean(np.abs(out[500:])) < 1e-3 * 0.02         # noise is not motion
     assert st.ve_var[0] > 0.0 and st.ve_var[1] == 0.0
@@ -588,7 +588,7 @@ def test_surface_velocity_noise_widens_the_dead_band():
 def test_surface_velocity_off_and_for_the_constant_law():
     for kw in ({'ve_ff': 0.0}, {'law': 'constant', 'lag_comp': 'none', 'k_env_max': 1.0e4}):
         p, st = law(phase=[PHASE_CONTACT, PHASE_CONTACT], **kw)
-        cy = cycle(k_s=np.full(2, 600.0))
+        cy = cycle(n_free=0, k_s=np.full(2, 600.0))
         surface_velocity(p, st, cy, DT)
         assert cy.ve is None
 
@@ -611,9 +611,19 @@ def test_surface_velocity_switched_off_at_run_time_feeds_nothing_forward():
     st.since_onset = np.full(2, 10.0)
     _lag_rates(st, np.array([0.02, 0.02]), np.zeros(2))
     for _ in range(50):
-        surface_velocity(p, st, cycle(k_s=np.full(2, 600.0)), DT)
+        surface_velocity(p, st, cycle(n_free=0, k_s=np.full(2, 600.0)), DT)
     assert np.count_nonzero(st.ve_used) == 2
     ctl = ImpedanceController(ImpedanceConfig(ve_ff=0.0), 2, link_length=L, side=SIDE)
-    cy = cycle(k_s=np.full(2, 600.0))
+    cy = cycle(n_free=0, k_s=np.full(2, 600.0))
     surface_velocity(ctl.consts, st, cy, DT)
     assert cy.ve is None and not st.ve_used.any() and not st.ve.any()
+
+
+def test_surface_velocity_skips_free_motion():
+    p, st = law(phase=[PHASE_FREE, PHASE_FREE])
+    st.since_onset = np.full(2, 0.3)
+    _lag_rates(st, np.array([0.02, 0.02]), np.zeros(2))
+    cy = cycle(n_free=2, k_s=np.full(2, 600.0))
+    surface_velocity(p, st, cy, DT)
+    assert cy.ve is None and not st.ve.any()
+    np.testing.assert_array_equal(st.since_onset, 0.3)     # contact time only

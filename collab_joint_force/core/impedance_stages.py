@@ -292,13 +292,18 @@ def surface_velocity(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
     of being corrected after the fact.
     """
     c = p.cfg
+    if cy.n_free == p.n or c.ve_ff <= 0.0 or not p.scheduled:
+        # every joint free (the approach, the hot path of free motion), or switched off:
+        # nothing is fed forward and nothing to estimate (the timers count contact time)
+        cy.ve = None
+        if np.count_nonzero(st.ve_used):
+            st.ve, st.ve_var, st.ve_used = np.zeros(p.n), np.zeros(p.n), np.zeros(p.n)
+        if cy.n_free == p.n:
+            return
     st.since_onset = st.since_onset + dt
     settled = st.in_contact & (st.since_onset > c.est_open_time)
     st.learnt = st.learnt | settled
     if c.ve_ff <= 0.0 or not p.scheduled:
-        cy.ve = None
-        if np.count_nonzero(st.ve_used):      # switched off at run time: nothing fed forward
-            st.ve, st.ve_var, st.ve_used = np.zeros(p.n), np.zeros(p.n), np.zeros(p.n)
         return
     lag = st.lag
     raw = lag.yd[3] - lag.yd[0] / cy.k_s

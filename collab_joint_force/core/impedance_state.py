@@ -100,7 +100,7 @@ class ImpedanceState:
     velocity: ``ve`` the estimate [rad/s, +side], 0 outside contact, ``ve_var`` the variance
     of its input about it [(rad/s)^2], ``ve_used`` what was fed forward last cycle,
     ``since_onset`` the
-    time since the last onset [s].  Guarded approach:
+    time since the last onset, not counted while every joint is free [s].  Guarded approach:
     ``approach`` the speed limit in force per joint (0: none), ``guarding`` any.
     """
 
