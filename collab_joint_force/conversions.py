@@ -7,7 +7,6 @@ bad message never reaches an estimate or a command.
 
 from __future__ import annotations
 
-import math
 import struct
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
@@ -156,11 +155,6 @@ def fill_joint_state(msg: Any, t: float, names: Sequence[str], position: Sequenc
     return msg
 
 
-def all_finite(values: Sequence[float]) -> bool:
-    """True when every value is a finite number."""
-    return all(math.isfinite(v) for v in values)
-
-
 #: How the nodes turn a received JointState into Python: ``cdr`` = a raw subscription decoded by
 #: :func:`decode_joint_state` (3 us), ``rclpy`` = rclpy's message object (15-25 us: it runs the
 #: generated Python constructors and setters of JointState, Header and Time).
@@ -189,7 +183,10 @@ class Header:
 
 
 class JointStateView:
-    """A decoded sensor_msgs/JointState: the attributes the nodes read (arrays as tuples)."""
+    """A decoded sensor_msgs/JointState: the attributes the nodes read (arrays as tuples).
+
+    What :func:`decode_joint_state` returns, whatever the encapsulation.
+    """
 
     __slots__ = ('header', 'name', 'position', 'velocity', 'effort')
 
@@ -199,8 +196,10 @@ class JointStateView:
         self.position, self.velocity, self.effort = position, velocity, effort
 
 
-def _align(pos: int, n: int) -> int:
-    return pos + (-(pos - 4) % n)          # CDR aligns from the end of the 4-byte header
+def cdr_align(pos: int, n: int) -> int:
+    """``pos`` rounded up to a multiple of ``n`` counted from the end of the 4-byte CDR
+    encapsulation header (where XCDR1 alignment starts)."""
+    return pos + (-(pos - 4) % n)
 
 
 Floats = Tuple[float, ...]
@@ -210,30 +209,29 @@ def parse_joint_state_cdr(data: bytes) -> Tuple[int, int, str, List[str], Floats
                                                 Floats]:
     """Little-endian plain CDR of a sensor_msgs/JointState -> ``(sec, nanosec, frame_id,
     names, position, velocity, effort)``, the values rclpy's ``deserialize_message`` gives
-    (arrays as tuples). The one JointState decoder of the package: the nodes' raw
-    subscriptions (:func:`decode_joint_state`) and the bag code (``bag.cdr``) use it.
-    Malformed or truncated data raises :class:`MessageError` (a ``ValueError``).
+    (arrays as tuples): the parsing step of :func:`decode_joint_state`, which everything
+    else calls. Malformed or truncated data raises :class:`MessageError` (a ``ValueError``).
     """
     unpack = _U32.unpack_from
     try:
         sec, nanosec, n = _HEAD.unpack_from(data, 4)
         frame_id = data[16:15 + n].decode('utf-8') if n else ''
-        pos = _align(16 + n, 4)
+        pos = cdr_align(16 + n, 4)
         (count,) = unpack(data, pos)
         pos += 4
         names = []
         for _ in range(count):
-            pos = _align(pos, 4)
+            pos = cdr_align(pos, 4)
             (n,) = unpack(data, pos)
             names.append(data[pos + 4:pos + 3 + n].decode('utf-8'))
             pos += 4 + n
         arrays: List[Floats] = []
         for _ in range(3):
-            pos = _align(pos, 4)
+            pos = cdr_align(pos, 4)
             (n,) = unpack(data, pos)
             pos += 4
             if n:
-                pos = _align(pos, 8)
+                pos = cdr_align(pos, 8)
                 arrays.append(struct.unpack_from(f'<{n}d', data, pos))
                 pos += 8 * n
             else:
@@ -255,20 +253,20 @@ class _Layout:
     def __init__(self, data: bytes, frame_id: str, names: List[str],
                  counts: Tuple[int, int, int]) -> None:
         pos = 16 + _U32.unpack_from(data, 12)[0]       # end of the frame id (with its NUL)
-        pos = _align(pos, 4) + 4                        # the names' count
+        pos = cdr_align(pos, 4) + 4                        # the names' count
         for _ in names:
-            pos = _align(pos, 4)
+            pos = cdr_align(pos, 4)
             pos += 4 + _U32.unpack_from(data, pos)[0]
         self.size, self.region = len(data), bytes(data[12:pos])
         fmt, at, self.count_at = ['<iI', f'{pos - 12}x'], pos, []
         index = 2
         for n in counts:
-            start = _align(at, 4)
+            start = cdr_align(at, 4)
             fmt.append(f'{start - at}xI')
             self.count_at.append(index)
             at, index = start + 4, index + 1
             if n:
-                start = _align(at, 8)
+                start = cdr_align(at, 8)
                 fmt.append(f'{start - at}x{n}d')
                 at, index = start + 8 * n, index + n
         self.struct = struct.Struct(''.join(fmt))
@@ -289,20 +287,21 @@ class _Layout:
 _LAYOUTS: Dict[int, _Layout] = {}     # by message size: one publisher's samples share one
 
 
-def decode_joint_state(data: bytes) -> Any:
-    """Serialized sensor_msgs/JointState (as a raw subscription hands it) -> its fields.
+def decode_joint_state(data: bytes) -> JointStateView:
+    """Serialized sensor_msgs/JointState -> a :class:`JointStateView` (arrays as tuples).
 
-    Little-endian plain CDR (what Fast DDS and Cyclone DDS send) is decoded here
+    The package's one JointState decoder: the nodes' raw subscriptions and the offline path
+    (``bag``) both call it, so a message reads the same live and in a replay. Little-endian
+    plain CDR (what Fast DDS and Cyclone DDS send and bags hold) is decoded here
     (:func:`parse_joint_state_cdr`), the same values as rclpy's ``deserialize_message``; any
-    other encapsulation goes to rclpy. Malformed data raises :class:`MessageError`.
+    other encapsulation (big endian) goes to rclpy, and its message is returned as a view
+    too. Data that cannot be read raises :class:`MessageError` (a ``ValueError``).
     A message of the same layout as an earlier one of its size (the same frame id, names and
     array lengths: every sample of a publisher) takes :class:`_Layout`'s one-unpack path,
     1.5 us instead of 4.5.
     """
     if data[:2] != b'\x00\x01':
-        from rclpy.serialization import deserialize_message
-        from sensor_msgs.msg import JointState
-        return deserialize_message(data, JointState)
+        return _decode_by_rclpy(data)
     layout = _LAYOUTS.get(len(data))
     if layout is not None:
         view = layout.decode(data)
@@ -315,6 +314,20 @@ def decode_joint_state(data: bytes) -> Any:
     _LAYOUTS[len(data)] = _Layout(data, frame_id, names, counts)
     return JointStateView(Header(Stamp(sec, nanosec), frame_id), names, position, velocity,
                           effort)
+
+
+def _decode_by_rclpy(data: bytes) -> JointStateView:
+    """Any JointState encapsulation through rclpy (imported only then)."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    try:
+        m = deserialize_message(data, JointState)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises several kinds on garbage
+        raise MessageError(f'undecodable JointState ({len(data)} bytes): {exc}') from None
+    stamp = m.header.stamp
+    return JointStateView(Header(Stamp(stamp.sec, stamp.nanosec), m.header.frame_id),
+                          list(m.name), tuple(m.position), tuple(m.velocity),
+                          tuple(m.effort))
 
 
 def stamp_key(stamp: Any) -> int:

@@ -22,6 +22,7 @@ from collab_joint_force.bag.metadata import (adapt_offer_to_recorded_offers,
                                              parse_metadata, parse_qos, qos_dict, qos_yaml)
 from collab_joint_force.bag.storage import Bag, BagError, BagWriter
 from collab_joint_force.bag.tool import main as tool_main
+from collab_joint_force.conversions import decode_joint_state
 
 T0 = 1_797_285_062_589_468_135
 FIXTURES = ('bag_with_topics_and_service_events', 'cdr_test', 'only_topics', 'talker')
@@ -360,9 +361,9 @@ def test_cdr_encoders_match_rosbags() -> None:
                                         np.array([]), np.array(eff)),
                                      'sensor_msgs/msg/JointState'))
         assert cdr.encode_joint_state((5, 7), names, pos, [], eff, frame) == ref
-        view = cdr.decode_joint_state(ref)
-        assert (view.name, view.position, view.effort, view.header.frame_id) == (
-            names, pos, eff, frame)
+        view = decode_joint_state(ref)
+        assert (view.name, list(view.position), list(view.effort),
+                view.header.frame_id) == (names, pos, eff, frame)
     assert cdr.encode_bool(True) == bytes(ts.serialize_cdr(ts.types['std_msgs/msg/Bool'](True),
                                                            'std_msgs/msg/Bool'))
 

@@ -29,6 +29,7 @@ from collab_joint_force.bag.metadata import qos_dict
 from collab_joint_force.bag.reprocess import ObserverStage, reprocess, stage_params
 from collab_joint_force.bag.storage import Bag, BagWriter
 from collab_joint_force.bag.tool import main as tool_main
+from collab_joint_force.conversions import decode_joint_state
 from collab_joint_force.core.contact import ContactParams
 from collab_joint_force.core.dynamics import SingleJoint, TwoLinkPlanar
 from collab_joint_force.core.observer import MomentumObserver, ObserverParams, STATUSES
@@ -179,7 +180,7 @@ def test_batch_joint_state_decode_and_encode() -> None:
     match, sec, nsec, arrays = cdr.decode_joint_states(rows, layout)
     assert match.tolist() == [i not in (7, 9) for i in range(50)]
     for i, m in enumerate(msgs):
-        one = cdr.decode_joint_state(m)
+        one = decode_joint_state(m)
         if match[i]:
             assert (sec[i], nsec[i]) == (one.header.stamp.sec, one.header.stamp.nanosec)
             for got, want in zip(arrays, (one.position, one.velocity, one.effort)):
@@ -397,7 +398,7 @@ def test_recomputed_estimates_take_the_live_places(tmp_path: pathlib.Path) -> No
         assert filecmp.cmp(outs[0] / f, outs[1] / f, shallow=False)
     got = {}
     for m in Bag(str(outs[0])).messages(['/external_torque']):
-        st = cdr.decode_joint_state(m.data).header.stamp
+        st = decode_joint_state(m.data).header.stamp
         got[st.sec * 10 ** 9 + st.nanosec] = m.log_time
     assert len(got) == n
     assert all(got[t] == when for t, when in live.items())
@@ -542,7 +543,7 @@ def test_controller_stage_equals_the_live_closed_loop(context: object, executor:
     executor.remove_node(bridge)
     spin_until(executor, lambda: False, 0.3)
     rec.close()
-    status = [cdr.decode_joint_state(d) for d in
+    status = [decode_joint_state(d) for d in
               _messages(tmp_path / 'live', f'{ns}/impedance_controller/status')]
     fd_eff = [s.position[2] for s in status if 1.35 < s.header.stamp.nanosec * 1e-9 +
               s.header.stamp.sec < 1.5]

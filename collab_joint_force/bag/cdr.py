@@ -3,9 +3,10 @@
 ``rclpy.serialization.serialize_message`` returns a buffer longer than the message, with
 uninitialised padding at the end (``docs/bags.md``, "Serialized bytes"), which strict readers
 (rosbags) refuse; these encoders produce exactly the bytes a DDS writer puts on the wire
-(checked against rosbags' serializer and a raw subscription in the tests). The decoder is a
-fast path for ``sensor_msgs/msg/JointState`` that yields the same values as
-``deserialize_message``.
+(checked against rosbags' serializer and a raw subscription in the tests). One JointState is
+decoded by :func:`collab_joint_force.conversions.decode_joint_state`, the package's one
+decoder (the nodes' too); here are the batch decoder of a run of equal-layout JointStates
+(:func:`decode_joint_states`, the same values) and the decoders of the std_msgs types.
 """
 
 from __future__ import annotations
@@ -15,35 +16,11 @@ from typing import List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
-from collab_joint_force.conversions import parse_joint_state_cdr
+from collab_joint_force.conversions import cdr_align
 
 CDR_LE = b'\x00\x01\x00\x00'
 _U32 = struct.Struct('<I')
 _TIME = struct.Struct('<iI')
-
-
-class Stamp(NamedTuple):
-    """builtin_interfaces/Time."""
-
-    sec: int
-    nanosec: int
-
-
-class Header(NamedTuple):
-    """std_msgs/Header."""
-
-    stamp: Stamp
-    frame_id: str
-
-
-class JointStateView(NamedTuple):
-    """The fields of a sensor_msgs/JointState, duck-typed for ``joint_state_arrays``."""
-
-    header: Header
-    name: List[str]
-    position: List[float]
-    velocity: List[float]
-    effort: List[float]
 
 
 def _pad(buf: bytearray, align: int) -> None:
@@ -98,24 +75,6 @@ def encode_float64_array(values: Sequence[float]) -> bytes:
     return bytes(buf)
 
 
-def _aligned(pos: int, n: int) -> int:
-    rem = (pos - 4) % n
-    return pos + n - rem if rem else pos
-
-
-def decode_joint_state(data: bytes) -> JointStateView:
-    """CDR bytes of a sensor_msgs/msg/JointState -> its fields; ValueError when malformed.
-
-    Arrays come back as lists of floats, the values ``deserialize_message`` gives. The
-    decoding is ``conversions.parse_joint_state_cdr``, the nodes' own.
-    """
-    if data[:2] != b'\x00\x01':
-        raise ValueError('not little-endian CDR')
-    sec, nanosec, frame_id, names, position, velocity, effort = parse_joint_state_cdr(data)
-    return JointStateView(Header(Stamp(sec, nanosec), frame_id), names, list(position),
-                          list(velocity), list(effort))
-
-
 # ------------------------------------------------------------------------------- batches
 class JointStateLayout(NamedTuple):
     """Where the fields of a JointState sit when names, frame_id and array sizes are fixed.
@@ -145,25 +104,25 @@ def joint_state_layout(data: bytes) -> Optional['JointStateLayout']:
         pos = 16 + n
         fixed += range(16, pos)
         frame_id = data[16:pos - 1].decode('utf-8')
-        pos = _aligned(pos, 4)
+        pos = cdr_align(pos, 4)
         (count,) = unpack('<I', data, pos)
         fixed += range(pos, pos + 4)
         pos += 4
         names = []
         for _ in range(count):
-            pos = _aligned(pos, 4)
+            pos = cdr_align(pos, 4)
             (n,) = unpack('<I', data, pos)
             names.append(data[pos + 4:pos + 3 + n].decode('utf-8'))
             fixed += range(pos, pos + 4 + n)
             pos += 4 + n
         fields = []
         for _ in range(3):
-            pos = _aligned(pos, 4)
+            pos = cdr_align(pos, 4)
             (n,) = unpack('<I', data, pos)
             fixed += range(pos, pos + 4)
             pos += 4
             if n:
-                pos = _aligned(pos, 8)
+                pos = cdr_align(pos, 8)
             fields.append((pos, n))
             pos += 8 * n
     except (struct.error, UnicodeDecodeError):
@@ -181,7 +140,7 @@ def decode_joint_states(rows: np.ndarray, layout: JointStateLayout
 
     ``match`` (k,) bool: the row has ``layout`` (same names, frame_id and sizes); the other
     columns are meaningful only there. Arrays are (k, count) float64, the values
-    :func:`decode_joint_state` gives.
+    :func:`collab_joint_force.conversions.decode_joint_state` gives.
     """
     k = rows.shape[0]
     fixed = layout.fixed
@@ -234,15 +193,15 @@ def decode_float64_array(data: bytes) -> Float64ArrayView:
         (dims,) = unpack('<I', data, 4)
         pos = 8
         for _ in range(dims):
-            pos = _aligned(pos, 4)
+            pos = cdr_align(pos, 4)
             (n,) = unpack('<I', data, pos)
-            pos = _aligned(pos + 4 + n, 4) + 8            # label, size, stride
-        pos = _aligned(pos, 4) + 4                        # data_offset
+            pos = cdr_align(pos + 4 + n, 4) + 8            # label, size, stride
+        pos = cdr_align(pos, 4) + 4                        # data_offset
         (n,) = unpack('<I', data, pos)
         pos += 4
         values: List[float] = []
         if n:
-            pos = _aligned(pos, 8)
+            pos = cdr_align(pos, 8)
             values = list(unpack(f'<{n}d', data, pos))
             pos += 8 * n
     except struct.error as exc:

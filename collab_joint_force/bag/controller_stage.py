@@ -32,10 +32,11 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from collab_joint_force.control_cycle import ControlCycle, status_table
+from collab_joint_force.conversions import decode_joint_state
 
 from . import cdr
 from .metadata import qos_dict
-from .stages import decode_js, Emitted, node_config
+from .stage_base import Emitted, node_config
 
 
 class ControllerStage:
@@ -97,7 +98,7 @@ class ControllerStage:
     def _on_joint_state(self, data: bytes) -> None:
         from collab_joint_force.conversions import joint_state_arrays, MessageError, stamp_key
         try:
-            msg = decode_js(data)
+            msg = decode_joint_state(data)
             t, q, qd, _ = joint_state_arrays(msg, self.matcher, need=('position',))
         except MessageError:
             self.rejected += 1
@@ -107,7 +108,7 @@ class ControllerStage:
     def _on_estimate(self, data: bytes) -> None:
         from collab_joint_force.conversions import estimate_array, MessageError, stamp_key
         try:
-            msg = decode_js(data)
+            msg = decode_joint_state(data)
             tau = estimate_array(msg, self.et_matcher)
         except MessageError:
             self.rejected += 1

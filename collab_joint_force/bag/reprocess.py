@@ -42,9 +42,11 @@ import os
 import time
 from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
+from collab_joint_force.conversions import decode_joint_state
+
 from .batch import read_runs, Rows, write_rows
 from .controller_stage import ControllerStage
-from .stages import decode_js, Emitted, node_config, ObserverStage  # noqa: F401
+from .observer_stage import ObserverStage
 from .storage import Bag, BagWriter
 
 #: Stage name -> class(params, namespace), with ``schema()`` and ``node`` (its node's name).
@@ -132,7 +134,7 @@ class _Retimer:
     def stamp(data: bytes) -> Optional[int]:
         """A JointState's stamp [ns], None when it cannot be read."""
         try:
-            st = decode_js(data).header.stamp
+            st = decode_joint_state(data).header.stamp
         except ValueError:
             return None
         return st.sec * 1_000_000_000 + st.nanosec

@@ -47,7 +47,7 @@ class OfflineRun:
 
 
 def _configs(sc: Scenario, variant: str) -> Dict[str, Dict[str, Any]]:
-    from collab_joint_force.bag.stages import node_config
+    from collab_joint_force.bag.stage_base import node_config
     from collab_joint_force.nodes import impedance_controller, observer, sim_bridge
     params = sc.node_params(variant)
     mods = {'sim_bridge': sim_bridge, 'observer': observer,

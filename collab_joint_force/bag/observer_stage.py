@@ -1,4 +1,4 @@
-"""The stages of the offline path (:mod:`.reprocess`) and what they share.
+"""The ``observer`` stage of the offline path (:mod:`.reprocess`).
 
 :class:`ObserverStage` is the live ``observer`` node's message path without the node: the same
 schema and validation (``nodes.observer.SCHEMA`` / ``validate``), the same core construction
@@ -13,60 +13,16 @@ does the same for a run of messages: one numpy decode per layout
 
 from __future__ import annotations
 
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
+
+from collab_joint_force.conversions import decode_joint_state
 
 from . import cdr
 from .batch import Rows
 from .metadata import qos_dict
-
-Emitted = Tuple[str, int, bytes]          # (topic, log_time [ns], CDR bytes)
-
-
-def node_config(schema: Sequence[Any], validate: Callable[[Dict[str, Any]], List[str]],
-                overrides: Dict[str, Any]) -> Dict[str, Any]:
-    """A node's configuration from its schema defaults and ``overrides``; ValueError if bad."""
-    from collab_joint_force.params import check_value, defaults
-    cfg = defaults(schema)
-    specs = {p.name: p for p in schema}
-    reasons = []
-    for name, value in overrides.items():
-        spec = specs.get(name)
-        if spec is None:
-            reasons.append(f'unknown parameter {name}')
-            continue
-        if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        reason = check_value(spec, value)
-        if reason:
-            reasons.append(reason)
-        else:
-            cfg[name] = list(value) if spec.kind is list else value
-    if not reasons:
-        reasons = validate(dict(cfg))
-    if reasons:
-        raise ValueError('; '.join(reasons))
-    return cfg
-
-
-def slow_decode_joint_state(data: bytes) -> Any:
-    """Any JointState CDR (big endian too) through rclpy."""
-    from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import JointState
-    return deserialize_message(data, JointState)
-
-
-def decode_js(data: bytes) -> Any:
-    """A JointState as the nodes decode it (``conversions.decode_joint_state``): little-endian
-    CDR by the fast decoder, anything else by rclpy; MessageError when it cannot be read."""
-    from collab_joint_force.conversions import MessageError
-    if data[:2] == b'\x00\x01':
-        return cdr.decode_joint_state(data)    # MessageError (a ValueError) if malformed
-    try:
-        return slow_decode_joint_state(data)
-    except Exception as exc:  # noqa: BLE001 - rclpy raises several kinds on garbage
-        raise MessageError(f'undecodable JointState ({len(data)} bytes): {exc}') from None
+from .stage_base import Emitted, node_config
 
 
 def _limits() -> np.ndarray:
@@ -118,7 +74,7 @@ class ObserverStage:
         from collab_joint_force.conversions import joint_state_arrays, MessageError
         self.received += 1
         try:
-            msg = decode_js(data)
+            msg = decode_joint_state(data)
             t, q, qd, tau = joint_state_arrays(msg, self.matcher)
         except MessageError:
             self.rejected += 1
@@ -184,7 +140,7 @@ class ObserverStage:
             arrays[:, idx] = a[:, ok]
         for i in np.flatnonzero(slow).tolist():
             try:
-                msg = decode_js(datas[i])
+                msg = decode_joint_state(datas[i])
                 t[i], q, qd, tau = joint_state_arrays(msg, self.matcher)
             except MessageError:
                 continue
