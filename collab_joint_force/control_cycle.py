@@ -2,33 +2,56 @@
 
 No rclpy: the node (:mod:`collab_joint_force.nodes.impedance_controller`) and the bag's
 controller stage (:mod:`collab_joint_force.bag.controller_stage`) decode their messages, then
-hand the values to one :class:`ControlCycle`, so the two cannot drift apart:
+hand the values to one :class:`ControlCycle`, so the two cannot drift apart. These rules are
+written here once; the node and the stage point to this list:
 
 * one cycle per (``joint_states``, ``external_torque``) pair with the same stamp, taken when the
   second of the two arrives (the last 8 of each are kept); a stamp not after the previous
   cycle's is dropped; the first joint state resets the core and is the reference until a
   ``reference_position`` arrives; the first cycle (dt = 0) repeats the reset command;
-* ``dt`` = stamp difference; ``desired_force`` = the latest accepted one (negative: refused;
-  above ``fd_max``: clamped), replaced by zero once older than ``desired_force_timeout`` on the
-  caller's clock; ``reference_position`` = the latest, clipped to [q_min, q_max];
+* ``dt`` = stamp difference; ``contact`` = the latest ``contact`` flag, on every joint;
+  ``desired_force`` = the latest accepted one (negative: refused; above ``fd_max``: clamped),
+  replaced by zero once older than ``desired_force_timeout`` on the caller's clock (the node's
+  clock live, the bag's log time offline); ``reference_position`` = the latest, clipped to
+  [q_min, q_max];
 * stamp watchdog: a joint state more than ``watchdog_timeout`` after the newest estimate holds
   the command (``core.hold``) until the inputs are back; after a gap of the estimates longer
   than ``restart_gap`` (stamp time: an observer restarted, which starts from r = 0 and needs
   ~0.13 s at Ka = 2000 to settle) it keeps holding until ``resume_settle`` has passed, after a
   shorter one (a late or lost message of a running observer) it resumes at once.
 
-Outputs go through ``publish(q_cmd, status, stamp_ns)``; rejections through
-``reject(reason)``; hold / resume transitions through ``transition(level, text)``.
+Outputs go through ``publish(q_cmd, status, stamp_ns)`` (one per cycle or hold); rejections
+through ``reject(reason)``; hold / resume transitions through ``transition(level, text)``.
+The cycle uses the controller core only through :class:`ControllerCore`.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Dict, Mapping, Optional
+from typing import Any, Callable, Dict, Mapping, Optional, Protocol, Tuple
 
 import numpy as np
 
 Publish = Callable[[np.ndarray, Any, Optional[int]], None]
+
+
+class ControllerCore(Protocol):
+    """What :class:`ControlCycle` uses of its core
+    (:class:`~collab_joint_force.core.impedance.ImpedanceController`): no private state."""
+
+    q_out: np.ndarray          # the last command [rad] (n,)
+    last_status: Any           # the last ``ImpedanceStatus``
+
+    def reset(self, q_now: np.ndarray) -> None:
+        """Start in free motion holding ``q_now``."""
+
+    def step(self, dt: float, q: np.ndarray, qd: np.ndarray, tau_ext: np.ndarray,
+             contact: np.ndarray, fd: np.ndarray, q_ref: np.ndarray
+             ) -> Tuple[np.ndarray, Any]:
+        """One cycle of the law: ``(q_cmd, status)``."""
+
+    def hold(self, reason: str) -> Tuple[np.ndarray, Any]:
+        """Hold the last safe command: ``(q_cmd, status)``."""
 
 
 def _quiet(*_args: Any) -> None:
@@ -42,8 +65,9 @@ class ControlCycle:
     parameter changes apply; ``now()`` is the caller's clock [s] for the desired force's age.
     """
 
-    def __init__(self, core: Any, n: int, params: Mapping[str, Any], now: Callable[[], float],
-                 publish: Publish, reject: Callable[[str], None] = _quiet,
+    def __init__(self, core: ControllerCore, n: int, params: Mapping[str, Any],
+                 now: Callable[[], float], publish: Publish,
+                 reject: Callable[[str], None] = _quiet,
                  transition: Callable[[str, str], None] = _quiet) -> None:
         self.core, self.n, self.params, self.now = core, int(n), params, now
         self.publish, self.reject, self.transition = publish, reject, transition
@@ -157,13 +181,12 @@ class ControlCycle:
 
 
 def status_table(status: Any, stale: bool, n: int) -> np.ndarray:
-    """The ``~/status`` values joint-major, in ``STATUS_FIELDS`` order, flattened."""
+    """The ``~/status`` values joint-major, in ``STATUS_FIELDS`` order, flattened.
+
+    Every field of the core's ``ImpedanceStatus`` used here is an (n,) array.
+    """
     rows = [status.phase, status.ef, status.fd_eff, status.force, status.k_env,
             status.damping, status.phi, status.clamped, status.held,
-            np.full(n, 1.0 if stale else 0.0),
-            status.approach if status.approach is not None else np.zeros(n)]
-    try:   # (fields, joints) -> joint-major: 3 us where column_stack takes 20 us
-        table = np.array(rows, dtype=float).T
-    except ValueError:   # a field of another shape: let column_stack broadcast it
-        table = np.column_stack([np.asarray(r, dtype=float) for r in rows])
-    return table.ravel()
+            np.full(n, 1.0 if stale else 0.0), status.approach]
+    # (fields, joints) -> joint-major: 3 us where column_stack takes 20 us
+    return np.array(rows, dtype=float).T.ravel()

@@ -1,22 +1,11 @@
 """The ``impedance_controller`` node's message path without the node, for :mod:`.reprocess`.
 
 Same schema and validation (``nodes.impedance_controller.SCHEMA`` / ``validate``), same core
-(``ImpedanceController(law_config(cfg), n, link_length, surface_side)``) and the node's rules:
+(``ImpedanceController(law_config(cfg), n, link_length, surface_side)``) and the node's rules.
 
-The input rules are :class:`collab_joint_force.control_cycle.ControlCycle`, the same object the
-node uses:
-
-* one cycle per (``joint_states``, ``external_torque``) pair with the same stamp, taken when the
-  second of the two arrives (the last 8 of each are kept); a stamp not after the previous
-  cycle's is dropped; the first joint state resets the core and is the reference until a
-  ``reference_position`` arrives; the first cycle (dt = 0) repeats the reset command;
-* ``dt`` = stamp difference; ``contact`` = the latest ``contact`` flag on every joint;
-  ``desired_force`` = the latest accepted one (negative: refused; above ``fd_max``: clamped),
-  replaced by zero once older than ``desired_force_timeout``; ``reference_position`` = the
-  latest, clipped to [q_min, q_max];
-* stamp watchdog: a joint state more than ``watchdog_timeout`` after the newest estimate holds
-  the command (``core.hold``) until the inputs are back, and ``resume_settle`` longer after a
-  gap of the estimates longer than ``restart_gap``.
+The input rules (pairing, dt, desired force and reference, stamp watchdog and resume) are
+:class:`collab_joint_force.control_cycle.ControlCycle`, the same object the node uses, and are
+written out once, in :mod:`collab_joint_force.control_cycle`.
 
 The node's clock is the bag's: a message's log_time is its "receive time" (for the age of the
 desired force); the node's wall-time watchdog on joint states (off on simulated time) has no

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Sequence, Union
+from typing import NamedTuple, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -60,8 +60,30 @@ def check_contact_params(params: ContactParams) -> list[str]:
     return reasons
 
 
+class ContactLimits(NamedTuple):
+    """The detector's rules as :meth:`ContactDetector.update` applies them, per joint.
+
+    ``threshold`` and ``release`` (n,) [Nm]; ``min_duration`` and ``release_duration`` [s]
+    less the stamp comparison slack.
+    """
+
+    threshold: np.ndarray
+    release: np.ndarray
+    min_duration: float
+    release_duration: float
+
+
+#: The detector's state: ``(contact, first_above, first_below)``, (n,) each: the flags and the
+#: stamps the pending and the releasing events started at (NaN when none).
+ContactEvents = Tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
 class ContactDetector:
-    """Threshold + hysteresis + minimum-duration contact flags, one per joint."""
+    """Threshold + hysteresis + minimum-duration contact flags, one per joint.
+
+    State interface: :meth:`events` exports the state (copies), :meth:`load_events` puts it
+    back; :attr:`limits` are the rules in the form :meth:`update` applies them.
+    """
 
     def __init__(self, n: int, params: ContactParams = ContactParams()) -> None:
         self.n = int(n)
@@ -89,6 +111,23 @@ class ContactDetector:
         self._first_above = np.full(self.n, np.nan)
         self._first_below = np.full(self.n, np.nan)
         self._idle = True   # no contact and nothing pending anywhere (fast path)
+
+    @property
+    def limits(self) -> ContactLimits:
+        """Thresholds and durations as :meth:`update` compares them."""
+        return ContactLimits(self._thr, self._release, self._min_dur, self._rel_dur)
+
+    def events(self) -> ContactEvents:
+        """Copy of the state: ``(contact, first_above, first_below)``."""
+        return self._contact.copy(), self._first_above.copy(), self._first_below.copy()
+
+    def load_events(self, contact: np.ndarray, first_above: np.ndarray,
+                    first_below: np.ndarray) -> None:
+        """Put back a state :meth:`events` exported (or one the same updates would leave)."""
+        self._contact = np.array(contact, dtype=bool).reshape(self.n)
+        self._first_above = np.array(first_above, dtype=float).reshape(self.n)
+        self._first_below = np.array(first_below, dtype=float).reshape(self.n)
+        self._idle = not self.busy.any()
 
     @property
     def contact(self) -> np.ndarray:

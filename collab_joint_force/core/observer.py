@@ -62,16 +62,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import math
-from typing import NamedTuple, Optional
+from typing import Optional
 
 import numpy as np
 
 from .contact import ArrayLike, ContactDetector, ContactParams, check_contact_params
 from .dynamics import RigidBodyModel
-from .observer_batch import BatchResult, run_batch, STATUSES  # noqa: F401
+from .observer_batch import BatchResult, run_batch
 from .observer_discrete import (_CACHE_SIZE, _arr, _fmt, check_gains,  # noqa: F401
                                 K1_DT_MAX, second_order_transition,
                                 second_order_transition_scalar, WN_DT_MAX, ZETA_MAX, ZETA_MIN)
+from .observer_state import ObserverResult, ObserverState, STATUSES  # noqa: F401
 
 STATUS_OK, STATUS_HELD, STATUS_RESET = 'ok', 'held', 'reset'
 STATUS_REJECTED, STATUS_INIT = 'rejected', 'init'
@@ -102,30 +103,6 @@ class ObserverParams:
     bias_time_constant: float = 0.0
 
 
-class ObserverResult(NamedTuple):
-    """One step's output. ``status``: 'init' | 'ok' | 'held' | 'reset' | 'rejected'."""
-
-    stamp: float
-    r: np.ndarray          # external torque estimate (n,) [Nm], bias removed
-    contact: np.ndarray    # (n,) bool
-    onset: np.ndarray      # (n,) onset stamp of the current contact [s], NaN when none
-    status: str
-    dt: float
-    note: str = ''
-
-
-class ObserverState(NamedTuple):
-    """Snapshot of the internal state (copies), for tests and diagnostics."""
-
-    stamp: Optional[float]
-    e: np.ndarray          # p - p_hat
-    r_raw: np.ndarray
-    bias: np.ndarray
-    p_prev: np.ndarray
-    u_prev: np.ndarray
-    d_last: np.ndarray
-
-
 def _param_reasons(p: ObserverParams) -> list[str]:
     reasons = check_gains(p.Ka, p.Kb, p.K1, p.order, p.dt_nominal)
     if not (math.isfinite(p.max_gap) and p.max_gap > 0.0):
@@ -151,6 +128,10 @@ class MomentumObserver:
     """Estimator with an explicit step, ``step(stamp, q, qd, tau) -> ObserverResult``.
 
     The stamps drive everything (dt = stamp - last accepted stamp); no clock is read.
+    State interface (:mod:`.observer_state`): :meth:`state` and :attr:`last` export all that
+    one step hands the next, :meth:`load_state` puts it back; :meth:`run` (the batch path)
+    goes through them. The derived configuration the batch path needs is read-only:
+    :attr:`kb`, :attr:`uniform_gains`, :attr:`friction_on`, :meth:`transition`.
     """
 
     def __init__(self, model: RigidBodyModel, params: ObserverParams = ObserverParams(),
@@ -267,16 +248,49 @@ class MomentumObserver:
         return self._last
 
     def state(self) -> ObserverState:
-        """Copy of the internal state."""
+        """Copy of the internal state (the contact detector's included)."""
+        contact, first_above, first_below = self.detector.events()
         return ObserverState(self._stamp, self._e.copy(), self._r.copy(), self._bias.copy(),
-                             self._p.copy(), self._u.copy(), self._d.copy())
+                             self._p.copy(), self._u.copy(), self._d.copy(), contact,
+                             first_above, first_below)
+
+    def load_state(self, state: ObserverState, last: ObserverResult) -> None:
+        """Continue from ``state`` with ``last`` as the last result (see :meth:`state`).
+
+        The configuration (gains, friction, bias, contact rules) stays the observer's own.
+        """
+        n = self.n
+        self._stamp = state.stamp
+        self._e, self._r, self._d, self._bias, self._p, self._u = (
+            np.array(x, dtype=float).reshape(n) for x in (
+                state.e, state.r_raw, state.d_last, state.bias, state.p_prev, state.u_prev))
+        self.detector.load_events(state.contact, state.first_above, state.first_below)
+        self._last = last
+
+    @property
+    def kb(self) -> np.ndarray:
+        """Kb per joint (n,) [s]."""
+        return self._kb
+
+    @property
+    def uniform_gains(self) -> bool:
+        """True when every joint has the same gains (:meth:`transition` gives scalars)."""
+        return self._uniform
+
+    @property
+    def friction_on(self) -> bool:
+        """True when the friction model is on (``Fc`` or ``Fv`` above zero somewhere)."""
+        return self._friction
 
     def friction(self, qd: np.ndarray) -> np.ndarray:
         """Friction model ``Fc tanh(q'/v_eps) + Fv q'`` (n,) [Nm]."""
         return self._fc * np.tanh(qd / self._veps) + self._fv * qd
 
     # ------------------------------------------------------------------ stepping
-    def _phi(self, dt: float) -> tuple[np.ndarray, ...]:
+    def transition(self, dt: float) -> tuple:
+        """The exact transition over ``dt``: ``(p11, p12, p21, p22)`` of ``Phi = expm(A dt)``
+        (second order) or ``(exp(-K1 dt),)`` (first order); floats when the gains are
+        uniform, (n,) arrays otherwise. Cached per dt."""
         phi = self._cache.get(dt)
         if phi is None:
             if self._order == 1:
@@ -323,17 +337,23 @@ class MomentumObserver:
         contact flags); about 30x faster (plain floats per joint, see :mod:`.observer_batch`).
         """
         if self._next_model is None:
-            return run_batch(self, stamps, q, qd, tau)
+            return self._run_batch(stamps, q, qd, tau)
         t = np.asarray(stamps, dtype=float).reshape(-1)
         if not len(t):
-            return run_batch(self, t, q, qd, tau)
+            return self._run_batch(t, q, qd, tau)
         qa, qda, ta = (np.asarray(x, dtype=float).reshape(len(t), self.n) for x in (q, qd, tau))
         first = self.step(t[0], qa[0], qda[0], ta[0])   # a pending model swaps in here
-        rest = run_batch(self, t[1:], qa[1:], qda[1:], ta[1:])
+        rest = self._run_batch(t[1:], qa[1:], qda[1:], ta[1:])
         head = (np.array([first.stamp]), first.r[None], first.contact[None],
                 first.onset[None], np.array([STATUSES.index(first.status)], dtype=np.uint8),
                 np.array([first.dt]))
         return BatchResult(*(np.concatenate((h, x)) for h, x in zip(head, rest)))
+
+    def _run_batch(self, stamps: ArrayLike, q: ArrayLike, qd: ArrayLike,
+                   tau: ArrayLike) -> BatchResult:
+        res, state, last = run_batch(self, stamps, q, qd, tau)
+        self.load_state(state, last)
+        return res
 
     def step(self, stamp: float, q: ArrayLike, qd: ArrayLike,
              tau: ArrayLike) -> ObserverResult:
@@ -371,7 +391,7 @@ class MomentumObserver:
             status, note = STATUS_OK, ''
             u_mean = self._u if self._left else 0.5 * (self._u + u)
             d = (p - self._p) / dt - u_mean
-            phi = self._phi(dt)
+            phi = self.transition(dt)
             if self._order == 2:
                 p11, p12, p21, p22 = phi
                 de = self._e - self._kb * d

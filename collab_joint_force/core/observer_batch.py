@@ -2,8 +2,8 @@
 
 ``run_batch(obs, stamps, q, qd, tau)`` gives, sample for sample, what ``obs.step`` would give
 for the same inputs in the same order (statuses 'init' / 'ok' / 'held' / 'reset' / 'rejected',
-estimate, contact flags, onsets; the observer is left in the state ``step`` would leave it in),
-bit for bit: the same IEEE operations in the same order, on Python floats instead of (n,)
+estimate, contact flags, onsets), and the state ``step`` would leave the observer in, bit for
+bit: the same IEEE operations in the same order, on Python floats instead of (n,)
 arrays. ``step`` costs about 25 us a sample in numpy dispatch (one joint, measured here), this
 about 0.7 us per joint (and much less for the statuses of a regular run, decided with numpy).
 
@@ -24,6 +24,11 @@ The model terms ``p = M(q) q'`` and ``u = tau + C^T q' - G - tau_f_hat`` are eva
 samples at once for :class:`~.dynamics.SingleJoint` (``M`` constant, ``C = 0``: exactly the
 operations of ``step``, ``0 + M q'`` and ``(tau + 0) - G`` as its 1 x 1 matmul gives them) and
 sample by sample through the model's own methods otherwise.
+
+It goes through the observer's state interface (:mod:`.observer_state`) only: it starts from
+``obs.state()`` and ``obs.last``, reads the configuration from ``obs.params``, ``obs.model`` and
+the read-only derived values (``kb``, ``uniform_gains``, ``friction_on``, ``transition``,
+``detector.limits``), and returns the final state; ``MomentumObserver.run`` loads it.
 """
 
 from __future__ import annotations
@@ -34,10 +39,9 @@ from typing import Any, Dict, List, NamedTuple, Tuple
 import numpy as np
 
 from .dynamics import SingleJoint
+from .observer_state import (HELD, INIT, OK, ObserverResult, ObserverState, REJECTED, RESET,
+                             STATUSES)
 
-#: Status codes of :class:`BatchResult` -> the names ``step`` uses (accepted: code < HELD).
-STATUSES = ('init', 'ok', 'reset', 'held', 'rejected')
-INIT, OK, RESET, HELD, REJECTED = range(5)
 _NAN = math.nan
 
 
@@ -75,20 +79,20 @@ def _momentum(obs: Any, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
                 qk, qdk = q[k], qd[k]
                 p[k] = m.inertia(qk) @ qdk
                 u[k] = tau[k] + m.coriolis(qk, qdk).T @ qdk - m.gravity(qk)
-        if obs._friction:
+        if obs.friction_on:
             u = u - obs.friction(qd)
     return p, u
 
 
-def _statuses(obs: Any, t: np.ndarray, finite_in: np.ndarray, finite_model: np.ndarray
-              ) -> Tuple[List[int], List[float], List[float], Any]:
+def _statuses(obs: Any, start: ObserverState, t: np.ndarray, finite_in: np.ndarray,
+              finite_model: np.ndarray) -> Tuple[List[int], List[float], List[float], Any]:
     """Pass 1: status, dt and reported stamp of every sample; the last accepted stamp.
 
     A run of finite samples with 0 < dt <= max_gap (the normal case) is all 'ok' and is
     decided with numpy; anything else goes sample by sample.
     """
     gap = obs.params.max_gap
-    prev = obs._stamp
+    prev = start.stamp
     if finite_in.all() and finite_model.all():
         first = t[0] if prev is None else prev
         dt = np.diff(t, prepend=first)
@@ -98,7 +102,7 @@ def _statuses(obs: Any, t: np.ndarray, finite_in: np.ndarray, finite_model: np.n
                 codes[0] = INIT
             stamps = t.tolist()
             return codes, dt.tolist(), stamps, stamps[-1]
-    shown = obs._last.stamp
+    shown = obs.last.stamp
     fin, fmod = finite_in.tolist(), finite_model.tolist()
     codes, dts, stamps = [], [], []
     for k, s in enumerate(t.tolist()):
@@ -125,23 +129,23 @@ def _statuses(obs: Any, t: np.ndarray, finite_in: np.ndarray, finite_model: np.n
     return codes, dts, stamps, prev
 
 
-def _joint(obs: Any, j: int, codes: List[int], dts: List[float], t: List[float],
-           p: List[float], u: List[float], phis: Dict[float, Any], alphas: List[float]
-           ) -> Tuple[List[float], List[bool], List[float], Tuple[float, ...]]:
+def _joint(obs: Any, start: ObserverState, j: int, codes: List[int], dts: List[float],
+           t: List[float], p: List[float], u: List[float], phis: Dict[float, Any],
+           alphas: List[float]) -> Tuple[List[float], List[bool], List[float], Tuple[float, ...]]:
     """Pass 2 for joint ``j``: the estimate, flag and onset of every sample; final state."""
-    det = obs.detector
-    order2 = obs._order == 2
-    left = obs._left
+    lim = obs.detector.limits
+    order2 = int(obs.params.order) == 2
+    left = obs.params.torque_average == 'left'
     zero = obs.params.reset_mode == 'zero'
-    kb = float(obs._kb[j])
-    thr, rel = float(det._thr[j]), float(det._release[j])
-    min_dur, rel_dur = det._min_dur, det._rel_dur
-    e, r, d, b = (float(obs._e[j]), float(obs._r[j]), float(obs._d[j]),
-                  float(obs._bias[j]))
-    pp, up = float(obs._p[j]), float(obs._u[j])
-    c = bool(det._contact[j])
-    fa, fb = float(det._first_above[j]), float(det._first_below[j])
-    last = obs._last
+    kb = float(obs.kb[j])
+    thr, rel = float(lim.threshold[j]), float(lim.release[j])
+    min_dur, rel_dur = lim.min_duration, lim.release_duration
+    e, r, d, b = (float(start.e[j]), float(start.r_raw[j]), float(start.d_last[j]),
+                  float(start.bias[j]))
+    pp, up = float(start.p_prev[j]), float(start.u_prev[j])
+    c = bool(start.contact[j])
+    fa, fb = float(start.first_above[j]), float(start.first_below[j])
+    last = obs.last
     cr, cc, co = float(last.r[j]), bool(last.contact[j]), float(last.onset[j])
     out_r, out_c, out_o = [], [], []
     put_r, put_c, put_o = out_r.append, out_c.append, out_o.append
@@ -207,9 +211,12 @@ def _joint(obs: Any, j: int, codes: List[int], dts: List[float], t: List[float],
     return out_r, out_c, out_o, (e, r, d, b, pp, up, c, fa, fb)
 
 
-def run_batch(obs: Any, stamps: Any, q: Any, qd: Any, tau: Any) -> BatchResult:
-    """Step ``obs`` over N samples (``stamps`` (N,), ``q``, ``qd``, ``tau`` (N, n))."""
+def run_batch(obs: Any, stamps: Any, q: Any, qd: Any, tau: Any
+              ) -> Tuple[BatchResult, ObserverState, ObserverResult]:
+    """N samples (``stamps`` (N,), ``q``, ``qd``, ``tau`` (N, n)) from ``obs``'s state ->
+    ``(results, final state, last result)``; ``obs`` itself is not changed."""
     n = obs.n
+    start = obs.state()
     t_arr = np.asarray(stamps, dtype=float).reshape(-1)
     N = t_arr.shape[0]
     q = np.asarray(q, dtype=float).reshape(N, n)
@@ -217,49 +224,46 @@ def run_batch(obs: Any, stamps: Any, q: Any, qd: Any, tau: Any) -> BatchResult:
     tau = np.asarray(tau, dtype=float).reshape(N, n)
     if N == 0:
         z = np.zeros((0, n))
-        return BatchResult(np.zeros(0), z, z.astype(bool), z.copy(),
-                           np.zeros(0, dtype=np.uint8), np.zeros(0))
+        return (BatchResult(np.zeros(0), z, z.astype(bool), z.copy(),
+                            np.zeros(0, dtype=np.uint8), np.zeros(0)), start, obs.last)
     finite_in = (np.isfinite(t_arr) & np.isfinite(q).all(1) & np.isfinite(qd).all(1)
                  & np.isfinite(tau).all(1))
     p, u = _momentum(obs, q, qd, tau, finite_in)
     finite_model = np.isfinite(p).all(1) & np.isfinite(u).all(1)
-    codes, dts, shown, last_stamp = _statuses(obs, t_arr, finite_in, finite_model)
+    codes, dts, shown, last_stamp = _statuses(obs, start, t_arr, finite_in, finite_model)
     t = t_arr.tolist()
     ok_dts = np.asarray(dts)[np.asarray(codes) == OK]
-    phi_of = {dt: obs._phi(dt) for dt in np.unique(ok_dts).tolist()}
+    phi_of = {dt: obs.transition(dt) for dt in np.unique(ok_dts).tolist()}
     tb = obs.params.bias_time_constant
     alphas = ([-math.expm1(-dt / tb) if code == OK else 0.0 for code, dt in zip(codes, dts)]
               if tb > 0.0 else [])
     cols, finals = [], []
     for j in range(n):
-        ph = phi_of if obs._uniform else {
+        ph = phi_of if obs.uniform_gains else {
             dt: tuple(float(v[j]) for v in x) for dt, x in phi_of.items()}
-        col = _joint(obs, j, codes, dts, t, p[:, j].tolist(), u[:, j].tolist(), ph, alphas)
+        col = _joint(obs, start, j, codes, dts, t, p[:, j].tolist(), u[:, j].tolist(), ph,
+                     alphas)
         cols.append(col[:3])
         finals.append(col[3])
     r = np.array([c[0] for c in cols]).T
     contact = np.array([c[1] for c in cols], dtype=bool).T
     onset = np.array([c[2] for c in cols]).T
     status = np.array(codes, dtype=np.uint8)
-    _store(obs, finals, last_stamp, codes, dts, shown, bool(finite_in[-1]), r, contact, onset)
-    return BatchResult(np.array(shown), r, contact, onset, status, np.array(dts))
+    state, last = _final(obs, finals, last_stamp, codes, dts, shown, bool(finite_in[-1]), r,
+                         contact, onset)
+    return BatchResult(np.array(shown), r, contact, onset, status, np.array(dts)), state, last
 
 
-def _store(obs: Any, finals: List[tuple], last_stamp: Any, codes: List[int],
+def _final(obs: Any, finals: List[tuple], last_stamp: Any, codes: List[int],
            dts: List[float], shown: List[float], input_ok: bool, r: np.ndarray,
-           contact: np.ndarray, onset: np.ndarray) -> None:
-    """Leave ``obs`` (and its detector) exactly as the same ``step`` calls would."""
-    from .observer import ObserverResult
+           contact: np.ndarray, onset: np.ndarray) -> Tuple[ObserverState, ObserverResult]:
+    """The state and last result the same ``step`` calls would leave ``obs`` with."""
     e, rr, d, b, pp, up, c, fa, fb = (np.array(v, dtype=float) for v in zip(*finals))
-    obs._e, obs._r, obs._d, obs._bias, obs._p, obs._u = e, rr, d, b, pp, up
-    obs._stamp = last_stamp
-    det = obs.detector
-    det._contact = c.astype(bool)
-    det._first_above, det._first_below = fa, fb
-    det._idle = not bool(np.any(det._contact | ~np.isnan(fa)))
+    state = ObserverState(last_stamp, e, rr, b, pp, up, d, c.astype(bool), fa, fb)
     code, dt = codes[-1], dts[-1]
     notes = {REJECTED: 'non-finite input' if not input_ok else 'non-finite model output',
              HELD: 'non-increasing stamp',
              RESET: f'sample gap {dt:.6g} s outside (0, {obs.params.max_gap:g}] s'}
-    obs._last = ObserverResult(shown[-1], r[-1].copy(), contact[-1].copy(), onset[-1].copy(),
-                               STATUSES[code], dt, notes.get(code, ''))
+    last = ObserverResult(shown[-1], r[-1].copy(), contact[-1].copy(), onset[-1].copy(),
+                          STATUSES[code], dt, notes.get(code, ''))
+    return state, last

@@ -8,13 +8,14 @@ holds the position at start). Publishes ``position_command`` (std_msgs/Float64Mu
 ``~/status`` (sensor_msgs/JointState as a named vector: ``name`` = ``<joint>/<field>`` for
 :data:`STATUS_FIELDS`, ``position`` the values, stamp = the joint state's) and ``/diagnostics``.
 
-It runs on the stamps of its inputs: one cycle per joint state, taken when the observer's
-estimate for that same stamp has arrived (an exact-time pair), so a lockstep simulation is
-deterministic. Watchdog: when the estimate lags the joint states by more than
-``watchdog_timeout`` (stamp time), or no joint state arrives for ``watchdog_timeout`` of wall
-time, the command holds the last safe position and the status says why; it resumes bumplessly.
-A ``desired_force`` older than ``desired_force_timeout`` is replaced by zero, which the law ramps
-out rather than steps.
+It runs on the stamps of its inputs, one cycle per (joint state, estimate) pair of one stamp,
+so a lockstep simulation is deterministic. The input rules (pairing, dt, desired force and
+reference, the stamp watchdog and resume) are those of
+:class:`~collab_joint_force.control_cycle.ControlCycle`, written out once in
+:mod:`collab_joint_force.control_cycle` and shared with the offline replay. This node adds
+only a wall-time watchdog: no joint state for about twice ``watchdog_timeout`` of wall time
+(off on simulated time) marks the inputs stale (the status says so), and the cycle's resume
+rule applies when they return.
 
 The law is :mod:`collab_joint_force.core.impedance`; this node only declares parameters,
 converts messages and publishes.
