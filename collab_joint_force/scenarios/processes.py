@@ -1,4 +1,5 @@
-"""``--processes``: the nodes of a run as separate processes over DDS (see :mod:`.runner`).
+"""``--processes``: the nodes of a run as separate processes over DDS (see :mod:`.runner`,
+which calls :func:`run_processes`; what both share is :mod:`.driver`).
 
 The bridge, observer and controller are started at once (``python -m
 collab_joint_force.nodes.<node> --ros-args --params-file <work>/params/<node>.yaml``, the
@@ -27,7 +28,7 @@ import sys
 import time
 from typing import Any, Dict, List, Optional
 
-from collab_joint_force.scenarios.runner import (
+from collab_joint_force.scenarios.driver import (
     close_recorder, make_driver, make_recorder, PERIOD, Progress, record_change, RunResult,
     SCENARIO_TOPIC, spin_until, wall_limit)
 from collab_joint_force.scenarios.spec import Scenario
