@@ -1,6 +1,9 @@
-"""Offline closed loop of the force controller: plant + observer + controller, no ROS.
+"""The force law's tuning harness: plant + observer + controller in closed loop, no ROS.
 
-Run: ``python -m collab_joint_force.bench.controller_offline [--json] [--model simple]``.
+The shipped defaults of :class:`~collab_joint_force.core.impedance.ImpedanceConfig` were
+chosen with it (the ``adaptive`` law against the paper's law read literally and the constant
+baseline, one set of gains on every surface). Run:
+``python -m collab_joint_force.tuning [--json] [--model simple]``.
 Plant (``core.plant``: flexible joint, drive position servo, encoders, torque noise and
 quantization) + surface (``core.environment``) + second-order momentum observer with its
 contact detection (``core.observer``, paper gains, threshold 0.08 Nm) +

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collab_joint_force.bench.__main__ import add_vs_floor
-from collab_joint_force.bench.loop_bench import median_figures
+from collab_joint_force.bench.loop.run import median_figures
 
 
 def test_median_over_windows_numeric_fields_and_breakdown_of_the_median_window() -> None:

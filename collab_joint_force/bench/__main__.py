@@ -1,6 +1,6 @@
 """``python -m collab_joint_force.bench``: the whole benchmark, one command (``make bench``).
 
-Runs :mod:`.loop_bench` (3proc / 1proc / floor / composed2 / composed1 and the rosfloor at
+Runs :mod:`.loop.run` (3proc / 1proc / floor / composed2 / composed1 and the rosfloor at
 500 Hz and 1 kHz, idle and loaded, then the recorder at 1 kHz and the bag replay),
 :mod:`.core_cost` and :mod:`.node_cost`, prints the tables and writes
 ``out/bench/bench.json``::
@@ -36,7 +36,7 @@ import sys
 import time
 from typing import Any, Dict, List, Optional
 
-from collab_joint_force.bench import loop_bench as lb
+from collab_joint_force.bench.loop import run as lb
 from collab_joint_force.bench.core_cost import core_costs, format_costs
 from collab_joint_force.bench.node_cost import format_node_costs, node_costs
 

@@ -43,7 +43,7 @@ PHASE_NAMES = ('free', 'onset', 'contact', 'release', 'hold')
 class ImpedanceConfig:
     """Parameters of ``ImpedanceController`` (SI units, joint space unless noted).
 
-    The defaults are the shipped tuning (``bench/controller_offline.py``): the same gains on
+    The defaults are the shipped tuning (``collab_joint_force/tuning.py``): the same gains on
     every surface.  ``M``, ``B`` are the paper's (Table 1) taken as joint-space admittance.
     """
 

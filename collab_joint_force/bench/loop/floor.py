@@ -1,6 +1,6 @@
 """The floor of the loop benchmark: the same loop in plain Python, no ROS.
 
-``python -m collab_joint_force.bench.floor --role bridge|relay1|relay2 --dir D --rate R
+``python -m collab_joint_force.bench.loop.floor --role bridge|relay1|relay2 --dir D --rate R
 --out F.npz``: three processes like the ROS loop (bridge -> observer -> controller -> bridge),
 passing an 8-byte stamp over Unix datagram sockets in ``D``. The bridge ticks on absolute
 deadlines (``select`` until the next deadline, commands handled while it waits; a tick late by

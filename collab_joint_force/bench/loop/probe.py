@@ -1,12 +1,12 @@
 """The nodes as deployed, plus timestamps: the processes of the loop benchmark.
 
-``python -m collab_joint_force.bench.probe --roles bridge,observer,controller --rate R
+``python -m collab_joint_force.bench.loop.probe --roles bridge,observer,controller --rate R
 --out FILE.npz [--executor events|single]``: builds the real node classes (sim_bridge in
 ``wall`` mode, observer, impedance_controller) with ``rate`` / ``expected_period`` set for R,
 spins them with :func:`collab_joint_force.nodes.runtime.run` (one executor for every role in
 the process) and, on SIGINT, writes what it timed to ``FILE.npz``.
 
-``python -m collab_joint_force.bench.probe --stack --out FILE.npz --nodes ... --ros-args
+``python -m collab_joint_force.bench.loop.probe --stack --out FILE.npz --nodes ... --ros-args
 --params-file P``: the composed executable's own ``main`` (:mod:`collab_joint_force.nodes.stack`:
 its options, ``--ros-args`` and ``--params-file`` sections, one executor) building these timed
 classes in place of the plain ones; the parameters come from the params file, as a user's do.

@@ -1,6 +1,6 @@
 """The ROS floor of the loop benchmark: the loop's three hops over rclpy, no computation.
 
-``python -m collab_joint_force.bench.ros_floor --role bridge|relay1|relay2 --rate R
+``python -m collab_joint_force.bench.loop.ros_floor --role bridge|relay1|relay2 --rate R
 --out F.npz [runtime options]``: the same topics, message types and QoS as the real loop
 (``joint_states`` and ``external_torque`` as sensor_msgs/JointState, ``position_command`` as
 std_msgs/Float64MultiArray; :mod:`collab_joint_force.qos`), the same runtime

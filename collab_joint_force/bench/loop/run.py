@@ -1,4 +1,4 @@
-"""The loop as deployed, timed: ``python -m collab_joint_force.bench.loop_bench``.
+"""The loop as deployed, timed (``make bench``: :mod:`collab_joint_force.bench` runs it).
 
 Runs ``sim_bridge`` (wall clock, rate R), ``observer`` and ``impedance_controller``
 
@@ -13,7 +13,7 @@ Runs ``sim_bridge`` (wall clock, rate R), ``observer`` and ``impedance_controlle
 at R = 500 Hz and 1 kHz, each for ``windows`` (3) consecutive windows of ``--seconds`` (10)
 after ``--warmup`` (4 s), on the idle machine and with a second process burning one core
 (``loaded``); each figure is the median over the windows. The nodes are the real
-classes with a few timestamps added (:mod:`.probe`); the figures are :mod:`.loop_stats`.
+classes with a few timestamps added (:mod:`.probe`); the figures are :mod:`.stats`.
 The composed configurations run the ``stack`` executable's ``main`` with those classes,
 parameters through ``--params-file`` sections as a user passes them.
 Then, if the recorder is there, the three-process loop at 1 kHz once more with
@@ -35,14 +35,12 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from collab_joint_force.bench.loop_stats import cpu_ticks, loop_figures
+from collab_joint_force.bench.loop.stats import cpu_ticks, loop_figures
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 KINDS = ('3proc', '1proc', 'floor', 'composed2', 'composed1')      # the contract's
 EXTRA_KINDS = ('rosfloor',)              # informative: the loop's hops over rclpy, no work
 ROLES = ('observer', 'controller', 'bridge')        # start order: consumers first
-CONTRACT_FIELDS = ('rate_ratio', 'miss_ratio', 'period_err_p99_s', 'latency_p50_s',
-                   'latency_p99_s', 'latency_max_s', 'cpu_percent')
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 
 
@@ -125,7 +123,7 @@ def median_figures(runs: List[Dict[str, Any]]) -> Dict[str, Any]:
 
 def _stack_cmd(nodes: Sequence[str], out: pathlib.Path, params: pathlib.Path,
                node_opts: Sequence[str]) -> List[str]:
-    return [sys.executable, '-m', 'collab_joint_force.bench.probe', '--stack', '--out',
+    return [sys.executable, '-m', 'collab_joint_force.bench.loop.probe', '--stack', '--out',
             str(out), *node_opts, '--nodes', *nodes, '--ros-args', '--params-file',
             str(params)]
 
@@ -142,8 +140,8 @@ def _stack_params(path: pathlib.Path, rate: float) -> pathlib.Path:
 
 def _probe_cmd(roles: Sequence[str], rate: float, out: pathlib.Path, node_opts: Sequence[str]
                ) -> List[str]:
-    return [sys.executable, '-m', 'collab_joint_force.bench.probe', '--roles', ','.join(roles),
-            '--rate', str(rate), '--out', str(out), *node_opts]
+    return [sys.executable, '-m', 'collab_joint_force.bench.loop.probe', '--roles',
+            ','.join(roles), '--rate', str(rate), '--out', str(out), *node_opts]
 
 
 def run_config(kind: str, rate: float, work: pathlib.Path, domain: int, warmup: float,
@@ -170,7 +168,7 @@ def run_config(kind: str, rate: float, work: pathlib.Path, domain: int, warmup: 
             for role in ('relay1', 'relay2', 'bridge'):
                 out = run_dir / f'{role}.npz'
                 files.append(out)
-                group.start(role, [sys.executable, '-m', f'collab_joint_force.bench.{module}',
+                group.start(role, [sys.executable, '-m', f'collab_joint_force.bench.loop.{module}',
                                    '--role', role, '--rate', str(rate), '--out', str(out),
                                    *extra, *node_opts])
                 time.sleep(0.2)
