@@ -27,32 +27,29 @@ against these keep-last-1 publishers, and 0, 4 and 5 events against keep-last-10
 
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
+_RELIABLE, _BEST_EFFORT = ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT
+
+
+def _volatile(depth: int, reliability: ReliabilityPolicy) -> QoSProfile:
+    """A keep-last ``depth``, volatile profile of that reliability (every profile here)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 #: publishers of joint_states, external_torque, position_command: newest sample only.
-CONTROL_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+CONTROL_PUB = _volatile(1, _RELIABLE)
 
 #: subscriptions to the control topics: newest sample, no retransmission.
-CONTROL_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.VOLATILE)
+CONTROL_SUB = _volatile(1, _BEST_EFFORT)
 
 #: commands from people and tools (desired_force, reference_position): reliable, newest only.
-COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
+COMMAND = _volatile(1, _RELIABLE)
 
 #: contact flag, ~/status, ~/ground_truth: reliable, a short queue.
-STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                   reliability=ReliabilityPolicy.RELIABLE,
-                   durability=DurabilityPolicy.VOLATILE)
+STATE = _volatile(10, _RELIABLE)
 
 #: /diagnostics, as diagnostic_updater publishes it.
-DIAGNOSTICS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+DIAGNOSTICS = _volatile(10, _RELIABLE)
 
 #: /clock, as rosbag2's player publishes it.
-CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                   reliability=ReliabilityPolicy.BEST_EFFORT,
-                   durability=DurabilityPolicy.VOLATILE)
+CLOCK = _volatile(1, _BEST_EFFORT)

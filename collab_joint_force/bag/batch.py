@@ -285,11 +285,3 @@ def _append(writer: BagWriter, mw: Any, i: int, j: int, offsets: np.ndarray,
     else:
         mw.start_time, mw.end_time = min(mw.start_time, lo), max(mw.end_time, hi)
     mw.message_count += n
-    f = writer.file
-    if f.message_count == 0:
-        f.starting_time, writer._file_end = lo, hi
-    else:
-        f.starting_time = min(f.starting_time, lo)
-        writer._file_end = max(writer._file_end, hi)
-    f.duration = writer._file_end - f.starting_time
-    f.message_count += n

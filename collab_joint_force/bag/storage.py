@@ -103,12 +103,12 @@ class BagWriter:
         self.file: Optional[FileInfo] = None
         self.writer: Optional[McapFileWriter] = None
         self._channels: List[int] = []
-        self._file_end = 0
         self.closed = False
         self._open_file()
 
     # ------------------------------------------------------------------ files
     def _snapshot(self) -> BagMetadata:
+        self._sync_file()
         md = self.metadata
         md.topics = self.topics
         return summarize(md)
@@ -125,7 +125,14 @@ class BagWriter:
         self.writer.add_metadata('rosbag2', {'serialized_metadata': serialized_metadata(md)})
         self._schemas: Dict[str, int] = {}
         self._channels = [self._register(t) for t in self.topics]
-        self._file_end = 0
+
+    def _sync_file(self) -> None:
+        """The open file's ``files`` entry from its writer, which keeps the count and the
+        start / end times (one place for that bookkeeping)."""
+        w, f = self.writer, self.file
+        if w.message_count:
+            f.starting_time, f.duration = w.start_time, w.end_time - w.start_time
+            f.message_count = w.message_count
 
     def _register(self, t: TopicInfo) -> int:
         sid = self._schemas.get(t.type)
@@ -165,21 +172,12 @@ class BagWriter:
     def write(self, topic_id: int, log_time: int, data: bytes,
               publish_time: Optional[int] = None) -> None:
         """Record one serialized message received at ``log_time`` [ns]."""
-        f = self.file
-        if f.message_count and (
-                (self.max_duration and log_time - f.starting_time > self.max_duration)
-                or (self.max_size and self.writer.size >= self.max_size)):
+        w = self.writer
+        if w.message_count and (
+                (self.max_duration and log_time - w.start_time > self.max_duration)
+                or (self.max_size and w.size >= self.max_size)):
             self.split()
-            f = self.file
         self.writer.write(self._channels[topic_id], log_time, data, publish_time)
-        if f.message_count == 0:
-            f.starting_time = self._file_end = log_time
-        elif log_time < f.starting_time:
-            f.starting_time = log_time
-        if log_time > self._file_end:
-            self._file_end = log_time
-        f.duration = self._file_end - f.starting_time
-        f.message_count += 1
         self.topics[topic_id].message_count += 1
 
     def tick(self) -> bool:

@@ -142,6 +142,28 @@ def run_condition(ns: argparse.Namespace, loaded: bool, work: pathlib.Path
     return out
 
 
+def print_report(report: Dict[str, Any], results: Dict[str, Dict[str, Dict[str, Any]]],
+                 out_path: pathlib.Path) -> None:
+    """The tables of a bench run: the loop configs, the recorder run, the costs."""
+    print()
+    for cond, by_variant in results.items():
+        for variant, res in by_variant.items():
+            print(table(res, cond + (' +dds' if variant == 'dds' else '')))
+            print()
+    if 'recorder_run' in report:
+        print(table({'3proc_1000hz+rec': report['recorder_run']}, 'with recorder'))
+    print(f"recorder loss at 1 kHz: {report['recorder_loss_1khz']} "
+          f"({report.get('recorder_note', '')})")
+    print(f"replay speed: {report['replay_speed_x']}x real time ({report.get('replay_note')})")
+    print('\ncore cost per step [us]:')
+    print(format_costs(report['core_us_per_step']))
+    print('node cost per cycle [us]:')
+    print(format_node_costs(report['node_us_per_cycle']))
+    m = report['machine']
+    print(f"\nmachine: {m['cpu']} x{m['cpus']}, {m['kernel']}, load {m['loadavg_start']} -> "
+          f"{m['loadavg_end']}, {m['date']}; written {out_path}")
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     ap = argparse.ArgumentParser(prog='python -m collab_joint_force.bench',
                                  description=__doc__.splitlines()[0])
@@ -235,23 +257,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     report['machine']['bench_wall_s'] = round(time.monotonic() - t_start, 1)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(report, indent=2, default=float) + '\n')
-    print()
-    for cond, by_variant in results.items():
-        for variant, res in by_variant.items():
-            print(table(res, cond + (' +dds' if variant == 'dds' else '')))
-            print()
-    if 'recorder_run' in report:
-        print(table({'3proc_1000hz+rec': report['recorder_run']}, 'with recorder'))
-    print(f"recorder loss at 1 kHz: {report['recorder_loss_1khz']} "
-          f"({report.get('recorder_note', '')})")
-    print(f"replay speed: {report['replay_speed_x']}x real time ({report.get('replay_note')})")
-    print('\ncore cost per step [us]:')
-    print(format_costs(report['core_us_per_step']))
-    print('node cost per cycle [us]:')
-    print(format_node_costs(report['node_us_per_cycle']))
-    m = report['machine']
-    print(f"\nmachine: {m['cpu']} x{m['cpus']}, {m['kernel']}, load {m['loadavg_start']} -> "
-          f"{m['loadavg_end']}, {m['date']}; written {out_path}")
+    print_report(report, results, out_path)
     return 0
 
 

@@ -140,6 +140,21 @@ def run(seconds: float, rate: float, workdir: Optional[str] = None,
     return result
 
 
+def text(res: Dict[str, object]) -> str:
+    """The figures of :func:`run` as the table ``main`` prints."""
+    r = res['reprocess']
+    return '\n'.join(
+        [f"{res['rate_hz']:g} Hz x {res['seconds']:g} s, recorder = EventsExecutor, raw "
+         f"subscriptions, preset {res['preset']}",
+         f'{"topic":<20} {"published":>10} {"recorded":>10} {"lost":>6}']
+        + [f'{t:<20} {c["published"]:>10} {c["recorded"]:>10} {c["lost"]:>6}'
+           for t, c in res['topics'].items()]
+        + [f'recorder CPU: {res["recorder_cpu_percent"]:.1f} % of one core (exit code '
+           f'{res["recorder_exit_code"]}), bag {res["bag_bytes"] / 1e6:.1f} MB',
+           f'reprocess: {r["inputs"]} joint_states in {r["wall_time_s"]:.2f} s = '
+           f'{r["speed_x_realtime"]:.1f}x real time ({r["us_per_message"]:.1f} us/message)'])
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     """Entry point."""
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
@@ -153,19 +168,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     if ns.publisher:
         return publisher(ns.seconds, ns.rate)
     res = run(ns.seconds, ns.rate, ns.workdir, ns.preset)
-    if ns.json:
-        print(json.dumps(res))
-        return 0
-    print(f'{ns.rate:g} Hz x {ns.seconds:g} s, recorder = EventsExecutor, raw subscriptions, '
-          f'preset {ns.preset}')
-    print(f'{"topic":<20} {"published":>10} {"recorded":>10} {"lost":>6}')
-    for t, c in res['topics'].items():
-        print(f'{t:<20} {c["published"]:>10} {c["recorded"]:>10} {c["lost"]:>6}')
-    print(f'recorder CPU: {res["recorder_cpu_percent"]:.1f} % of one core '
-          f'(exit code {res["recorder_exit_code"]}), bag {res["bag_bytes"] / 1e6:.1f} MB')
-    r = res['reprocess']
-    print(f'reprocess: {r["inputs"]} joint_states in {r["wall_time_s"]:.2f} s = '
-          f'{r["speed_x_realtime"]:.1f}x real time ({r["us_per_message"]:.1f} us/message)')
+    print(json.dumps(res) if ns.json else text(res))
     return 0
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import pathlib
-from typing import Any, List, Mapping, Optional
+from typing import Any, List, Mapping
 
 import yaml
 
@@ -74,8 +74,3 @@ def load(name_or_path: str, with_defaults: bool = True) -> Scenario:
     sc = parse(merge_defaults(dict(doc), base), str(path), path.stem)
     sc.path = str(path)
     return sc
-
-
-def load_all(names: Optional[List[str]] = None) -> List[Scenario]:
-    """Scenarios by name (all shipped ones by default), in the given order."""
-    return [load(n) for n in (names or available())]
