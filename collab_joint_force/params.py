@@ -15,8 +15,10 @@ Flow in a node (rclpy's ``add_on_set_parameters_callback`` semantics):
    a bad request is applied. The post-set callback swaps the candidate in and calls the node's
    ``apply`` hook (where gain changes are made bumpless).
 
-The pure part (:func:`check_value`, :func:`defaults`, :func:`load_yaml_defaults`) has no rclpy so
-it can be tested without nodes.
+The pure part (:func:`check_value`, :func:`defaults`, :func:`node_config`,
+:func:`load_yaml_defaults`, :func:`to_yaml`) has no rclpy, so the schemas
+(:mod:`collab_joint_force.schemas`) and the offline paths use it without a ROS runtime;
+:class:`NodeParameters` imports rclpy only when a node builds one.
 """
 
 from __future__ import annotations
@@ -111,6 +113,32 @@ def defaults(schema: Iterable[Param]) -> Config:
     """The default configuration of a schema."""
     return {p.name: (list(p.default) if isinstance(p.default, list) else p.default)
             for p in schema}
+
+
+def node_config(schema: Sequence[Param], validate: Validator, overrides: Config) -> Config:
+    """A node's configuration from its schema defaults and ``overrides``, checked as the node
+    checks them at startup (each value, then the whole); ValueError with the reasons if bad.
+    Integers are accepted for floating point parameters."""
+    cfg = defaults(schema)
+    specs = {p.name: p for p in schema}
+    reasons = []
+    for name, value in overrides.items():
+        spec = specs.get(name)
+        if spec is None:
+            reasons.append(f'unknown parameter {name}')
+            continue
+        if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        reason = check_value(spec, value)
+        if reason:
+            reasons.append(reason)
+        else:
+            cfg[name] = list(value) if spec.kind is list else value
+    if not reasons:
+        reasons = validate(dict(cfg))
+    if reasons:
+        raise ValueError('; '.join(reasons))
+    return cfg
 
 
 def load_yaml_defaults(path: str, node_name: str) -> Config:

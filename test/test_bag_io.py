@@ -393,7 +393,7 @@ def test_reprocess_equals_the_core_and_respects_parameters(tmp_path: pathlib.Pat
     from sensor_msgs.msg import JointState
     from collab_joint_force.conversions import joint_state_arrays, JointMatcher
     from collab_joint_force.core.observer import MomentumObserver
-    from collab_joint_force.nodes import observer as node
+    from collab_joint_force.schemas import observer as node
     from collab_joint_force.params import defaults
     from rosbags.highlevel import AnyReader
     inputs = _joint_states_bag(tmp_path / 'in')

@@ -472,8 +472,8 @@ def test_recorder_uses_sim_time_under_use_sim_time(context: object, executor: ob
 
 
 def test_recorder_topic_selection_and_validation() -> None:
-    from collab_joint_force.nodes.recorder import (default_uri, is_hidden, PACKAGE_TOPICS,
-                                                   SCHEMA, validate)
+    from collab_joint_force.nodes.recorder import default_uri, is_hidden
+    from collab_joint_force.schemas.recorder import PACKAGE_TOPICS, SCHEMA, validate
     from collab_joint_force.params import defaults
     assert is_hidden('/a/_service_event') and is_hidden('/_x') and not is_hidden('/joint_states')
     cfg = defaults(SCHEMA)

@@ -1,19 +1,18 @@
 """Each node's YAML of defaults (installed to share/) agrees with its parameter schema."""
 
-import importlib
 import pathlib
 
 import pytest
 
-from collab_joint_force.nodes import NODE_MODULES
 from collab_joint_force.params import check_value, defaults, load_yaml_defaults
+from collab_joint_force.schemas import NODES, schema_module
 
 CONFIG = pathlib.Path(__file__).resolve().parents[1] / 'collab_joint_force' / 'config'
 
 
-@pytest.mark.parametrize('node', sorted(NODE_MODULES))
+@pytest.mark.parametrize('node', sorted(NODES))
 def test_yaml_matches_schema(node: str) -> None:
-    module = importlib.import_module(NODE_MODULES[node])
+    module = schema_module(node)
     path = CONFIG / f'{node}.yaml'
     assert path.is_file(), f'{path} missing (run: python tools/gen_config.py)'
     from_yaml = load_yaml_defaults(str(path), node)

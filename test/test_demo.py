@@ -256,7 +256,7 @@ def _write_bag(path: pathlib.Path, t: np.ndarray, force: np.ndarray, fd: float,
     from std_msgs.msg import Float64MultiArray, String
 
     from collab_joint_force.bag.storage import BagWriter
-    from collab_joint_force.nodes.sim_bridge import TRUTH_FIELDS
+    from collab_joint_force.schemas.sim_bridge import TRUTH_FIELDS
     w = BagWriter(str(path))
     truth = w.create_topic('/sim_bridge/ground_truth', 'sensor_msgs/msg/JointState')
     des = w.create_topic('/desired_force', 'std_msgs/msg/Float64MultiArray')

@@ -278,7 +278,7 @@ def test_drive_refusing_bad_input_one_line_exit_2(sim_args: list, expected: str)
 
 def test_validate_whole_configuration() -> None:
     from collab_joint_force.drive.bringup import interpolation_period
-    from collab_joint_force.nodes.drive_bridge import SCHEMA, validate
+    from collab_joint_force.schemas.drive_bridge import SCHEMA, validate
     from collab_joint_force.params import defaults
     cfg = defaults(SCHEMA)
     assert validate(cfg) == []

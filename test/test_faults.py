@@ -39,7 +39,7 @@ class _Watch:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
         from collab_joint_force import qos
-        from collab_joint_force.nodes.sim_bridge import TRUTH_FIELDS
+        from collab_joint_force.schemas.sim_bridge import TRUTH_FIELDS
         self.fields = TRUTH_FIELDS
         self.node = Node('fault_watch', context=context)
         self.truth: List[list] = []

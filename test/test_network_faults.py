@@ -76,7 +76,7 @@ def watch_main(out: str, duration: float) -> int:
     from collab_joint_force import qos
     from collab_joint_force.conversions import stamp_to_sec
     from collab_joint_force.nodes.runtime import make_executor
-    from collab_joint_force.nodes.sim_bridge import TRUTH_FIELDS
+    from collab_joint_force.schemas.sim_bridge import TRUTH_FIELDS
     i_f, i_q = TRUTH_FIELDS.index('contact_force'), TRUTH_FIELDS.index('q_cmd')
     rclpy.init()
     node = Node('net_watch')

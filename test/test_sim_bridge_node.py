@@ -37,7 +37,7 @@ class _Probe:
         self.cmd.publish(Float64MultiArray(data=[q]))
 
     def field(self, name: str) -> float:
-        from collab_joint_force.nodes.sim_bridge import TRUTH_FIELDS
+        from collab_joint_force.schemas.sim_bridge import TRUTH_FIELDS
         return self.truth[-1].position[TRUTH_FIELDS.index(name)]
 
 

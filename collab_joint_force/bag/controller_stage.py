@@ -1,6 +1,6 @@
 """The ``impedance_controller`` node's message path without the node, for :mod:`.reprocess`.
 
-Same schema and validation (``nodes.impedance_controller.SCHEMA`` / ``validate``), same core
+Same schema and validation (``schemas.impedance_controller.SCHEMA`` / ``validate``), same core
 (``ImpedanceController(law_config(cfg), n, link_length, surface_side)``) and the node's rules:
 
 The input rules are :class:`collab_joint_force.control_cycle.ControlCycle`, the same object the
@@ -32,10 +32,13 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from collab_joint_force.control_cycle import ControlCycle, status_table
+from collab_joint_force.params import node_config
+from collab_joint_force.schemas.impedance_controller import (law_config, SCHEMA,
+                                                             STATUS_FIELDS, validate)
 
 from . import cdr
 from .metadata import qos_dict
-from .stages import decode_js, Emitted, node_config
+from .stages import decode_js, Emitted
 
 
 class ControllerStage:
@@ -47,17 +50,15 @@ class ControllerStage:
     @staticmethod
     def schema() -> Sequence[Any]:
         """The node's parameter schema."""
-        from collab_joint_force.nodes import impedance_controller as node
-        return node.SCHEMA
+        return SCHEMA
 
     def __init__(self, params: Optional[Dict[str, Any]] = None, namespace: str = '') -> None:
         from collab_joint_force.conversions import JointMatcher
         from collab_joint_force.core.impedance import ImpedanceController
-        from collab_joint_force.nodes import impedance_controller as node
-        self.cfg = cfg = node_config(node.SCHEMA, node.validate, params or {})
+        self.cfg = cfg = node_config(SCHEMA, validate, params or {})
         names = list(cfg['joint_names'])
         self.n = len(names)
-        self.core = ImpedanceController(node.law_config(cfg), self.n, cfg['link_length'],
+        self.core = ImpedanceController(law_config(cfg), self.n, cfg['link_length'],
                                         cfg['surface_side'])
         self.matcher = JointMatcher(names)
         self.et_matcher = JointMatcher(names)
@@ -71,7 +72,7 @@ class ControllerStage:
         offer = qos_dict()        # qos.CONTROL_PUB / qos.STATE as discovery reports them
         self.outputs = {self.cmd_topic: ('std_msgs/msg/Float64MultiArray', [offer]),
                         self.status_topic: ('sensor_msgs/msg/JointState', [offer])}
-        self.status_names = [f'{j}/{f}' for j in names for f in node.STATUS_FIELDS]
+        self.status_names = [f'{j}/{f}' for j in names for f in STATUS_FIELDS]
         self._handlers = {'joint_states': self._on_joint_state,
                           'external_torque': self._on_estimate, 'contact': self._on_contact,
                           'desired_force': self._on_desired_force,

@@ -44,7 +44,7 @@ from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
 from .batch import read_runs, Rows, write_rows
 from .controller_stage import ControllerStage
-from .stages import decode_js, Emitted, node_config, ObserverStage  # noqa: F401
+from .stages import decode_js, Emitted, ObserverStage  # noqa: F401
 from .storage import Bag, BagWriter
 
 #: Stage name -> class(params, namespace), with ``schema()`` and ``node`` (its node's name).

@@ -1,7 +1,7 @@
 """The stages of the offline path (:mod:`.reprocess`) and what they share.
 
 :class:`ObserverStage` is the live ``observer`` node's message path without the node: the same
-schema and validation (``nodes.observer.SCHEMA`` / ``validate``), the same core construction
+schema and validation (``schemas.observer.SCHEMA`` / ``validate``), the same core construction
 (``build_model``, ``observer_params``, ``contact_params``), the same
 ``joint_state_arrays`` -> ``MomentumObserver.step`` -> ``external_torque`` (stamp of the input,
 the configured names, ``effort`` = estimate) and ``contact``. :meth:`ObserverStage.process_rows`
@@ -13,41 +13,19 @@ does the same for a run of messages: one numpy decode per layout
 
 from __future__ import annotations
 
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
+
+from collab_joint_force.params import node_config
+from collab_joint_force.schemas.observer import (build_model, contact_params, observer_params,
+                                                 SCHEMA, validate)
 
 from . import cdr
 from .batch import Rows
 from .metadata import qos_dict
 
 Emitted = Tuple[str, int, bytes]          # (topic, log_time [ns], CDR bytes)
-
-
-def node_config(schema: Sequence[Any], validate: Callable[[Dict[str, Any]], List[str]],
-                overrides: Dict[str, Any]) -> Dict[str, Any]:
-    """A node's configuration from its schema defaults and ``overrides``; ValueError if bad."""
-    from collab_joint_force.params import check_value, defaults
-    cfg = defaults(schema)
-    specs = {p.name: p for p in schema}
-    reasons = []
-    for name, value in overrides.items():
-        spec = specs.get(name)
-        if spec is None:
-            reasons.append(f'unknown parameter {name}')
-            continue
-        if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        reason = check_value(spec, value)
-        if reason:
-            reasons.append(reason)
-        else:
-            cfg[name] = list(value) if spec.kind is list else value
-    if not reasons:
-        reasons = validate(dict(cfg))
-    if reasons:
-        raise ValueError('; '.join(reasons))
-    return cfg
 
 
 def slow_decode_joint_state(data: bytes) -> Any:
@@ -88,17 +66,14 @@ class ObserverStage:
     @staticmethod
     def schema() -> Sequence[Any]:
         """The node's parameter schema."""
-        from collab_joint_force.nodes import observer as node
-        return node.SCHEMA
+        return SCHEMA
 
     def __init__(self, params: Optional[Dict[str, Any]] = None, namespace: str = '') -> None:
         from collab_joint_force.conversions import JointMatcher
         from collab_joint_force.core.observer import MomentumObserver
-        from collab_joint_force.nodes import observer as node
-        self.cfg = node_config(node.SCHEMA, node.validate, params or {})
+        self.cfg = node_config(SCHEMA, validate, params or {})
         cfg = self.cfg
-        self.core = MomentumObserver(node.build_model(cfg), node.observer_params(cfg),
-                                     node.contact_params(cfg))
+        self.core = MomentumObserver(build_model(cfg), observer_params(cfg), contact_params(cfg))
         self.matcher = JointMatcher(cfg['joint_names'])
         self.names = list(cfg['joint_names'])
         ns = namespace.rstrip('/')

@@ -141,7 +141,7 @@ class _Driver:
         self.commands += 1
 
     def _on_truth(self, msg: Any) -> None:
-        from collab_joint_force.nodes.sim_bridge import TRUTH_FIELDS
+        from collab_joint_force.schemas.sim_bridge import TRUTH_FIELDS
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self.truth.append((t, msg.position[TRUTH_FIELDS.index('contact_force')]))
 

@@ -22,8 +22,6 @@ converts messages and publishes.
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import sys
 import time
 from typing import Any, Dict, List, Optional
@@ -40,98 +38,12 @@ from collab_joint_force.control_cycle import ControlCycle, status_table
 from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
                                             decode_joint_state, estimate_array, float_array,
                                             joint_state_arrays, stamp_key)
-from collab_joint_force.core.impedance import (ImpedanceConfig, ImpedanceController,
-                                               PHASE_HOLD, PHASE_NAMES)
-from collab_joint_force.core.impedance import check_params as check_law
+from collab_joint_force.core.impedance import ImpedanceController, PHASE_HOLD, PHASE_NAMES
 from collab_joint_force.nodes.runtime import (diagnostic_array, LOG_WINDOW, Recurring, run,
                                               Throttle)
-from collab_joint_force.params import Config, NodeParameters, Param
-
-STATUS_FIELDS = ('phase', 'ef', 'fd_eff', 'force', 'k_env', 'damping', 'phi', 'clamped',
-                 'held', 'stale', 'approach_speed')
-_LAW_FIELDS = {f.name for f in dataclasses.fields(ImpedanceConfig)}
-
-SCHEMA = [
-    Param('joint_names', ['joint1'], 'joints to control, matched by name', read_only=True),
-    Param('link_length', 0.25, 'link length, converts N/m at the link end to Nm/rad', 'm',
-          0.01, 5.0, read_only=True),
-    Param('surface_side', 1, '+1: the environment lies toward +q, -1: toward -q', '', -1, 1,
-          read_only=True),
-    Param('law', 'adaptive', 'force law: adaptive = variable impedance (ours), constant = '
-          'the constant-impedance baseline', choices=('adaptive', 'constant')),
-    Param('M', 1.2, 'admittance inertia (paper Table 1)', 'Nm s^2/rad', 1e-3, 1e3),
-    Param('B', 45.0, 'admittance damping (paper Table 1)', 'Nm s/rad', 1e-2, 1e4),
-    Param('Kv', 10000.0, 'nominal environment stiffness at the link end (need not be right)',
-          'N/m', 10.0, 1e7),
-    Param('sigma', 0.01, 'adaptive damping update rate', '1/sample', 0.0, 10.0),
-    Param('k_design', 10000.0, 'stiffness at which M and B apply unscaled', 'N/m', 10.0, 1e7),
-    Param('K_free', 300.0, 'free-motion stiffness toward the reference', 'Nm/rad', 0.0, 1e5),
-    Param('ve_ff', 1.0, "surface velocity feedforward: the surface's own motion, estimated "
-          'from the link and force rates, fed forward and predicted (0 = off, the law as '
-          'before it)', '', 0.0, 1.0),
-    Param('approach_speed', 0.01, 'guarded approach: with a desired force set and no contact '
-          'flagged, the command moves toward the surface at most this fast (0.01 rad/s = '
-          '2.5 mm/s at 0.25 m)', 'rad/s', 1e-4, 1.0),
-    Param('ramp_tau', 0.05, 'time constant of the desired-force ramp at onset and on steps',
-          's', 1e-3, 10.0),
-    Param('obs_wn', 44.7, 'observer bandwidth sqrt(Ka) the law compensates', 'rad/s',
-          0.0, 1e4),
-    Param('lag_comp', 'predict', 'observer and servo lag compensation of the adaptive law '
-          '(none = the paper read literally)', choices=('predict', 'none')),
-    Param('k_env_max', 1.0e5, 'stiffest surface this configuration is meant for: fixed-gain '
-          'laws (constant) are only stable below about 1.1e4 N/m with B = 45', 'N/m',
-          10.0, 1e7),
-    # the safety envelope: fixed at startup, never widened from the open graph
-    Param('q_min', -math.pi, 'lowest position command', 'rad', -2 * math.pi, 2 * math.pi,
-          read_only=True),
-    Param('q_max', math.pi, 'highest position command', 'rad', -2 * math.pi, 2 * math.pi,
-          read_only=True),
-    Param('v_max', 1.0, 'command velocity limit', 'rad/s', 1e-3, 100.0, read_only=True),
-    Param('step_max', 0.004, 'command step limit per cycle', 'rad', 1e-6, 1.0,
-          read_only=True),
-    Param('fd_max', 20.0, 'largest desired force accepted (larger is clamped)', 'Nm', 0.0,
-          1e3, read_only=True),
-    Param('ef_max', 10.0, 'force error beyond which the joint gives up and holds', 'Nm',
-          1e-3, 1e3, read_only=True),
-    Param('ef_max_time', 0.2, 'how long ef_max may be exceeded before holding', 's', 0.0,
-          10.0, read_only=True),
-    Param('backoff_speed', 0.05, 'having given up, the command backs away from the surface '
-          'at this speed while the force exceeds Fd, then holds', 'rad/s', 1e-4, 1.0,
-          read_only=True),
-    Param('release_travel', 0.02, 'extra travel allowed after contact is lost', 'rad', 0.0,
-          1.0, read_only=True),
-    Param('watchdog_timeout', 0.01, 'inputs older than this hold the joint', 's', 1e-3,
-          10.0, read_only=True),
-    Param('resume_settle', 0.3, 'after a stale input returns from a gap longer than '
-          'restart_gap, keep holding this long (stamp time) so a restarted observer settles '
-          'first', 's', 0.0, 10.0, read_only=True),
-    Param('restart_gap', 0.1, 'a gap of the estimates longer than this (stamp time) is taken '
-          'for an observer restart; after a shorter one (a late or lost message) the '
-          'controller resumes at once', 's', 0.0, 10.0, read_only=True),
-    Param('desired_force_timeout', 2.0, 'a desired force older than this ramps to zero', 's',
-          1e-2, 1e3, read_only=True),
-    Param('expected_period', 0.002, 'nominal joint_states period, for the stability checks',
-          's', 1e-5, 1.0, read_only=True),
-]
-
-
-def law_config(cfg: Config) -> ImpedanceConfig:
-    """The core's configuration from a node configuration."""
-    kw = {k: v for k, v in cfg.items() if k in _LAW_FIELDS}
-    kw['dt_nominal'] = cfg['expected_period']
-    return ImpedanceConfig(**kw)
-
-
-def validate(cfg: Config) -> List[str]:
-    """Whole-configuration check: the law's stability condition and the envelope."""
-    reasons = []
-    if cfg['q_min'] >= cfg['q_max']:
-        reasons.append(f"q_min {cfg['q_min']:g} must be below q_max {cfg['q_max']:g} rad")
-    if cfg['surface_side'] == 0:
-        reasons.append('surface_side must be +1 or -1, got 0')
-    if not cfg['joint_names']:
-        reasons.append('joint_names must name at least one joint')
-    return reasons + check_law(law_config(cfg), cfg['expected_period'], cfg['link_length'])
+from collab_joint_force.params import Config, NodeParameters
+from collab_joint_force.schemas.impedance_controller import (law_config, SCHEMA,
+                                                             STATUS_FIELDS, validate)
 
 
 class ImpedanceControllerNode(Node):

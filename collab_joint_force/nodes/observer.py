@@ -29,109 +29,13 @@ from std_srvs.srv import Trigger
 from collab_joint_force import qos
 from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
                                             decode_joint_state, joint_state_arrays)
-from collab_joint_force.core.contact import ContactParams, check_contact_params
-from collab_joint_force.core.dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
-from collab_joint_force.core.observer import MomentumObserver, ObserverParams, check_gains
-from collab_joint_force.core.observer_limits import (bias_reasons, ObserverDynamics,
-                                                     resolution_reasons)
-from collab_joint_force.params import Config, NodeParameters, Param
-from collab_joint_force.nodes.observer_identify import identify_params, NodeIdentifier
+from collab_joint_force.core.observer import MomentumObserver
+from collab_joint_force.nodes.observer_identify import NodeIdentifier
 from collab_joint_force.nodes.runtime import (diagnostic_array, LOG_WINDOW, Recurring, run,
                                               Throttle)
-from collab_joint_force.core.identification import check_identify_params
-
-SCHEMA = [
-    Param('joint_names', ['joint1'], 'joints to observe, matched by name', read_only=True),
-    Param('model', 'single_joint', 'rigid-body model of the links', read_only=True,
-          choices=('single_joint', 'two_link')),
-    Param('load_mass', 1.5, 'load at the link end (single_joint; ~/identify sets it)', 'kg',
-          0.0, 100.0),
-    Param('link_length', 0.25, 'link length (single_joint)', 'm', 0.01, 5.0, read_only=True),
-    Param('inertia_extra', 0.0, 'link inertia beside the point load (plus reflected motor '
-          'inertia when effort is motor torque)', 'kg m^2', 0.0, 100.0, read_only=True),
-    Param('order', 2, 'observer order: 2 = paper eqs. 5-7, 1 = De Luca first order', '', 1, 2),
-    Param('Ka', 2000.0, 'second-order gain: wn = sqrt(Ka)', '1/s^2', 1e-3, 1e7),
-    Param('Kb', 0.045, 'second-order damping gain: zeta = Kb sqrt(Ka) / 2', 's', 1e-6, 10.0),
-    Param('K1', 50.0, 'first-order gain (bandwidth)', '1/s', 1e-3, 1e4),
-    Param('collision_threshold', 0.3, 'contact when |estimate| exceeds this', 'Nm', 1e-4, 1e3),
-    Param('release_ratio', 0.5, 'contact released below this fraction of the threshold', '',
-          0.01, 1.0),
-    Param('min_duration', 0.004, 'time above threshold before contact is flagged', 's', 0.0, 1.0),
-    Param('friction_compensation', True, 'subtract the friction model from the estimate'),
-    Param('friction_coulomb', 0.0, 'Coulomb friction of the model', 'Nm', 0.0, 100.0),
-    Param('friction_viscous', 0.0, 'viscous friction of the model', 'Nm s/rad', 0.0, 100.0),
-    Param('friction_v_eps', 0.01, 'velocity of the smooth sign tanh(v / v_eps)', 'rad/s',
-          1e-6, 10.0),
-    Param('bias_time_constant', 0.0, 're-zero the estimate with this time constant while no '
-          'contact is flagged (0 = off); refused when it would hide a bias_contact_rate ramp',
-          's', 0.0, 1e4),
-    Param('bias_contact_rate', 5.0, 'slowest contact build-up the bias re-zero must not hide '
-          '(the 5 Nm/s ramp of paper eq. 15)', 'Nm/s', 1e-3, 1e4),
-    Param('bias_max_delay', 0.015, 'most the bias re-zero may delay the detection of a '
-          'bias_contact_rate ramp', 's', 1e-4, 1.0),
-    Param('torque_resolution', 0.0, 'step of the effort reading, as the bridge states it; '
-          'collision_threshold must be at least 2 x this (0 = unknown, not checked)', 'Nm',
-          0.0, 100.0),
-    Param('identify_window', 5.0, 'free motion kept for ~/identify', 's', 0.5, 60.0),
-    Param('identify_min_time', 2.0, '~/identify needs this much motion in the window', 's',
-          0.1, 60.0),
-    Param('identify_min_range', 0.2, '... over this range on every joint, in both directions '
-          '(also the motion a held flag needs before it is fitted)', 'rad', 1e-3, 6.3),
-    Param('identify_continuous', False, 'adapt load_mass and friction continuously while no '
-          'contact is flagged (or a held flag fits the model error)'),
-    Param('identify_time_constant', 20.0, 'memory of the continuous adaptation', 's', 1.0,
-          1e4),
-    Param('model_error_hold', 1.0, 'a contact flag held this long in motion is fitted against '
-          'the model (diagnostics report a model error)', 's', 0.1, 60.0),
-    Param('expected_period', 0.002, 'nominal joint_states period, for the gain checks', 's',
-          1e-5, 1.0, read_only=True),
-    Param('max_gap', 0.05, 'a longer gap between stamps resets the observer', 's', 1e-4, 10.0),
-    Param('contact_rate', 10.0, 'steady publishing rate of the contact flag', 'Hz', 0.1, 1000.0,
-          read_only=True),
-]
-
-
-def build_model(cfg: Config) -> RigidBodyModel:
-    """The rigid-body model named by ``cfg['model']``."""
-    if cfg['model'] == 'two_link':
-        return TwoLinkPlanar()
-    return SingleJoint(mass=cfg['load_mass'], length=cfg['link_length'],
-                       inertia_extra=cfg['inertia_extra'])
-
-
-def observer_params(cfg: Config) -> ObserverParams:
-    """Core observer parameters from a node configuration."""
-    comp = cfg['friction_compensation']
-    return ObserverParams(order=cfg['order'], Ka=cfg['Ka'], Kb=cfg['Kb'], K1=cfg['K1'],
-                          dt_nominal=cfg['expected_period'], max_gap=cfg['max_gap'],
-                          friction_fc=cfg['friction_coulomb'] if comp else 0.0,
-                          friction_fv=cfg['friction_viscous'] if comp else 0.0,
-                          friction_v_eps=cfg['friction_v_eps'],
-                          bias_time_constant=cfg['bias_time_constant'])
-
-
-def contact_params(cfg: Config) -> ContactParams:
-    """Core detector parameters from a node configuration."""
-    return ContactParams(threshold=cfg['collision_threshold'],
-                         release_ratio=cfg['release_ratio'], min_duration=cfg['min_duration'])
-
-
-def validate(cfg: Config) -> List[str]:
-    """Whole-configuration check: the core's gain region and detector limits."""
-    reasons = check_gains(cfg['Ka'], cfg['Kb'], cfg['K1'], cfg['order'], cfg['expected_period'])
-    reasons += check_contact_params(contact_params(cfg))
-    if cfg['model'] == 'two_link' and len(cfg['joint_names']) != 2:
-        reasons.append('model two_link needs exactly 2 joint_names')
-    if cfg['model'] == 'single_joint' and len(cfg['joint_names']) != 1:
-        reasons.append('model single_joint needs exactly 1 joint_names entry')
-    if not reasons:      # the bias check runs the observer: only with valid gains
-        reasons += bias_reasons(cfg['bias_time_constant'], cfg['collision_threshold'],
-                                cfg['bias_contact_rate'], cfg['bias_max_delay'],
-                                ObserverDynamics(cfg['order'], cfg['Ka'], cfg['Kb'], cfg['K1'],
-                                                 cfg['expected_period']))
-    reasons += resolution_reasons(cfg['collision_threshold'], cfg['torque_resolution'])
-    reasons += check_identify_params(identify_params(cfg))
-    return reasons
+from collab_joint_force.params import Config, NodeParameters
+from collab_joint_force.schemas.observer import (build_model, contact_params, observer_params,
+                                                 SCHEMA, validate)
 
 
 class ObserverNode(Node):

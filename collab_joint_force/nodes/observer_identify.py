@@ -20,10 +20,11 @@ import numpy as np
 from rclpy.parameter import Parameter
 
 from collab_joint_force.core.dynamics import RigidBodyModel
-from collab_joint_force.core.identification import Identification, IdentifyParams
+from collab_joint_force.core.identification import Identification
 from collab_joint_force.core.observer_limits import proposed_threshold
-from collab_joint_force.core.payload import ModelErrorParams, PayloadIdentifier
+from collab_joint_force.core.payload import PayloadIdentifier
 from collab_joint_force.params import Config
+from collab_joint_force.schemas.observer import identify_params, monitor_params
 
 #: the identified parameters, in the identifier's order (shared friction)
 NAMES = ('load_mass', 'friction_coulomb', 'friction_viscous')
@@ -35,18 +36,6 @@ MAX_RMS_OF_THRESHOLD = 0.5
 FLOOR_BUCKETS = 60
 IDENTIFY_KEYS = {'identify_window', 'identify_min_time', 'identify_min_range',
                  'identify_time_constant', 'model_error_hold'}
-
-
-def identify_params(cfg: Config) -> IdentifyParams:
-    """Core identification settings from a node configuration."""
-    return IdentifyParams(window=cfg['identify_window'], min_time=cfg['identify_min_time'],
-                          min_range=cfg['identify_min_range'],
-                          time_constant=cfg['identify_time_constant'])
-
-
-def monitor_params(cfg: Config) -> ModelErrorParams:
-    """Core model-error check settings from a node configuration."""
-    return ModelErrorParams(hold_s=cfg['model_error_hold'], min_range=cfg['identify_min_range'])
 
 
 def theta_of(cfg: Config) -> np.ndarray:

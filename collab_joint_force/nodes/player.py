@@ -43,30 +43,11 @@ from collab_joint_force.bag.metadata import (adapt_offer_to_recorded_offers, dur
                                              INT64_MAX)
 from collab_joint_force.bag.storage import Bag, BagError
 from collab_joint_force.nodes.runtime import run
-from collab_joint_force.params import Config, ConfigError, NodeParameters, Param
+from collab_joint_force.params import ConfigError, NodeParameters
+from collab_joint_force.schemas.player import SCHEMA, validate
 
-SCHEMA = [
-    Param('bag', '', 'bag directory (with metadata.yaml) or .mcap file to play',
-          read_only=True),
-    Param('rate', 1.0, 'playback speed factor', '', 1e-3, 1e3, read_only=True),
-    Param('topics', ['*'], 'topics to play (fnmatch patterns, * = every topic)',
-          read_only=True),
-    Param('start_offset', 0.0, 'start this far into the bag', 's', 0.0, 1e9, read_only=True),
-    Param('loop', False, 'play again from the start when done', read_only=True),
-    Param('clock_rate', 0.0, 'publish /clock at this rate (0 = off)', 'Hz', 0.0, 1e4,
-          read_only=True),
-    Param('delay', 0.0, 'wait this long before playing', 's', 0.0, 1e6, read_only=True),
-    Param('wait_for_subscribers', 5.0, 'wait up to this long for subscribers to the played '
-          'topics to be discovered and matched before the first message (0 = do not wait)',
-          's', 0.0, 60.0, read_only=True),
-]
 #: the discovery wait ends once the matched counts have held this long [s]
 SETTLE = 0.2
-
-
-def validate(cfg: Config) -> List[str]:
-    """Whole-configuration check (the bag itself is checked when the node opens it)."""
-    return []
 
 
 def _duration(d: Dict[str, int]) -> Duration:

@@ -40,6 +40,7 @@ import yaml
 from collab_joint_force.core.profiles import Profile
 from collab_joint_force.params import Param, check_value, defaults
 from collab_joint_force.scenarios.measures import METRIC_TYPES
+from collab_joint_force.schemas import schema_module
 
 FILES = pathlib.Path(__file__).resolve().parent / 'files'
 DEFAULTS_FILE = '_defaults.yaml'
@@ -63,17 +64,13 @@ class ScenarioError(ValueError):
 
 
 def schemas() -> Dict[str, List[Param]]:
-    """The parameter schema of each node (imports the node modules, hence rclpy)."""
-    from collab_joint_force.nodes import impedance_controller, observer, sim_bridge
-    return {'sim_bridge': sim_bridge.SCHEMA, 'observer': observer.SCHEMA,
-            'impedance_controller': impedance_controller.SCHEMA}
+    """The parameter schema of each node a scenario runs."""
+    return {n: schema_module(n).SCHEMA for n in NODE_NAMES}
 
 
 def validators() -> Dict[str, Any]:
     """Each node's whole-configuration check ``validate(config) -> [reasons]``."""
-    from collab_joint_force.nodes import impedance_controller, observer, sim_bridge
-    return {'sim_bridge': sim_bridge.validate, 'observer': observer.validate,
-            'impedance_controller': impedance_controller.validate}
+    return {n: schema_module(n).validate for n in NODE_NAMES}
 
 
 @dataclass(frozen=True)

@@ -29,8 +29,10 @@ from typing import Any, Dict, List
 
 import numpy as np
 
+from collab_joint_force.params import node_config
 from collab_joint_force.scenarios.measures import Series
 from collab_joint_force.scenarios.spec import Scenario
+from collab_joint_force.schemas import schema_module
 
 PERIOD = 0.002
 
@@ -47,12 +49,9 @@ class OfflineRun:
 
 
 def _configs(sc: Scenario, variant: str) -> Dict[str, Dict[str, Any]]:
-    from collab_joint_force.bag.stages import node_config
-    from collab_joint_force.nodes import impedance_controller, observer, sim_bridge
     params = sc.node_params(variant)
-    mods = {'sim_bridge': sim_bridge, 'observer': observer,
-            'impedance_controller': impedance_controller}
-    return {n: node_config(mods[n].SCHEMA, mods[n].validate, params[n]) for n in params}
+    return {n: node_config(schema_module(n).SCHEMA, schema_module(n).validate, params[n])
+            for n in params}
 
 
 def run_offline(sc: Scenario, variant: str) -> OfflineRun:
@@ -66,9 +65,9 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
     from collab_joint_force.core.impedance import ImpedanceController
     from collab_joint_force.core.observer import MomentumObserver
     from collab_joint_force.core.plant import FlexibleJointPlant
-    from collab_joint_force.nodes import impedance_controller as ctrl_node
-    from collab_joint_force.nodes import observer as obs_node
-    from collab_joint_force.nodes.sim_bridge import environment, plant_config
+    from collab_joint_force.schemas.impedance_controller import law_config
+    from collab_joint_force.schemas.observer import build_model, contact_params, observer_params
+    from collab_joint_force.schemas.sim_bridge import environment, plant_config
 
     cfg = _configs(sc, variant)
     bc, oc, cc = cfg['sim_bridge'], cfg['observer'], cfg['impedance_controller']
@@ -76,9 +75,8 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
     plant = FlexibleJointPlant(plant_config(bc), surface, disturbance, seed=bc['seed'])
     plant.reset(bc['q0'])
     period = 1.0 / bc['rate']
-    obs = MomentumObserver(obs_node.build_model(oc), obs_node.observer_params(oc),
-                           obs_node.contact_params(oc))
-    core = ImpedanceController(ctrl_node.law_config(cc), 1, cc['link_length'],
+    obs = MomentumObserver(build_model(oc), observer_params(oc), contact_params(oc))
+    core = ImpedanceController(law_config(cc), 1, cc['link_length'],
                                cc['surface_side'])
     clock = [0.0]
     out: List[Any] = []

@@ -1,0 +1,139 @@
+"""The ``observer`` node's parameters: schema, whole-configuration check and the core's
+configuration (model, observer, contact detector, identification).
+
+No rclpy: the node (:mod:`collab_joint_force.nodes.observer`), the offline replay
+(:mod:`collab_joint_force.bag.stages`), the sweep and the scenario loader all read the table
+here. Each parameter the core reads takes its default from the core's dataclass
+(``SingleJoint``, ``ObserverParams``, ``ContactParams``, ``IdentifyParams``,
+``ModelErrorParams``), so the defaults are written once, in the core.
+"""
+
+from __future__ import annotations
+
+from typing import List
+
+from collab_joint_force.core.contact import check_contact_params, ContactParams
+from collab_joint_force.core.dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
+from collab_joint_force.core.identification import check_identify_params, IdentifyParams
+from collab_joint_force.core.observer import check_gains, ObserverParams
+from collab_joint_force.core.observer_limits import (bias_reasons, ObserverDynamics,
+                                                     resolution_reasons)
+from collab_joint_force.core.payload import ModelErrorParams
+from collab_joint_force.params import Config, Param
+
+_JOINT, _OBS, _CONTACT = SingleJoint(), ObserverParams(), ContactParams()
+_IDENT, _MODEL_ERROR = IdentifyParams(), ModelErrorParams()
+
+SCHEMA = [
+    Param('joint_names', ['joint1'], 'joints to observe, matched by name', read_only=True),
+    Param('model', 'single_joint', 'rigid-body model of the links', read_only=True,
+          choices=('single_joint', 'two_link')),
+    Param('load_mass', _JOINT.mass, 'load at the link end (single_joint; ~/identify sets it)',
+          'kg', 0.0, 100.0),
+    Param('link_length', _JOINT.length, 'link length (single_joint)', 'm', 0.01, 5.0,
+          read_only=True),
+    Param('inertia_extra', _JOINT.inertia_extra, 'link inertia beside the point load (plus '
+          'reflected motor inertia when effort is motor torque)', 'kg m^2', 0.0, 100.0,
+          read_only=True),
+    Param('order', _OBS.order, 'observer order: 2 = paper eqs. 5-7, 1 = De Luca first order',
+          '', 1, 2),
+    Param('Ka', _OBS.Ka, 'second-order gain: wn = sqrt(Ka)', '1/s^2', 1e-3, 1e7),
+    Param('Kb', _OBS.Kb, 'second-order damping gain: zeta = Kb sqrt(Ka) / 2', 's', 1e-6, 10.0),
+    Param('K1', _OBS.K1, 'first-order gain (bandwidth)', '1/s', 1e-3, 1e4),
+    Param('collision_threshold', _CONTACT.threshold, 'contact when |estimate| exceeds this',
+          'Nm', 1e-4, 1e3),
+    Param('release_ratio', _CONTACT.release_ratio, 'contact released below this fraction of '
+          'the threshold', '', 0.01, 1.0),
+    Param('min_duration', _CONTACT.min_duration, 'time above threshold before contact is '
+          'flagged', 's', 0.0, 1.0),
+    Param('friction_compensation', True, 'subtract the friction model from the estimate'),
+    Param('friction_coulomb', _OBS.friction_fc, 'Coulomb friction of the model', 'Nm', 0.0,
+          100.0),
+    Param('friction_viscous', _OBS.friction_fv, 'viscous friction of the model', 'Nm s/rad',
+          0.0, 100.0),
+    Param('friction_v_eps', _OBS.friction_v_eps, 'velocity of the smooth sign '
+          'tanh(v / v_eps)', 'rad/s', 1e-6, 10.0),
+    Param('bias_time_constant', _OBS.bias_time_constant, 're-zero the estimate with this time '
+          'constant while no contact is flagged (0 = off); refused when it would hide a '
+          'bias_contact_rate ramp', 's', 0.0, 1e4),
+    Param('bias_contact_rate', 5.0, 'slowest contact build-up the bias re-zero must not hide '
+          '(the 5 Nm/s ramp of paper eq. 15)', 'Nm/s', 1e-3, 1e4),
+    Param('bias_max_delay', 0.015, 'most the bias re-zero may delay the detection of a '
+          'bias_contact_rate ramp', 's', 1e-4, 1.0),
+    Param('torque_resolution', 0.0, 'step of the effort reading, as the bridge states it; '
+          'collision_threshold must be at least 2 x this (0 = unknown, not checked)', 'Nm',
+          0.0, 100.0),
+    Param('identify_window', _IDENT.window, 'free motion kept for ~/identify', 's', 0.5, 60.0),
+    Param('identify_min_time', _IDENT.min_time, '~/identify needs this much motion in the '
+          'window', 's', 0.1, 60.0),
+    Param('identify_min_range', _IDENT.min_range, '... over this range on every joint, in both '
+          'directions (also the motion a held flag needs before it is fitted)', 'rad', 1e-3,
+          6.3),
+    Param('identify_continuous', False, 'adapt load_mass and friction continuously while no '
+          'contact is flagged (or a held flag fits the model error)'),
+    Param('identify_time_constant', _IDENT.time_constant, 'memory of the continuous '
+          'adaptation', 's', 1.0, 1e4),
+    Param('model_error_hold', _MODEL_ERROR.hold_s, 'a contact flag held this long in motion is '
+          'fitted against the model (diagnostics report a model error)', 's', 0.1, 60.0),
+    Param('expected_period', _OBS.dt_nominal, 'nominal joint_states period, for the gain '
+          'checks', 's', 1e-5, 1.0, read_only=True),
+    Param('max_gap', _OBS.max_gap, 'a longer gap between stamps resets the observer', 's',
+          1e-4, 10.0),
+    Param('contact_rate', 10.0, 'steady publishing rate of the contact flag', 'Hz', 0.1, 1000.0,
+          read_only=True),
+]
+
+
+def build_model(cfg: Config) -> RigidBodyModel:
+    """The rigid-body model named by ``cfg['model']``."""
+    if cfg['model'] == 'two_link':
+        return TwoLinkPlanar()
+    return SingleJoint(mass=cfg['load_mass'], length=cfg['link_length'],
+                       inertia_extra=cfg['inertia_extra'])
+
+
+def observer_params(cfg: Config) -> ObserverParams:
+    """Core observer parameters from a node configuration."""
+    comp = cfg['friction_compensation']
+    return ObserverParams(order=cfg['order'], Ka=cfg['Ka'], Kb=cfg['Kb'], K1=cfg['K1'],
+                          dt_nominal=cfg['expected_period'], max_gap=cfg['max_gap'],
+                          friction_fc=cfg['friction_coulomb'] if comp else 0.0,
+                          friction_fv=cfg['friction_viscous'] if comp else 0.0,
+                          friction_v_eps=cfg['friction_v_eps'],
+                          bias_time_constant=cfg['bias_time_constant'])
+
+
+def contact_params(cfg: Config) -> ContactParams:
+    """Core detector parameters from a node configuration."""
+    return ContactParams(threshold=cfg['collision_threshold'],
+                         release_ratio=cfg['release_ratio'], min_duration=cfg['min_duration'])
+
+
+def identify_params(cfg: Config) -> IdentifyParams:
+    """Core identification settings from a node configuration."""
+    return IdentifyParams(window=cfg['identify_window'], min_time=cfg['identify_min_time'],
+                          min_range=cfg['identify_min_range'],
+                          time_constant=cfg['identify_time_constant'])
+
+
+def monitor_params(cfg: Config) -> ModelErrorParams:
+    """Core model-error check settings from a node configuration."""
+    return ModelErrorParams(hold_s=cfg['model_error_hold'], min_range=cfg['identify_min_range'])
+
+
+def validate(cfg: Config) -> List[str]:
+    """Whole-configuration check: the core's gain region and detector limits."""
+    reasons = check_gains(cfg['Ka'], cfg['Kb'], cfg['K1'], cfg['order'], cfg['expected_period'])
+    reasons += check_contact_params(contact_params(cfg))
+    if cfg['model'] == 'two_link' and len(cfg['joint_names']) != 2:
+        reasons.append('model two_link needs exactly 2 joint_names')
+    if cfg['model'] == 'single_joint' and len(cfg['joint_names']) != 1:
+        reasons.append('model single_joint needs exactly 1 joint_names entry')
+    if not reasons:      # the bias check runs the observer: only with valid gains
+        reasons += bias_reasons(cfg['bias_time_constant'], cfg['collision_threshold'],
+                                cfg['bias_contact_rate'], cfg['bias_max_delay'],
+                                ObserverDynamics(cfg['order'], cfg['Ka'], cfg['Kb'], cfg['K1'],
+                                                 cfg['expected_period']))
+    reasons += resolution_reasons(cfg['collision_threshold'], cfg['torque_resolution'])
+    reasons += check_identify_params(identify_params(cfg))
+    return reasons
