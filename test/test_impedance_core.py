@@ -11,9 +11,9 @@ import math
 import numpy as np
 import pytest
 
-from collab_joint_force.core.impedance import (ImpedanceConfig, ImpedanceController,
-                                               check_params)
-from collab_joint_force.core.impedance_safety import (CLAMP_POS, CLAMP_STEP, CLAMP_VEL,
+from collab_joint_force.core.impedance import ImpedanceController
+from collab_joint_force.core.impedance_config import check_params, ImpedanceConfig
+from collab_joint_force.core.impedance_status import (CLAMP_POS, CLAMP_STEP, CLAMP_VEL,
                                                       PHASE_CONTACT, PHASE_FREE,
                                                       PHASE_RELEASE)
 

@@ -10,11 +10,12 @@ import math
 import numpy as np
 import pytest
 
-from collab_joint_force.core.impedance import ImpedanceConfig, ImpedanceController
+from collab_joint_force.core.impedance import ImpedanceController
+from collab_joint_force.core.impedance_config import ImpedanceConfig
 from collab_joint_force.core.impedance_output import (
     adaptive_damping, clamps_and_backoff, commit, gains_and_reference, give_up, integrate,
     release_travel_bound)
-from collab_joint_force.core.impedance_safety import (
+from collab_joint_force.core.impedance_status import (
     CLAMP_STEP, CLAMP_TRAVEL, PHASE_CONTACT, PHASE_FREE, PHASE_HOLD, PHASE_ONSET,
     PHASE_RELEASE)
 from collab_joint_force.core.impedance_stages import (

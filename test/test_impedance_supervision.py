@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from collab_joint_force.core.impedance_estimator import OscillationDetector
-from collab_joint_force.core.impedance_safety import PHASE_HOLD
+from collab_joint_force.core.impedance_status import PHASE_HOLD
 from test_impedance_core import DT, Loop, approach, make, run
 
 

@@ -134,7 +134,7 @@ def test_soak(context: object, executor: object) -> None:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
     from collab_joint_force import qos
-    from collab_joint_force.core.impedance_safety import PHASE_HOLD
+    from collab_joint_force.core.impedance_status import PHASE_HOLD
     from collab_joint_force.nodes.impedance_controller import ImpedanceControllerNode
     from collab_joint_force.nodes.observer import ObserverNode
     from collab_joint_force.nodes.sim_bridge import SimBridge

@@ -38,7 +38,8 @@ from typing import Any, Optional
 import numpy as np
 
 from collab_joint_force.core.environment import Surface
-from collab_joint_force.core.impedance import ImpedanceConfig, ImpedanceController
+from collab_joint_force.core.impedance import ImpedanceController
+from collab_joint_force.core.impedance_config import ImpedanceConfig
 
 DT = 0.002
 L = 0.25

@@ -37,7 +37,8 @@ def _time(fn: Callable[[int], Any], steps: int) -> float:
 
 
 def controller_step(n: int, steps: int) -> float:
-    from collab_joint_force.core.impedance import ImpedanceConfig, ImpedanceController
+    from collab_joint_force.core.impedance import ImpedanceController
+    from collab_joint_force.core.impedance_config import ImpedanceConfig
     ctl = ImpedanceController(ImpedanceConfig(), n, 0.25, 1)
     ctl.reset(np.full(n, 0.3))
     rng = np.random.default_rng(0)

@@ -63,8 +63,9 @@ of what was learnt.  Free motion with a desired force set is a guarded approach
 (``approach_speed``), so a reference step makes contact at a speed the stiffest surface
 tolerates.
 
-Phases, safety and bumpless switching: see :class:`ImpedanceController`; limits and
-``check_params`` in ``impedance_safety``.  The cycle is a sequence of stages, one rule each,
+Phases, safety and bumpless switching: see :class:`ImpedanceController`; the parameters
+(``ImpedanceConfig``) and ``check_params`` in ``impedance_config``, the status record and the
+phases in ``impedance_status``.  The cycle is a sequence of stages, one rule each,
 in ``impedance_stages`` and ``impedance_output``, over the state record of
 ``impedance_state`` (``ImpedanceState``); ``step`` lists them in order.
 
@@ -98,14 +99,12 @@ from collab_joint_force.core.impedance_base import ImpedanceBase
 from collab_joint_force.core.impedance_output import (
     adaptive_damping, clamps_and_backoff, commit, gains_and_reference, give_up, integrate,
     release_travel_bound)
-from collab_joint_force.core.impedance_safety import (
-    PHASE_HOLD, PHASE_NAMES, ImpedanceConfig, ImpedanceStatus, check_params)
+from collab_joint_force.core.impedance_status import ImpedanceStatus
 from collab_joint_force.core.impedance_stages import (
     fd_ramp, force_errors, guarded_approach, lag_model, oscillation_guard, phases,
     read_inputs, stiffness_schedule, surface_velocity)
 
-__all__ = ['ImpedanceConfig', 'ImpedanceController', 'ImpedanceStatus', 'check_params',
-           'PHASE_HOLD', 'PHASE_NAMES']
+__all__ = ['ImpedanceController']
 
 
 class ImpedanceController(ImpedanceBase):

@@ -12,11 +12,11 @@ from typing import Sequence
 
 import numpy as np
 
+from collab_joint_force.core.impedance_config import check_params, ImpedanceConfig
 from collab_joint_force.core.impedance_estimator import StiffnessEstimator
-from collab_joint_force.core.impedance_safety import ImpedanceConfig, ImpedanceStatus, \
-    check_params
 from collab_joint_force.core.impedance_state import (
     ImpedanceState, LawConstants, derive, initial_state)
+from collab_joint_force.core.impedance_status import ImpedanceStatus
 
 
 def _state_view(name: str, doc: str) -> property:

@@ -3,15 +3,18 @@
 Stages as in ``impedance_stages`` (same arguments: constants ``p``, state ``st``, cycle
 record ``cy``, ``dt``), called after those, in the order of this module, by
 ``ImpedanceController.step``; :func:`commit` stores the cycle's results in the state.
-Pure numpy, no clock.
+:func:`clamp_output` (used by :func:`clamps_and_backoff`) applies the step-per-cycle /
+velocity and position limits and returns the velocity consistent with the clamped motion
+(back-calculation anti-windup). Pure numpy, no clock.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from collab_joint_force.core.impedance_safety import CLAMP_TRAVEL, PHASE_HOLD, clamp_output
 from collab_joint_force.core.impedance_state import Cycle, ImpedanceState, LawConstants
+from collab_joint_force.core.impedance_status import CLAMP_POS, CLAMP_STEP, CLAMP_TRAVEL, \
+    CLAMP_VEL, PHASE_HOLD
 
 
 def gains_and_reference(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
@@ -123,6 +126,31 @@ def release_travel_bound(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: flo
         else:
             over = None
     cy.over = over
+
+
+def clamp_output(q_new: np.ndarray, v_new: np.ndarray, q_prev: np.ndarray, dt: float,
+                 q_min: np.ndarray, q_max: np.ndarray, v_max: float,
+                 step_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Limit a command: step per cycle ``min(step_max, v_max dt)``, then position limits.
+
+    Returns ``(q_out, v_out, flags)``; ``v_out`` is the velocity consistent with the clamped
+    motion (back-calculation anti-windup: the caller writes both into the admittance state).
+    ``v_new`` must be the velocity that moved ``q_prev`` to ``q_new`` (``q_new = q_prev +
+    v_new dt``), so that a step within the limit implies a velocity within the limit.
+    """
+    step = min(step_max, v_max * dt)
+    dq = q_new - q_prev
+    if not (np.count_nonzero(np.abs(dq) > step) or np.count_nonzero(q_new < q_min)
+            or np.count_nonzero(q_new > q_max)):
+        return q_new, v_new, np.zeros(q_new.shape, dtype=np.int64)
+    dq_c = np.minimum(np.maximum(dq, -step), step)
+    q_out = np.minimum(np.maximum(q_prev + dq_c, q_min), q_max)
+    moved = dq_c != dq
+    flags = np.where(moved, CLAMP_STEP if step_max < v_max * dt else CLAMP_VEL, 0)
+    at_lim = q_out != q_prev + dq_c
+    flags = flags | np.where(at_lim, CLAMP_POS, 0)
+    v_out = np.where(at_lim, 0.0, np.where(moved, (q_out - q_prev) / dt, v_new))
+    return q_out, v_out, flags
 
 
 def clamps_and_backoff(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from collab_joint_force.core.impedance_safety import PHASE_CONTACT, PHASE_FREE, \
+from collab_joint_force.core.impedance_status import PHASE_CONTACT, PHASE_FREE, \
     PHASE_ONSET, PHASE_RELEASE
 from collab_joint_force.core.impedance_state import Cycle, ImpedanceState, LawConstants
 

@@ -21,8 +21,9 @@ import numpy as np
 
 from collab_joint_force.core.impedance_estimator import (
     Lag2, OscillationDetector, StiffnessEstimator)
-from collab_joint_force.core.impedance_safety import (
-    PHASE_CONTACT, PHASE_FREE, PHASE_HOLD, PHASE_ONSET, PHASE_RELEASE, ImpedanceConfig)
+from collab_joint_force.core.impedance_config import ImpedanceConfig
+from collab_joint_force.core.impedance_status import (
+    PHASE_CONTACT, PHASE_FREE, PHASE_HOLD, PHASE_ONSET, PHASE_RELEASE)
 
 
 @dataclass(slots=True, eq=False)

@@ -38,7 +38,8 @@ from collab_joint_force.control_cycle import ControlCycle, status_table
 from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
                                             decode_joint_state, estimate_array, float_array,
                                             joint_state_arrays, stamp_key)
-from collab_joint_force.core.impedance import ImpedanceController, PHASE_HOLD, PHASE_NAMES
+from collab_joint_force.core.impedance import ImpedanceController
+from collab_joint_force.core.impedance_status import PHASE_HOLD, PHASE_NAMES
 from collab_joint_force.nodes.runtime import (diagnostic_array, LOG_WINDOW, Recurring, run,
                                               Throttle)
 from collab_joint_force.params import Config, NodeParameters

@@ -4,7 +4,7 @@ core's configuration and the layout of ``~/status``.
 No rclpy: the node (:mod:`collab_joint_force.nodes.impedance_controller`), the offline replay
 (:mod:`collab_joint_force.bag.controller_stage`), the sweep and the scenario loader all read
 the table here. Every parameter the law reads takes its default from
-:class:`~collab_joint_force.core.impedance.ImpedanceConfig` (``expected_period`` from its
+:class:`~collab_joint_force.core.impedance_config.ImpedanceConfig` (``expected_period`` from its
 ``dt_nominal``), so the shipped tuning is written once, in the core.
 """
 
@@ -14,7 +14,7 @@ import dataclasses
 import math
 from typing import List
 
-from collab_joint_force.core.impedance import check_params, ImpedanceConfig
+from collab_joint_force.core.impedance_config import check_params, ImpedanceConfig
 from collab_joint_force.params import Config, Param
 
 #: the fields of ``~/status`` per joint (``name`` = ``<joint>/<field>``)

@@ -1,6 +1,8 @@
-"""Parameters, their validation, output safety and the status record of the force controller.
+"""The force controller's parameters (``ImpedanceConfig``) and their checks (``check_params``).
 
-Pure numpy, vectorized over joints, no clock; the control law is in ``impedance.py``.
+Pure Python, no clock; the control law is in ``impedance.py``. The defaults are the shipped
+tuning, written once here: the ``impedance_controller`` node's schema
+(:mod:`collab_joint_force.schemas.impedance_controller`) takes its defaults from them.
 
 :func:`check_params` rejects, naming the limit (derivation in ``impedance.py``):
 
@@ -13,30 +15,15 @@ Pure numpy, vectorized over joints, no clock; the control law is in ``impedance.
   paper's B = 45 and a 44.7 rad/s observer fixed gains are stable only up to ~1.1e4 N/m;
 * free motion: damping ratio ``B / (2 sqrt(K_free M)) < 0.7``, ``sqrt(K_free/M) T >= 0.5``;
 * malformed values (non-finite, non-positive, unknown law / lag_comp, empty ranges).
-
-:func:`clamp_output` applies the step-per-cycle / velocity and position limits and returns the
-velocity consistent with the clamped motion (back-calculation anti-windup).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Any, NamedTuple, Sequence
+from typing import Any, Sequence
 
 import numpy as np
-
-CLAMP_POS = 1      # position limit
-CLAMP_VEL = 2      # command velocity limit
-CLAMP_STEP = 4     # step per cycle limit
-CLAMP_TRAVEL = 8   # release extra-travel bound
-
-PHASE_FREE = 0
-PHASE_ONSET = 1
-PHASE_CONTACT = 2
-PHASE_RELEASE = 3
-PHASE_HOLD = 4
-PHASE_NAMES = ('free', 'onset', 'contact', 'release', 'hold')
 
 
 @dataclass(frozen=True)
@@ -107,86 +94,6 @@ class ImpedanceConfig:
 
     def replace(self, **kw: Any) -> 'ImpedanceConfig':
         return replace(self, **kw)
-
-
-class ImpedanceStatus(NamedTuple):
-    """What one controller step did, per joint (arrays of shape (n,)).
-
-    ``phase`` (``PHASE_*``, names in ``phase_names``), ``ef`` the force error against the
-    measured force (``Fd_eff - Fc``) [Nm], ``ef_ctrl`` the error the law integrates (with the
-    lag compensation), ``fd_eff`` the ramped desired force, ``force`` the measured force
-    ``Fc``, ``phi`` the adaptive term [rad/s], ``clamped`` a bit mask of ``CLAMP_*``, ``held``
-    the joints whose output was frozen this cycle, ``rejected`` the reasons (``'dt'``,
-    ``'nonfinite'``, ``'ef_max'``), ``approach`` the guarded approach's speed limit in force
-    (``approach_speed`` while a joint in free motion has a desired force, else 0).
-    Properties: ``k_env`` the online environment stiffness
-    estimate (force vs. link angle) and ``k_gain`` the stiffness the gains are scheduled on
-    [N/m at the link end], ``damping`` the damping in use [Nm s/rad], ``gave_up`` joints
-    latched in hold by the force-error limit.
-    """
-
-    phase: np.ndarray
-    ef: np.ndarray
-    ef_ctrl: np.ndarray
-    fd_eff: np.ndarray
-    force: np.ndarray
-    phi: np.ndarray
-    clamped: np.ndarray
-    held: np.ndarray
-    rejected: tuple
-    k_env_joint: np.ndarray      # [Nm/rad]
-    k_gain_joint: np.ndarray     # [Nm/rad]
-    length2: float
-    damping_per_k: float         # B / k_design (adaptive) or 0 (constant: damping = B)
-    B: float
-    approach: Any = None         # guarded approach: the speed limit in force [rad/s] or 0
-
-    @property
-    def k_env(self) -> np.ndarray:
-        return self.k_env_joint / self.length2
-
-    @property
-    def k_gain(self) -> np.ndarray:
-        return self.k_gain_joint / self.length2
-
-    @property
-    def damping(self) -> np.ndarray:
-        if self.damping_per_k > 0.0:
-            return self.damping_per_k * self.k_gain_joint
-        return np.full(self.phase.shape, self.B)
-
-    @property
-    def gave_up(self) -> np.ndarray:
-        return self.phase == PHASE_HOLD
-
-    @property
-    def phase_names(self) -> list[str]:
-        return [PHASE_NAMES[int(p)] for p in self.phase]
-
-
-def clamp_output(q_new: np.ndarray, v_new: np.ndarray, q_prev: np.ndarray, dt: float,
-                 q_min: np.ndarray, q_max: np.ndarray, v_max: float,
-                 step_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Limit a command: step per cycle ``min(step_max, v_max dt)``, then position limits.
-
-    Returns ``(q_out, v_out, flags)``; ``v_out`` is the velocity consistent with the clamped
-    motion (back-calculation anti-windup: the caller writes both into the admittance state).
-    ``v_new`` must be the velocity that moved ``q_prev`` to ``q_new`` (``q_new = q_prev +
-    v_new dt``), so that a step within the limit implies a velocity within the limit.
-    """
-    step = min(step_max, v_max * dt)
-    dq = q_new - q_prev
-    if not (np.count_nonzero(np.abs(dq) > step) or np.count_nonzero(q_new < q_min)
-            or np.count_nonzero(q_new > q_max)):
-        return q_new, v_new, np.zeros(q_new.shape, dtype=np.int64)
-    dq_c = np.minimum(np.maximum(dq, -step), step)
-    q_out = np.minimum(np.maximum(q_prev + dq_c, q_min), q_max)
-    moved = dq_c != dq
-    flags = np.where(moved, CLAMP_STEP if step_max < v_max * dt else CLAMP_VEL, 0)
-    at_lim = q_out != q_prev + dq_c
-    flags = flags | np.where(at_lim, CLAMP_POS, 0)
-    v_out = np.where(at_lim, 0.0, np.where(moved, (q_out - q_prev) / dt, v_new))
-    return q_out, v_out, flags
 
 
 def _pos(cfg: Any, names: tuple, out: list[str], strict: bool = True) -> None:
