@@ -1,7 +1,7 @@
 """The ``observer`` stage of the offline path (:mod:`.reprocess`).
 
 :class:`ObserverStage` is the live ``observer`` node's message path without the node: the same
-schema and validation (``nodes.observer.SCHEMA`` / ``validate``), the same core construction
+schema and validation (``schemas.observer.SCHEMA`` / ``validate``), the same core construction
 (``build_model``, ``observer_params``, ``contact_params``), the same
 ``joint_state_arrays`` -> ``MomentumObserver.step`` -> ``external_torque`` (stamp of the input,
 the configured names, ``effort`` = estimate) and ``contact``. :meth:`ObserverStage.process_rows`
@@ -18,11 +18,14 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from collab_joint_force.conversions import decode_joint_state
+from collab_joint_force.params import node_config
+from collab_joint_force.schemas.observer import (build_model, contact_params, observer_params,
+                                                 SCHEMA, validate)
 
 from . import cdr
 from .batch import Rows
 from .metadata import qos_dict
-from .stage_base import Emitted, node_config
+from .stage_base import Emitted
 
 
 def _limits() -> np.ndarray:
@@ -44,17 +47,14 @@ class ObserverStage:
     @staticmethod
     def schema() -> Sequence[Any]:
         """The node's parameter schema."""
-        from collab_joint_force.nodes import observer as node
-        return node.SCHEMA
+        return SCHEMA
 
     def __init__(self, params: Optional[Dict[str, Any]] = None, namespace: str = '') -> None:
         from collab_joint_force.conversions import JointMatcher
         from collab_joint_force.core.observer import MomentumObserver
-        from collab_joint_force.nodes import observer as node
-        self.cfg = node_config(node.SCHEMA, node.validate, params or {})
+        self.cfg = node_config(SCHEMA, validate, params or {})
         cfg = self.cfg
-        self.core = MomentumObserver(node.build_model(cfg), node.observer_params(cfg),
-                                     node.contact_params(cfg))
+        self.core = MomentumObserver(build_model(cfg), observer_params(cfg), contact_params(cfg))
         self.matcher = JointMatcher(cfg['joint_names'])
         self.names = list(cfg['joint_names'])
         ns = namespace.rstrip('/')
