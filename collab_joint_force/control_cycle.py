@@ -17,8 +17,17 @@ hand the values to one :class:`ControlCycle`, so the two cannot drift apart:
   ~0.13 s at Ka = 2000 to settle) it keeps holding until ``resume_settle`` has passed, after a
   shorter one (a late or lost message of a running observer) it resumes at once.
 
+* collisions (:mod:`collab_joint_force.core.reactions`): the observer side's ``collision``
+  state enters through :meth:`ControlCycle.collision` (the node decodes the message, offline
+  loops call it directly, before the controller's cycle of that stamp) and is acted on at the
+  next cycle: the graded reaction and the hard limits decide whether the law runs (with its
+  desired force and reference as the reaction sets them) or a reaction's command is sent
+  through the envelope (``core.command``); :meth:`ControlCycle.reset` (the node's
+  ``~/reset``) returns to free motion at the last command from any state.
+
 Outputs go through ``publish(q_cmd, status, stamp_ns)``; rejections through
-``reject(reason)``; hold / resume transitions through ``transition(level, text)``.
+``reject(reason)``; hold / resume transitions and the reactions' messages through
+``transition(level, text)`` (level ``info``, ``warning`` or ``error``).
 """
 
 from __future__ import annotations
@@ -28,11 +37,25 @@ from typing import Any, Callable, Dict, Mapping, Optional
 
 import numpy as np
 
+from collab_joint_force.core.reactions import COMMAND, ReactionConfig, Reactions
+
 Publish = Callable[[np.ndarray, Any, Optional[int]], None]
 
 
 def _quiet(*_args: Any) -> None:
     return None
+
+
+#: node parameter -> ReactionConfig field
+REACTION_PARAMS = {'collision_reaction': 'reaction', 'soften_time': 'soften_time',
+                   'retract_distance': 'retract_distance', 'retract_speed': 'retract_speed',
+                   'stop_force': 'stop_force', 'force_max': 'force_max',
+                   'contact_speed_max': 'contact_speed_max'}
+
+
+def reaction_config(params: Mapping[str, Any]) -> ReactionConfig:
+    """The reactions' configuration from the controller's parameters."""
+    return ReactionConfig(**{f: params[k] for k, f in REACTION_PARAMS.items()})
 
 
 class ControlCycle:
@@ -60,6 +83,12 @@ class ControlCycle:
         self._gap_from_ns = -1
         self.cycles = 0
         self.holds = 0
+        self.reactions = Reactions(reaction_config(params), self.n, params['surface_side'])
+        self.collision_ns = -1
+
+    def configure(self) -> list[str]:
+        """Re-read the reaction parameters (after a runtime change; bumpless)."""
+        return self.reactions.set_config(reaction_config(self.params))
 
     # ---------------------------------------------------------------- inputs
     def joint_state(self, key: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
@@ -88,6 +117,26 @@ class ControlCycle:
     def contact(self, flag: bool) -> None:
         """The observer's contact flag, applied to every joint."""
         self.contact_flags = np.full(self.n, bool(flag))
+
+    def collision(self, key_ns: int, active: np.ndarray, residual: np.ndarray) -> None:
+        """The observer side's collision state per joint (``active`` flags, ``residual``
+        [Nm]) as of the joint state stamped ``key_ns``; acted on from the next cycle. An
+        older stamp than the last one applied is dropped."""
+        if key_ns < self.collision_ns:
+            return
+        self.collision_ns = key_ns
+        self.reactions.collision(active, residual)
+
+    def reset(self) -> str:
+        """Leave any collision state (the node's ``~/reset``): free motion from the last
+        command at rest, the reference held there until a new one arrives; returns the
+        state left."""
+        was = self.reactions.reset()
+        q = self.core.q_out.copy()
+        self.core.reset(q)
+        self.q_ref = q.copy()
+        self.transition('info', f'reset from {was}: free motion at the last command')
+        return was
 
     def desired_force(self, fd: np.ndarray) -> None:
         """A desired force of the right length and finite: refused if negative, clamped."""
@@ -137,11 +186,30 @@ class ControlCycle:
             q_cmd = self.core.q_out.copy()
             status = self.core.last_status
         else:
-            # every input already has the core's (n,) shape: a scalar would make the core
-            # broadcast all five (30 us a cycle)
-            q_cmd, status = self.core.step(dt, q, qd, tau, self.contact_flags, fd, self.q_ref)
+            q_cmd, status = self._react(dt, q, qd, tau, fd)
         self.cycles += 1
         self.publish(q_cmd, status, key)
+
+    def _react(self, dt: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+               fd: np.ndarray) -> tuple:
+        """The law's step, or what the collision reaction commands instead."""
+        r, core = self.reactions, self.core
+        plan = r.plan(dt, fd, self.q_ref, core.q_out, tau, qd, core.last_status)
+        if r.log:
+            for level, text in r.log:
+                self.transition(level, text)
+            r.log.clear()
+        if plan.mode == COMMAND:
+            return core.command(dt, plan.target, plan.reason)
+        # every input already has the core's (n,) shape: a scalar would make the core
+        # broadcast all five (30 us a cycle)
+        out = core.step(dt, q, qd, tau, self.contact_flags, plan.fd, plan.q_ref)
+        if r.state:
+            r.after(out[1].phase)
+            for level, text in r.log:
+                self.transition(level, text)
+            r.log.clear()
+        return out
 
     def hold(self, key: Optional[int], reason: str) -> None:
         """Hold the last safe command because of ``reason`` and publish it."""
@@ -156,12 +224,17 @@ class ControlCycle:
         self.publish(q_cmd, status, key)
 
 
-def status_table(status: Any, stale: bool, n: int) -> np.ndarray:
-    """The ``~/status`` values joint-major, in ``STATUS_FIELDS`` order, flattened."""
+def status_table(status: Any, stale: bool, n: int,
+                 reactions: Optional[Reactions] = None) -> np.ndarray:
+    """The ``~/status`` values joint-major, in ``STATUS_FIELDS`` order, flattened;
+    ``collision`` = the reactions' state (``STATES`` index), ``reaction`` = the last one taken
+    (``TAKEN`` index) when ``reactions`` is given, else 0."""
+    state, taken = (reactions.state, reactions.taken_code) if reactions is not None else (0, 0)
     rows = [status.phase, status.ef, status.fd_eff, status.force, status.k_env,
             status.damping, status.phi, status.clamped, status.held,
             np.full(n, 1.0 if stale else 0.0),
-            status.approach if status.approach is not None else np.zeros(n)]
+            status.approach if status.approach is not None else np.zeros(n),
+            np.full(n, float(state)), np.full(n, float(taken))]
     try:   # (fields, joints) -> joint-major: 3 us where column_stack takes 20 us
         table = np.array(rows, dtype=float).T
     except ValueError:   # a field of another shape: let column_stack broadcast it

@@ -145,6 +145,25 @@ def float_array(msg: Any, n: int, what: str) -> np.ndarray:
     return arr
 
 
+def collision_arrays(msg: Any, joints: Sequence[str]) -> Tuple[np.ndarray, np.ndarray]:
+    """``(active, residual)`` of ``joints`` from a ``collision`` named vector (JointState:
+    ``name`` = ``<joint>/active``, ``<joint>/residual``, ... ; ``position`` the values)."""
+    names, values = list(msg.name), list(msg.position)
+    if len(names) != len(values):
+        raise MessageError(f'{len(names)} names but {len(values)} values')
+    table = dict(zip(names, values))
+    out = []
+    for field in ('active', 'residual'):
+        keys = [f'{j}/{field}' for j in joints]
+        missing = [k for k in keys if k not in table]
+        if missing:
+            raise MessageError(f'no {missing[0]}')
+        out.append(np.array([table[k] for k in keys], dtype=float))
+    if not (np.all(np.isfinite(out[0])) and np.all(np.isfinite(out[1]))):
+        raise MessageError('non-finite value')
+    return out[0] > 0.5, out[1]
+
+
 def fill_joint_state(msg: Any, t: float, names: Sequence[str], position: Sequence[float] = (),
                      velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> Any:
     """Fill a sensor_msgs/JointState in place (arrays as plain float lists) and return it."""

@@ -11,6 +11,8 @@ node uses:
   cycle's is dropped; the first joint state resets the core and is the reference until a
   ``reference_position`` arrives; the first cycle (dt = 0) repeats the reset command;
 * ``dt`` = stamp difference; ``contact`` = the latest ``contact`` flag on every joint;
+  ``collision`` (the observer's named vector) -> ``ControlCycle.collision``, the graded
+  reaction as live (a ``~/reset`` service call is not in a bag: none is replayed);
   ``desired_force`` = the latest accepted one (negative: refused; above ``fd_max``: clamped),
   replaced by zero once older than ``desired_force_timeout``; ``reference_position`` = the
   latest, clipped to [q_min, q_max];
@@ -63,7 +65,7 @@ class ControllerStage:
         self.et_matcher = JointMatcher(names)
         ns = namespace.rstrip('/')
         kinds = ('joint_states', 'external_torque', 'contact', 'desired_force',
-                 'reference_position')
+                 'reference_position', 'collision')
         self.topics = {f'{ns}/{t}': t for t in kinds}
         self.inputs = tuple(self.topics)
         self.cmd_topic = f'{ns}/position_command'
@@ -75,7 +77,9 @@ class ControllerStage:
         self._handlers = {'joint_states': self._on_joint_state,
                           'external_torque': self._on_estimate, 'contact': self._on_contact,
                           'desired_force': self._on_desired_force,
-                          'reference_position': self._on_reference}
+                          'reference_position': self._on_reference,
+                          'collision': self._on_collision}
+        self.joints = names
         self._stamp = (0, 0)
         self._now = 0.0
         self._out: List[Emitted] = []
@@ -140,6 +144,16 @@ class ControllerStage:
         if q is not None:
             self.cyc.reference(q)
 
+    def _on_collision(self, data: bytes) -> None:
+        from collab_joint_force.conversions import collision_arrays, MessageError, stamp_key
+        try:
+            msg = decode_js(data)
+            active, residual = collision_arrays(msg, self.joints)
+        except MessageError:
+            self.rejected += 1
+            return
+        self.cyc.collision(stamp_key(msg.header.stamp), active, residual)
+
     def _count_reject(self, reason: str) -> None:
         self.rejected += 1
 
@@ -149,7 +163,7 @@ class ControllerStage:
         self._out.append((self.cmd_topic, when, cdr.encode_float64_array(q_cmd.tolist())))
         if key is not None:
             self._stamp = divmod(key, 1_000_000_000)
-        table = status_table(status, bool(self.cyc.stale), self.n)
+        table = status_table(status, bool(self.cyc.stale), self.n, self.cyc.reactions)
         self._out.append((self.status_topic, when,
                           cdr.encode_joint_state(self._stamp, self.status_names,
                                                  position=table.tolist())))

@@ -14,7 +14,7 @@ import numpy as np
 
 from collab_joint_force.core.impedance_estimator import StiffnessEstimator
 from collab_joint_force.core.impedance_safety import ImpedanceConfig, ImpedanceStatus, \
-    check_params
+    check_params, clamp_output
 from collab_joint_force.core.impedance_state import (
     ImpedanceState, LawConstants, derive, initial_state)
 
@@ -126,6 +126,27 @@ class ImpedanceBase:
         position, without a command jump. Returns ``(q_cmd, status)`` like ``step``.
         """
         return self._hold_all(reason)
+
+    def command(self, dt: float, target: np.ndarray,
+                reason: str) -> tuple[np.ndarray, ImpedanceStatus]:
+        """Send ``target`` instead of the law's output (a collision reaction), through the
+        envelope: ``clamp_output`` (step ``min(step_max, v_max dt)``, ``[q_min, q_max]``)
+        from the last command; a non-finite target entry keeps that joint's command.
+
+        The law's state is left at rest at the command sent (``vc = 0``, phase unchanged), so
+        ``reset(q_out)`` afterwards restarts it there without a jump. Returns ``(q_cmd,
+        status)`` like ``step``, ``held`` set and ``rejected = (reason,)``.
+        """
+        st, p, c = self.state, self.consts, self.cfg
+        dt = min(float(dt), c.dt_max) if dt > 0.0 else c.dt_nominal
+        target = np.where(np.isfinite(target), target, st.q_out)
+        q_out, _v, flags = clamp_output(np.asarray(target, dtype=float), np.zeros(self.n),
+                                        st.q_out, dt, p.q_min, p.q_max, c.v_max, c.step_max)
+        st.q_out = q_out
+        st.vc = np.zeros(self.n)
+        self.last_status = self.last_status._replace(
+            held=np.ones(self.n, bool), rejected=(reason,), clamped=flags, phase=st.phase)
+        return q_out.copy(), self.last_status
 
     def _hold_all(self, reason: str) -> tuple[np.ndarray, ImpedanceStatus]:
         st = self.state

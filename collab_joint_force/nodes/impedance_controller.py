@@ -2,9 +2,14 @@
 
 Subscribes ``joint_states`` (sensor_msgs/JointState), ``external_torque`` (the observer's
 JointState, effort = estimated external torque), ``contact`` (std_msgs/Bool), ``desired_force``
-(std_msgs/Float64MultiArray, Nm per joint, the paper's Fd) and the optional
+(std_msgs/Float64MultiArray, Nm per joint, the paper's Fd), the optional
 ``reference_position`` (std_msgs/Float64MultiArray, the free-motion trajectory qd; without it qd
-holds the position at start). Publishes ``position_command`` (std_msgs/Float64MultiArray),
+holds the position at start) and ``collision`` (the observer's sensor_msgs/JointState named
+vector ``<joint>/active``, ``<joint>/residual``, ``<joint>/threshold``, ``<joint>/expected``;
+the graded reaction ``collision_reaction`` and the hard limits ``force_max``,
+``contact_speed_max``: :mod:`collab_joint_force.core.reactions`). Service ``~/reset``
+(std_srvs/Trigger): leave the ``collided`` state (any state) for free motion at the last
+command, without a jump. Publishes ``position_command`` (std_msgs/Float64MultiArray),
 ``~/status`` (sensor_msgs/JointState as a named vector: ``name`` = ``<joint>/<field>`` for
 :data:`STATUS_FIELDS`, ``position`` the values, stamp = the joint state's) and ``/diagnostics``.
 
@@ -34,21 +39,26 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
+from std_srvs.srv import Trigger
 
 from collab_joint_force import qos
-from collab_joint_force.control_cycle import ControlCycle, status_table
-from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
-                                            decode_joint_state, estimate_array, float_array,
-                                            joint_state_arrays, stamp_key)
+from collab_joint_force.control_cycle import (
+    ControlCycle, REACTION_PARAMS, reaction_config, status_table)
+from collab_joint_force.conversions import (
+    collision_arrays, DECODERS, decode_joint_state, estimate_array, float_array, JointMatcher,
+    joint_state_arrays, MessageError, stamp_key)
 from collab_joint_force.core.impedance import (ImpedanceConfig, ImpedanceController,
                                                PHASE_HOLD, PHASE_NAMES)
 from collab_joint_force.core.impedance import check_params as check_law
+from collab_joint_force.core.reactions import check_reaction, REACTIONS, STATES
 from collab_joint_force.nodes.runtime import (diagnostic_array, LOG_WINDOW, Recurring, run,
                                               Throttle)
 from collab_joint_force.params import Config, NodeParameters, Param
 
 STATUS_FIELDS = ('phase', 'ef', 'fd_eff', 'force', 'k_env', 'damping', 'phi', 'clamped',
-                 'held', 'stale', 'approach_speed')
+                 'held', 'stale', 'approach_speed', 'collision', 'reaction')
+#: ``collision``: the reactions' state, index in core.reactions.STATES (0 normal, 1 reacting,
+#: 2 collided); ``reaction``: the last one taken, index in core.reactions.TAKEN (0 none)
 _LAW_FIELDS = {f.name for f in dataclasses.fields(ImpedanceConfig)}
 
 SCHEMA = [
@@ -81,6 +91,21 @@ SCHEMA = [
     Param('k_env_max', 1.0e5, 'stiffest surface this configuration is meant for: fixed-gain '
           'laws (constant) are only stable below about 1.1e4 N/m with B = 45', 'N/m',
           10.0, 1e7),
+    # collisions (core/reactions.py; README "Collisions"): what a collision does, at run time
+    Param('collision_reaction', 'soften', 'what an unexpected collision does: ignore (log '
+          'only), hold (freeze the command), soften (ramp the tracked force to zero over '
+          'soften_time, keeping contact), retract (back away from the surface by '
+          'retract_distance), stop_and_resume (paper 5.1: hold with stop_force, resume when '
+          'the obstacle leaves); all but ignore and stop_and_resume stay collided until '
+          '~/reset', choices=REACTIONS),
+    Param('soften_time', 0.5, 'soften: the tracked force ramps to zero over this', 's',
+          0.01, 10.0),
+    Param('retract_distance', 0.02, 'retract: back away from the surface this far from the '
+          'command at the collision (0.02 rad = 5 mm at 0.25 m)', 'rad', 1e-4, 0.5),
+    Param('retract_speed', 0.1, 'retract: at this speed (0.1 rad/s = 25 mm/s at 0.25 m); '
+          'also the back-off of a force_max stop', 'rad/s', 1e-3, 1.0),
+    Param('stop_force', 0.3, 'stop_and_resume: the small force held against the obstacle',
+          'Nm', 0.0, 10.0),
     # the safety envelope: fixed at startup, never widened from the open graph
     Param('q_min', -math.pi, 'lowest position command', 'rad', -2 * math.pi, 2 * math.pi,
           read_only=True),
@@ -100,6 +125,13 @@ SCHEMA = [
           read_only=True),
     Param('release_travel', 0.02, 'extra travel allowed after contact is lost', 'rad', 0.0,
           1.0, read_only=True),
+    Param('force_max', 25.0, 'hard limit: a measured external torque above this stops '
+          'whatever collision_reaction says (backing off while above), collided until ~/reset '
+          '(25 Nm = 100 N at 0.25 m: README "Collisions", ISO/TS 15066)', 'Nm', 0.1, 1e3,
+          read_only=True),
+    Param('contact_speed_max', 0.4, 'hard limit: a link speed above this in contact stops '
+          'whatever collision_reaction says, collided until ~/reset (0.4 rad/s = 0.1 m/s at '
+          '0.25 m)', 'rad/s', 1e-3, 100.0, read_only=True),
     Param('watchdog_timeout', 0.01, 'inputs older than this hold the joint', 's', 1e-3,
           10.0, read_only=True),
     Param('resume_settle', 0.3, 'after a stale input returns from a gap longer than '
@@ -131,6 +163,11 @@ def validate(cfg: Config) -> List[str]:
         reasons.append('surface_side must be +1 or -1, got 0')
     if not cfg['joint_names']:
         reasons.append('joint_names must name at least one joint')
+    if cfg['force_max'] <= cfg['fd_max']:
+        reasons.append(f"force_max {cfg['force_max']:g} Nm must be above fd_max "
+                       f"{cfg['fd_max']:g} Nm: every accepted desired force must be trackable")
+    reasons += [r.replace('reaction =', 'collision_reaction =')
+                for r in check_reaction(reaction_config(cfg))]
     return reasons + check_law(law_config(cfg), cfg['expected_period'], cfg['link_length'])
 
 
@@ -178,6 +215,9 @@ class ImpedanceControllerNode(Node):
                                  qos.CONTROL_SUB)
         self.create_subscription(Float64MultiArray, 'reference_position', self._on_reference,
                                  qos.CONTROL_SUB)
+        self.create_subscription(JointState, 'collision', self._on_collision, qos.STATE)
+        self._joints = names
+        self.create_service(Trigger, '~/reset', self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(max(cfg['watchdog_timeout'], 0.005), self._on_watchdog, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
@@ -190,6 +230,8 @@ class ImpedanceControllerNode(Node):
                                             cfg['surface_side'])
             return
         reasons = self.core.set_config(law)
+        if any(k in changed for k in REACTION_PARAMS):
+            reasons += self.cyc.configure()
         if reasons:  # validated before; a core refusal here is a bug worth shouting about
             self.get_logger().error('controller refused validated parameters: '
                                     + '; '.join(reasons))
@@ -238,6 +280,23 @@ class ImpedanceControllerNode(Node):
             return
         self.cyc.reference(q)
 
+    def _on_collision(self, msg: JointState) -> None:
+        """The observer's ``collision`` named vector: ``<joint>/active`` and
+        ``<joint>/residual`` of each controlled joint (others ignored)."""
+        try:
+            active, residual = collision_arrays(msg, self._joints)
+        except MessageError as exc:
+            self._reject(f'collision: {exc}')
+            return
+        self.cyc.collision(stamp_key(msg.header.stamp), active, residual)
+
+    def _on_reset(self, _request: Trigger.Request,
+                  response: Trigger.Response) -> Trigger.Response:
+        was = self.cyc.reset()
+        response.success = True
+        response.message = f'reset from {was}: free motion at the last command'
+        return response
+
     # ---------------------------------------------------------------- the cycle state
     @property
     def _stale(self) -> str:
@@ -275,7 +334,8 @@ class ImpedanceControllerNode(Node):
             st.header.stamp.sec, st.header.stamp.nanosec = divmod(t_stamp_ns, 1_000_000_000)
         if not self.status_pub.get_subscription_count():
             return   # nobody listens (volatile: nobody could later): 1 us, not 20
-        st.position = status_table(status, bool(self.cyc.stale), self.n).tolist()
+        st.position = status_table(status, bool(self.cyc.stale), self.n,
+                                   self.cyc.reactions).tolist()
         self.status_pub.publish(st)
 
     def _reject(self, reason: str) -> None:
@@ -289,6 +349,9 @@ class ImpedanceControllerNode(Node):
         line by the diagnostics timer (an rclpy log call costs 0.3-1.6 ms, several cycles,
         when inputs flap; the diagnostics count every hold)."""
         now = time.monotonic()
+        if text.startswith(('collision', 'reset from', 'force_limit', 'speed_limit')):
+            self._log_reaction(level, text)   # rare, each told in full
+            return
         if level == 'info':   # one severity per call site: rclpy raises otherwise
             if self._hold_since is not None:
                 self._holds.length(now - self._hold_since)
@@ -301,6 +364,15 @@ class ImpedanceControllerNode(Node):
             self._hold_logged = self._holds.occur(now)
             if self._hold_logged:
                 self.get_logger().warning(text)
+
+    def _log_reaction(self, level: str, text: str) -> None:
+        log = self.get_logger()
+        if level == 'error':   # one severity per call site: rclpy raises otherwise
+            log.error(text)
+        elif level == 'warning':
+            log.warning(text)
+        else:
+            log.info(text)
 
     def _publish_diagnostics(self) -> None:
         folded = self._holds.summary(time.monotonic())
@@ -315,9 +387,13 @@ class ImpedanceControllerNode(Node):
                 'force oscillation: the stiffness estimate was low, raised to '
                 f'{[round(float(k)) for k in self.core.k_env]} N/m')
         gave = [n for n, p in zip(self.params['joint_names'], st.phase) if p == PHASE_HOLD]
-        level = 2 if self._stale or gave else (1 if self._bad.count else 0)
+        r = self.cyc.reactions
+        level = 2 if self._stale or gave or r.state else (1 if self._bad.count else 0)
         if self._stale:
             message = f'holding: {self._stale}'
+        elif r.state:
+            message = (f'collision: {STATES[r.state]} ({r.taken})' + (
+                ', call ~/reset to resume' if r.state == 2 else ''))
         elif gave:
             message = (f'gave up on {gave}: |Fd - F| above ef_max for ef_max_time; backed '
                        'off to F <= Fd and holding until restarted')
@@ -331,6 +407,9 @@ class ImpedanceControllerNode(Node):
                   'force_error': list(np.round(st.ef, 4)),
                   'stiffness_estimate_N_per_m': list(np.round(st.k_env, 1)),
                   'oscillations': [int(v) for v in osc],
+                  'collision_state': STATES[r.state], 'reaction_taken': r.taken,
+                  'collision_reaction': self.params['collision_reaction'],
+                  'collisions': r.events,
                   'last_rejected': self._last_reason}
         self.diag_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(), f'{self.get_name()}: impedance controller',
