@@ -20,7 +20,7 @@ observer:
     Kb: 0.045
     # first-order gain (bandwidth) [1/s] [0.001, 10000]
     K1: 50.0
-    # contact when |estimate| exceeds this [Nm] [0.0001, 1000]
+    # contact when |estimate| exceeds this, collision when |estimate - expected_torque| does (one-sided in contact) [Nm] [0.0001, 1000]
     collision_threshold: 0.3
     # contact released below this fraction of the threshold [0.01, 1]
     release_ratio: 0.5
@@ -58,5 +58,7 @@ observer:
     expected_period: 0.002
     # a longer gap between stamps resets the observer [s] [0.0001, 10]
     max_gap: 0.05
-    # steady publishing rate of the contact flag [Hz] [0.1, 1000], read-only at run time
+    # steady publishing rate of the contact flag (and of the collision state while one is active) [Hz] [0.1, 1000], read-only at run time
     contact_rate: 10.0
+    # an expected_torque this far (stamp time) behind the joint state is stale: the collision residual falls back to the estimate itself [s] [0.0001, 10]
+    expected_timeout: 0.02

@@ -95,6 +95,7 @@ from typing import Any
 import numpy as np
 
 from collab_joint_force.core.impedance_base import ImpedanceBase
+from collab_joint_force.core.impedance_expect import expected_torque
 from collab_joint_force.core.impedance_output import (
     adaptive_damping, clamps_and_backoff, commit, gains_and_reference, give_up, integrate,
     release_travel_bound)
@@ -141,7 +142,8 @@ class ImpedanceController(ImpedanceBase):
         equation): inputs, Fd ramp, phases, guarded approach, lag model, stiffness schedule
         (and estimator), surface velocity, force errors (predictor), oscillation guard, gains
         and reference velocity, Phi, integration, release travel bound, clamps and back-off,
-        give-up, commit.
+        give-up, expectation (``impedance_expect``: the external torque the observer should
+        report, for the collision residual), commit.
         """
         try:
             dt = float(dt)
@@ -166,6 +168,7 @@ class ImpedanceController(ImpedanceBase):
         release_travel_bound(p, st, cy, dt)
         clamps_and_backoff(p, st, cy, dt)
         give_up(p, st, cy, dt)
+        expected_torque(p, st, cy, dt)
         commit(p, st, cy)
         self.last_status = self._status(cy.ef, cy.ef_c, cy.fd_eff, cy.F, cy.flags, cy.hold,
                                         cy.rejected)

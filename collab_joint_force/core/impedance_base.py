@@ -86,6 +86,7 @@ class ImpedanceBase:
         p = self.consts = derive(cfg, self.n, self.L2, self.side)
         st = self.state
         st.lag.set_params(p.lag_wn, cfg.obs_zeta)
+        st.exp_lag.set_params(cfg.obs_wn if cfg.obs_wn > 0 else 1.0, cfg.obs_zeta)
         e = st.est
         e.k_lo, e.k_hi = cfg.k_min * self.L2, cfg.k_max * self.L2
         e.forget, e.df_min, e.dx_min, e.window, e.df_break = (
@@ -117,7 +118,8 @@ class ImpedanceBase:
         c, p, st = self.cfg, self.consts, self.state
         return ImpedanceStatus(st.phase, ef, ef_c, fd_eff, force, st.phi, clamped, held,
                                rejected, st.est.k, st.k_sched, self.L2,
-                               c.B * p.inv_kd if p.scheduled else 0.0, c.B, st.approach)
+                               c.B * p.inv_kd if p.scheduled else 0.0, c.B, st.approach,
+                               st.expected)
 
     def hold(self, reason: str) -> tuple[np.ndarray, ImpedanceStatus]:
         """Hold the last safe command on every joint (a watchdog: an input went stale).

@@ -118,7 +118,9 @@ class ImpedanceStatus(NamedTuple):
     ``Fc``, ``phi`` the adaptive term [rad/s], ``clamped`` a bit mask of ``CLAMP_*``, ``held``
     the joints whose output was frozen this cycle, ``rejected`` the reasons (``'dt'``,
     ``'nonfinite'``, ``'ef_max'``), ``approach`` the guarded approach's speed limit in force
-    (``approach_speed`` while a joint in free motion has a desired force, else 0).
+    (``approach_speed`` while a joint in free motion has a desired force, else 0),
+    ``expected`` the external torque the observer is expected to report [Nm, its sign]
+    (``impedance_expect``).
     Properties: ``k_env`` the online environment stiffness
     estimate (force vs. link angle) and ``k_gain`` the stiffness the gains are scheduled on
     [N/m at the link end], ``damping`` the damping in use [Nm s/rad], ``gave_up`` joints
@@ -140,6 +142,7 @@ class ImpedanceStatus(NamedTuple):
     damping_per_k: float         # B / k_design (adaptive) or 0 (constant: damping = B)
     B: float
     approach: Any = None         # guarded approach: the speed limit in force [rad/s] or 0
+    expected: Any = None         # external torque expected of the observer [Nm] (or None)
 
     @property
     def k_env(self) -> np.ndarray:

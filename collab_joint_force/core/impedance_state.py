@@ -101,7 +101,10 @@ class ImpedanceState:
     of its input about it [(rad/s)^2], ``ve_used`` what was fed forward last cycle,
     ``since_onset`` the
     time since the last onset, not counted while every joint is free [s].  Guarded approach:
-    ``approach`` the speed limit in force per joint (0: none), ``guarding`` any.
+    ``approach`` the speed limit in force per joint (0: none), ``guarding`` any.  Expectation
+    (``impedance_expect``): ``exp_lag`` the observer-lag model of the desired force, ``exp_run``
+    the joints it runs on (tracking or held), ``expected`` the external torque expected of the
+    observer [Nm, the estimate's sign].
     """
 
     q_out: np.ndarray
@@ -143,6 +146,9 @@ class ImpedanceState:
     k_onset: np.ndarray
     approach: np.ndarray
     guarding: bool
+    exp_lag: Lag2
+    exp_run: np.ndarray
+    expected: np.ndarray
     phase: np.ndarray = None  # type: ignore[assignment]
     in_free: np.ndarray = None  # type: ignore[assignment]
     in_release: np.ndarray = None  # type: ignore[assignment]
@@ -177,6 +183,7 @@ def initial_state(p: LawConstants, est: StiffnessEstimator, q_now: Any) -> Imped
     q0 = np.where(np.isfinite(q0), q0, 0.0)
     q_out = np.minimum(np.maximum(q0, p.q_min), p.q_max)
     z = np.zeros(n)
+    wn = c.obs_wn if c.obs_wn > 0 else 1.0
     lag = Lag2((4, n), p.lag_wn, c.obs_zeta)
     lag.y[1:] = p.side * q_out
     est.reset(p.kv_j)
@@ -189,7 +196,8 @@ def initial_state(p: LawConstants, est: StiffnessEstimator, q_now: Any) -> Imped
         osc=OscillationDetector((n,), c.osc_band, c.osc_half_max, c.osc_count),
         osc_events=np.zeros(n, dtype=np.int64), ve=z, ve_var=z, ve_used=z, since_onset=z,
         learnt=np.zeros(n, bool), recontact=np.zeros(n, bool), k_onset=z,
-        approach=z, guarding=False)
+        approach=z, guarding=False, exp_lag=Lag2((n,), wn, c.obs_zeta),
+        exp_run=np.zeros(n, bool), expected=z)
     st.set_phase(np.full(n, PHASE_FREE, dtype=np.int8))
     return st
 

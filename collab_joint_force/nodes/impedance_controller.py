@@ -6,7 +6,10 @@ JointState, effort = estimated external torque), ``contact`` (std_msgs/Bool), ``
 ``reference_position`` (std_msgs/Float64MultiArray, the free-motion trajectory qd; without it qd
 holds the position at start). Publishes ``position_command`` (std_msgs/Float64MultiArray),
 ``~/status`` (sensor_msgs/JointState as a named vector: ``name`` = ``<joint>/<field>`` for
-:data:`STATUS_FIELDS`, ``position`` the values, stamp = the joint state's) and ``/diagnostics``.
+:data:`STATUS_FIELDS`, ``position`` the values, stamp = the joint state's), ``expected_torque``
+(sensor_msgs/JointState: stamp = the joint state's of the cycle, ``effort`` = the external
+torque the law expects the observer to report, :mod:`collab_joint_force.core.impedance_expect`;
+the observer's collision residual subtracts it) and ``/diagnostics``.
 
 It runs on the stamps of its inputs: one cycle per joint state, taken when the observer's
 estimate for that same stamp has arrived (an exact-time pair), so a lockstep simulation is
@@ -166,6 +169,10 @@ class ImpedanceControllerNode(Node):
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'position_command',
                                              qos.CONTROL_PUB)
         self.status_pub = self.create_publisher(JointState, '~/status', qos.STATE)
+        self._expected = JointState()
+        self._expected.name = names
+        self.expected_pub = self.create_publisher(JointState, 'expected_torque',
+                                                  qos.CONTROL_PUB)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
         # raw: the callbacks get the CDR bytes and decode them (conversions.DECODERS)
         raw = decode == 'cdr'
@@ -273,6 +280,11 @@ class ImpedanceControllerNode(Node):
         st = self._status
         if t_stamp_ns is not None:
             st.header.stamp.sec, st.header.stamp.nanosec = divmod(t_stamp_ns, 1_000_000_000)
+            ex = self._expected
+            ex.header.stamp.sec, ex.header.stamp.nanosec = st.header.stamp.sec, \
+                st.header.stamp.nanosec
+            ex.effort = status.expected.tolist()
+            self.expected_pub.publish(ex)
         if not self.status_pub.get_subscription_count():
             return   # nobody listens (volatile: nobody could later): 1 us, not 20
         st.position = status_table(status, bool(self.cyc.stale), self.n).tolist()

@@ -3,7 +3,9 @@
 Subscribes ``joint_states`` (sensor_msgs/JointState). Publishes ``external_torque``
 (sensor_msgs/JointState: the input's names and stamp, ``effort`` = estimated external torque on
 each joint [Nm], the convention franka_ros2 uses), ``contact`` (std_msgs/Bool: any joint in
-contact, on every change and at ``contact_rate``), and ``/diagnostics``. Service ``~/identify``
+contact, on every change and at ``contact_rate``), ``collision`` (the residual against the
+controller's ``expected_torque``, which it subscribes: :mod:`.observer_collision`) and
+``/diagnostics``. Service ``~/identify``
 (std_srvs/Trigger): payload and friction identification from the last free motion, applied
 through the parameters (:mod:`.observer_identify`).
 
@@ -35,6 +37,7 @@ from collab_joint_force.core.observer import MomentumObserver, ObserverParams, c
 from collab_joint_force.core.observer_limits import (bias_reasons, ObserverDynamics,
                                                      resolution_reasons)
 from collab_joint_force.params import Config, NodeParameters, Param
+from collab_joint_force.nodes.observer_collision import NodeCollision
 from collab_joint_force.nodes.observer_identify import identify_params, NodeIdentifier
 from collab_joint_force.nodes.runtime import (diagnostic_array, LOG_WINDOW, Recurring, run,
                                               Throttle)
@@ -53,7 +56,8 @@ SCHEMA = [
     Param('Ka', 2000.0, 'second-order gain: wn = sqrt(Ka)', '1/s^2', 1e-3, 1e7),
     Param('Kb', 0.045, 'second-order damping gain: zeta = Kb sqrt(Ka) / 2', 's', 1e-6, 10.0),
     Param('K1', 50.0, 'first-order gain (bandwidth)', '1/s', 1e-3, 1e4),
-    Param('collision_threshold', 0.3, 'contact when |estimate| exceeds this', 'Nm', 1e-4, 1e3),
+    Param('collision_threshold', 0.3, 'contact when |estimate| exceeds this, collision when '
+          '|estimate - expected_torque| does (one-sided in contact)', 'Nm', 1e-4, 1e3),
     Param('release_ratio', 0.5, 'contact released below this fraction of the threshold', '',
           0.01, 1.0),
     Param('min_duration', 0.004, 'time above threshold before contact is flagged', 's', 0.0, 1.0),
@@ -86,8 +90,11 @@ SCHEMA = [
     Param('expected_period', 0.002, 'nominal joint_states period, for the gain checks', 's',
           1e-5, 1.0, read_only=True),
     Param('max_gap', 0.05, 'a longer gap between stamps resets the observer', 's', 1e-4, 10.0),
-    Param('contact_rate', 10.0, 'steady publishing rate of the contact flag', 'Hz', 0.1, 1000.0,
-          read_only=True),
+    Param('contact_rate', 10.0, 'steady publishing rate of the contact flag (and of the '
+          'collision state while one is active)', 'Hz', 0.1, 1000.0, read_only=True),
+    Param('expected_timeout', 0.02, 'an expected_torque this far (stamp time) behind the joint '
+          'state is stale: the collision residual falls back to the estimate itself', 's',
+          1e-4, 10.0),
 ]
 
 
@@ -165,8 +172,10 @@ class ObserverNode(Node):
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
                                  qos.CONTROL_SUB, raw=decode == 'cdr')
         self.create_service(Trigger, '~/identify', self.ident.on_identify)
+        self.collision = NodeCollision(self, cfg['joint_names'], contact_params(cfg),
+                                       cfg['expected_timeout'], raw=decode == 'cdr')
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0 / cfg['contact_rate'], self._publish_contact, clock=steady)
+        self.create_timer(1.0 / cfg['contact_rate'], self._on_state_timer, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
 
     def _apply(self, cfg: Config, changed: Dict[str, Any]) -> None:
@@ -184,6 +193,8 @@ class ObserverNode(Node):
                                 order=cfg['order'])
         elif rest:
             self.core.reconfigure(observer_params(cfg), contact_params(cfg))
+        if rest & {'collision_threshold', 'release_ratio', 'min_duration', 'expected_timeout'}:
+            self.collision.reconfigure(contact_params(cfg), cfg['expected_timeout'])
         self.ident.reconfigure(cfg, changed)
 
     def _on_joint_state(self, msg: Any) -> None:
@@ -222,6 +233,7 @@ class ObserverNode(Node):
         if contact != self._last_contact:
             self._last_contact = contact
             self._publish_contact()
+        self.collision.update(t, stamp, res.r)
 
     def _reject(self, reason: str) -> None:
         self._last_note = reason
@@ -229,6 +241,10 @@ class ObserverNode(Node):
             more = f' ({self._bad.suppressed} more since)' if self._bad.suppressed else ''
             self.get_logger().warning(f'joint_states rejected: {reason}{more}')
             self._bad.suppressed = 0
+
+    def _on_state_timer(self) -> None:
+        self._publish_contact()
+        self.collision.on_timer()
 
     def _publish_contact(self) -> None:
         if self._last_contact is None:
@@ -245,13 +261,16 @@ class ObserverNode(Node):
         id_level, id_msg, id_values = self.ident.diagnostics(self.params.values)
         if id_level:
             level, msg = max(level, id_level), id_msg if level == 0 else f'{msg}; {id_msg}'
+        c_level, c_msg, c_values = self.collision.diagnostics()
+        if c_level:
+            level, msg = max(level, c_level), c_msg if level == 0 else f'{msg}; {c_msg}'
         last = self.core.last
         values = {'received': self._received, 'rejected': self._bad.count,
                   'held': self._held, 'resets': self._resets,
                   'longest_reset_gap_s': f'{self._reset_log.longest:.6f}',
                   'last_stamp': f'{self._last_stamp:.6f}',
                   'last_dt': f'{last.dt:.6f}', 'estimate': list(last.r.round(4)),
-                  'contact': list(last.contact), **id_values}
+                  'contact': list(last.contact), **c_values, **id_values}
         self.diag_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(), f'{self.get_name()}: observer',
             'collab_joint_force', level, msg, values))

@@ -84,7 +84,9 @@ class Series:
     truth); ``est`` estimated external torque [Nm]; ``flag`` the contact flag; ``fd`` desired
     force [Nm]; ``q`` link angle, ``q_cmd`` position command, ``q_ref`` free-motion reference
     [rad]; ``kv`` true stiffness, ``k_est`` the controller's estimate [N/m] (nan where absent);
-    ``phase`` the controller phase (nan where absent); ``force_source`` 'truth' or 'estimate'.
+    ``phase`` the controller phase (nan where absent); ``force_source`` 'truth' or 'estimate';
+    ``collision`` the observer's collision flag, ``residual`` its ``estimate - expected`` and
+    ``expected`` the controller's expected torque [Nm] (None: not recorded).
     """
 
     t: np.ndarray
@@ -100,6 +102,9 @@ class Series:
     k_est: np.ndarray
     phase: np.ndarray
     force_source: str = 'truth'
+    collision: Optional[np.ndarray] = None
+    residual: Optional[np.ndarray] = None
+    expected: Optional[np.ndarray] = None
 
     @property
     def ef(self) -> np.ndarray:

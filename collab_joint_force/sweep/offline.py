@@ -11,7 +11,10 @@ does with the same objects and in the same order, at about 0.1 ms per 2 ms cycle
 * the driver: ``desired_force(t)`` and ``reference(t)`` of the scenario on each cycle, before
   the estimate of that cycle reaches the controller (the executor's FIFO order in-process);
 * the observer: ``MomentumObserver.step`` on the joint state (its ``external_torque`` is
-  published before its ``contact``, so a changed flag reaches the controller one cycle later);
+  published before its ``contact``, so a changed flag reaches the controller one cycle later),
+  then its :class:`~collab_joint_force.core.collision.CollisionDetector` on the estimate,
+  against the controller's ``expected_torque`` of the previous cycle (one cycle late, as over
+  DDS: the controller answers the estimate the observer has just published);
 * the controller: :class:`~collab_joint_force.control_cycle.ControlCycle` around
   ``ImpedanceController``, the node's own input rules.
 
@@ -63,6 +66,7 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
     if not sc.controller:
         raise ValueError(f'{sc.name}: observer-only scenarios need the node runner')
     from collab_joint_force.control_cycle import ControlCycle
+    from collab_joint_force.core.collision import CollisionDetector
     from collab_joint_force.core.impedance import ImpedanceController
     from collab_joint_force.core.observer import MomentumObserver
     from collab_joint_force.core.plant import FlexibleJointPlant
@@ -78,6 +82,7 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
     period = 1.0 / bc['rate']
     obs = MomentumObserver(obs_node.build_model(oc), obs_node.observer_params(oc),
                            obs_node.contact_params(oc))
+    col = CollisionDetector(1, obs_node.contact_params(oc), oc['expected_timeout'])
     core = ImpedanceController(ctrl_node.law_config(cc), 1, cc['link_length'],
                                cc['surface_side'])
     clock = [0.0]
@@ -89,7 +94,8 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
     cyc = ControlCycle(core, 1, cc, lambda: clock[0], publish)
     n = int(math.floor(sc.duration / period + 1e-9)) + 1
     cols = {k: np.full(n, math.nan) for k in (
-        't', 'force', 'tau', 'q', 'q_cmd', 'kv', 'est', 'flag', 'fd', 'ref', 'phase', 'k_est')}
+        't', 'force', 'tau', 'q', 'q_cmd', 'kv', 'est', 'flag', 'fd', 'ref', 'phase', 'k_est',
+        'col', 'res', 'exp')}
     q_cmd = float(bc['q0'])
     last_flag = None
     status = None
@@ -114,6 +120,9 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
         if res.status in ('rejected', 'held'):
             continue      # no estimate: no cycle, the servo keeps the last command
         cols['est'][i] = res.r[0]
+        c = col.update(t, res.r)
+        cols['col'][i], cols['res'][i], cols['exp'][i] = c.active[0], c.residual[0], \
+            c.expected[0]
         out.clear()
         cyc.estimate(ns, res.r.copy())
         flag = bool(res.contact.any())
@@ -126,9 +135,12 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
             q_cmd = min(max(float(q[0]), bc['q_min']), bc['q_max'])
             cols['phase'][i] = float(status.phase[0])
             cols['k_est'][i] = float(status.k_env[0])
+            col.expect(t, status.expected)   # used at the next estimate (one cycle late)
     s = Series(t=cols['t'], force=cols['force'], tau_true=cols['tau'], est=cols['est'],
                flag=np.nan_to_num(cols['flag']) > 0.5, fd=cols['fd'], q=cols['q'],
                q_cmd=cols['q_cmd'], q_ref=cols['ref'], kv=cols['kv'], k_est=cols['k_est'],
-               phase=cols['phase'], force_source='truth')
+               phase=cols['phase'], force_source='truth',
+               collision=np.nan_to_num(cols['col']) > 0.5, residual=cols['res'],
+               expected=cols['exp'])
     gave = bool(np.any(cols['phase'] == 4.0))
     return OfflineRun(s, steps, cyc.holds, gave, int(core.osc_events.sum()))

@@ -1,0 +1,132 @@
+"""Collision as a surprise: the observer's estimate against what the controller expects.
+
+While the controller tracks a force, the estimate ``r`` *is* the contact torque, so the
+:mod:`.contact` flag (``|r| > threshold``) is always on and tells nothing. The controller
+publishes each cycle the external torque ``e`` it expects the observer to report (its ramped
+desired force, signed like the contact's reaction torque, through its model of the observer's
+lag: :func:`collab_joint_force.core.impedance_expect.expected_torque`); a *collision* is the
+residual ``r - e`` leaving what that expectation allows, per joint ``i``:
+
+* ``e_i = 0`` (free motion, no desired force): ``z_i = |r_i - e_i| = |r_i|``, the contact rule
+  of today: any external torque is a surprise;
+* ``e_i != 0`` (contact intended), with ``d_i = sign(e_i)`` the direction the surface's
+  reaction torque acts in: ``z_i = max(d_i (r_i - e_i), -d_i r_i, 0)``: more torque in the
+  contact's direction than expected, or a torque against it (which a contact, that can only
+  push, never makes). Less torque than expected is *not* a collision: a surface giving way or
+  softening (10000 -> 2000 N/m while pressing 2.9 Nm: the estimate falls ~2.3 Nm short of the
+  expectation until the law has pressed in again) and an ``Fd`` the force has not reached yet
+  look exactly like that, and the law's own force loop is the answer to them (it presses in
+  again, within ``fd_max``). The limit this rule accepts: a push *along* the contact force
+  (toward the surface) lowers the estimate like a softening does and is not seen here; a
+  push on top of it (the estimate grows past ``e + threshold``, e.g. 1 Nm on top of a 2.9 Nm
+  contact) or against it is.
+
+``z`` goes through the :class:`~.contact.ContactDetector` (the threshold ``collision_threshold``,
+its hysteresis and minimum duration), reused, not copied: ``active`` once ``z > threshold`` has
+held ``min_duration``, released once ``z < release_ratio threshold`` has held
+``release_duration``.
+
+The expectation arrives one cycle late (the controller's answer to the observer's previous
+estimate: over DDS and in the offline loops alike). Stale (no expectation yet, or its stamp more
+than ``timeout`` behind the estimate's: the controller is gone), it is taken as zero, the rule
+of today, and :attr:`CollisionDetector.stale` says so. Pure numpy, stamps are the caller's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Optional
+
+import numpy as np
+
+from collab_joint_force.core.contact import ContactDetector, ContactParams
+
+#: an expectation older than this behind the estimate is stale by default [s stamp time]
+DEFAULT_TIMEOUT = 0.02
+
+
+@dataclass(frozen=True)
+class CollisionResult:
+    """One update: per joint ``active`` flags, ``residual = r - expected`` [Nm], the
+    ``expected`` torque used [Nm] (0 where stale), ``surprise`` the detector's input ``z``,
+    ``onset`` the stamp of the active collision's first crossing (NaN: none), ``changed`` the
+    active flags differ from the previous update's, ``stale`` the expectation was not used."""
+
+    active: np.ndarray
+    residual: np.ndarray
+    expected: np.ndarray
+    surprise: np.ndarray
+    onset: np.ndarray
+    changed: bool
+    stale: bool
+
+
+def surprise(r: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """The detector's input ``z`` of the module's rule (per joint, >= 0, NaN where ``r`` is)."""
+    d = np.sign(e)
+    one_sided = np.maximum(np.maximum(d * (r - e), -d * r), 0.0)
+    return np.where(d == 0.0, np.abs(r - e), one_sided)
+
+
+class CollisionDetector:
+    """Residual collision flags, one per joint; ``params`` as the contact detector's."""
+
+    def __init__(self, n: int, params: ContactParams = ContactParams(),
+                 timeout: float = DEFAULT_TIMEOUT) -> None:
+        self.n = int(n)
+        self.detector = ContactDetector(self.n, params)
+        self.timeout = float(timeout)
+        self._e = np.zeros(self.n)
+        self._e_stamp = -math.inf
+        self._active = np.zeros(self.n, dtype=bool)
+        self.stale = True
+        self.expectations = 0
+        self.events = 0
+
+    def set_params(self, params: ContactParams, timeout: Optional[float] = None) -> None:
+        """New threshold / durations (ValueError as :meth:`ContactDetector.set_params`)."""
+        self.detector.set_params(params)
+        if timeout is not None:
+            self.timeout = float(timeout)
+
+    def reset(self) -> None:
+        """Forget the events and the expectation."""
+        self.detector.reset()
+        self._e = np.zeros(self.n)
+        self._e_stamp = -math.inf
+        self._active = np.zeros(self.n, dtype=bool)
+        self.stale = True
+
+    def expect(self, stamp: float, expected: np.ndarray) -> bool:
+        """The controller's expectation for the estimate stamped ``stamp`` [s]; False (and
+        ignored) when not finite, of the wrong length, or older than the one held."""
+        e = np.asarray(expected, dtype=float).reshape(-1)
+        if e.shape != (self.n,) or not np.isfinite(e).all() or not math.isfinite(stamp) \
+                or stamp < self._e_stamp:
+            return False
+        self._e, self._e_stamp = e.copy(), float(stamp)
+        self.expectations += 1
+        return True
+
+    @property
+    def active(self) -> np.ndarray:
+        """The collision flags of the last update (copy)."""
+        return self._active.copy()
+
+    def expected_at(self, stamp: float) -> tuple[np.ndarray, bool]:
+        """``(expected, stale)`` for an estimate stamped ``stamp``: zero when stale."""
+        stale = not (stamp - self._e_stamp <= self.timeout)
+        return (np.zeros(self.n) if stale else self._e), stale
+
+    def update(self, stamp: float, r: np.ndarray) -> CollisionResult:
+        """Feed the estimate ``r`` (n,) of ``stamp`` [s]."""
+        r = np.asarray(r, dtype=float).reshape(self.n)
+        e, self.stale = self.expected_at(stamp)
+        z = surprise(r, e)
+        active, onset = self.detector.update(stamp, z)
+        changed = bool(np.any(active != self._active))
+        if changed:
+            self.events += int(np.count_nonzero(active & ~self._active))
+        self._active = active
+        return CollisionResult(active, r - e, e.copy(), z, onset, changed, self.stale)

@@ -1,0 +1,127 @@
+"""The observer node's collision flags: ``expected_torque`` in, ``collision`` out.
+
+The rule is :mod:`collab_joint_force.core.collision` (residual ``estimate - expected`` against
+``collision_threshold``, with the contact flag's hysteresis and minimum duration); this part of
+the observer node subscribes ``expected_torque`` (sensor_msgs/JointState, ``effort`` = the
+external torque the controller expects, stamped with the joint state of its cycle) and publishes
+``collision`` (sensor_msgs/JointState as a named vector, the package's ``~/status`` convention):
+``name`` = for each joint ``<joint>/active``, ``<joint>/residual``, ``<joint>/threshold``,
+``<joint>/expected``; ``position`` their values (1.0 / 0.0, Nm); ``header.stamp`` = the stamp of
+the joint state whose estimate gave these values (on a change: the one that changed the state).
+Published on every change of a joint's flag and at ``contact_rate`` while any is active.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Dict, Tuple
+
+import numpy as np
+from sensor_msgs.msg import JointState
+
+from collab_joint_force import qos
+from collab_joint_force.conversions import (JointMatcher, MessageError, decode_joint_state,
+                                            estimate_array, stamp_key)
+from collab_joint_force.core.collision import CollisionDetector, CollisionResult
+from collab_joint_force.core.contact import ContactParams
+
+#: per-joint fields of the ``collision`` message, in order
+COLLISION_FIELDS = ('active', 'residual', 'threshold', 'expected')
+
+
+def collision_names(joints: Any) -> list:
+    """The ``collision`` message's names for ``joints``."""
+    return [f'{j}/{f}' for j in joints for f in COLLISION_FIELDS]
+
+
+def collision_values(res: CollisionResult, threshold: np.ndarray) -> list:
+    """The ``collision`` message's values, joint-major in :data:`COLLISION_FIELDS` order."""
+    return np.column_stack((res.active.astype(float), res.residual, threshold,
+                            res.expected)).ravel().tolist()
+
+
+class NodeCollision:
+    """The collision part of the observer ``node`` (publisher, subscription, state)."""
+
+    def __init__(self, node: Any, joints: Any, params: ContactParams, timeout: float,
+                 raw: bool) -> None:
+        self.node = node
+        self.core = CollisionDetector(len(joints), params, timeout)
+        self.matcher = JointMatcher(list(joints))
+        self._thr = self._threshold(params)
+        self._msg = JointState()
+        self._msg.name = collision_names(joints)
+        self._last: CollisionResult | None = None
+        self._had_expectation = False
+        self.rejected = 0
+        self.last_reason = ''
+        self.pub = node.create_publisher(JointState, 'collision', qos.STATE)
+        node.create_subscription(JointState, 'expected_torque', self._on_expected,
+                                 qos.CONTROL_SUB, raw=raw)
+
+    def _threshold(self, params: ContactParams) -> np.ndarray:
+        return np.broadcast_to(np.asarray(params.threshold, dtype=float),
+                               (self.core.n,)).copy()
+
+    def reconfigure(self, params: ContactParams, timeout: float) -> None:
+        """New detector parameters (validated by the node), the state kept."""
+        self.core.set_params(params, timeout)
+        self._thr = self._threshold(params)
+
+    def _on_expected(self, msg: Any) -> None:
+        try:
+            if isinstance(msg, bytes):
+                msg = decode_joint_state(msg)
+            e = estimate_array(msg, self.matcher)
+        except MessageError as exc:
+            self.rejected += 1
+            self.last_reason = f'expected_torque: {exc}'
+            return
+        self.core.expect(stamp_key(msg.header.stamp) * 1e-9, e)
+
+    def update(self, t: float, stamp: Any, r: np.ndarray) -> None:
+        """The estimate ``r`` of the joint state stamped ``stamp`` (``t`` [s])."""
+        res = self.core.update(t, r)
+        self._had_expectation |= not res.stale
+        self._last = res
+        m = self._msg.header.stamp
+        m.sec, m.nanosec = stamp.sec, stamp.nanosec
+        if res.changed:
+            self.publish()
+
+    def publish(self) -> None:
+        """The last values, when there are any (the steady timer and every change)."""
+        if self._last is None:
+            return
+        self._msg.position = collision_values(self._last, self._thr)
+        self.pub.publish(self._msg)
+
+    def on_timer(self) -> None:
+        """At ``contact_rate``: republished while any joint is active."""
+        if self._last is not None and self._last.active.any():
+            self.publish()
+
+    def diagnostics(self) -> Tuple[int, str, Dict[str, Any]]:
+        """``(level, message, values)`` for ``/diagnostics``: the collision state."""
+        res = self._last
+        active = [] if res is None else [bool(a) for a in res.active]
+        values: Dict[str, Any] = {
+            'collision': active, 'collision_events': self.core.events,
+            'collision_residual': [] if res is None else list(np.round(res.residual, 4)),
+            'expected_torque': [] if res is None else list(np.round(res.expected, 4)),
+            'expectations': self.core.expectations,
+            'collision_rule': ('residual (estimate - expected_torque)' if not self.core.stale
+                               else 'no fresh expected_torque: |estimate|, as contact'),
+        }
+        level, message = 0, ''
+        if any(active):
+            level, message = 1, 'collision on ' + str(
+                [j for j, a in zip(self.matcher.names, active) if a])
+        if self.core.stale and self._had_expectation:
+            level = 1
+            stale = ('expected_torque stale (controller gone?): collision falls back to '
+                     '|estimate| > collision_threshold')
+            message = f'{message}; {stale}' if message else stale
+        if self.rejected:
+            values['expected_rejected'] = self.rejected
+            values['expected_last_rejected'] = self.last_reason
+        return level, message, values
