@@ -205,6 +205,9 @@ class ControlCycle:
         # broadcast all five (30 us a cycle)
         out = core.step(dt, q, qd, tau, self.contact_flags, plan.fd, plan.q_ref)
         if r.state:
+            lim = r.bound(out[0])
+            if lim is not None:
+                out = core.command(dt, lim, 'collision: stop_and_resume, yield bound')
             r.after(out[1].phase)
             for level, text in r.log:
                 self.transition(level, text)

@@ -23,9 +23,11 @@ of any joint's active flag in ``normal``) does:
   ``collided``.
 * ``stop_and_resume`` (the paper's 5.1): the law keeps running with the desired force capped
   at ``stop_force`` and the free-motion reference frozen at the command of the collision
-  (stop, hold the obstacle with a small force); once no joint's collision is active and every
-  joint is back in free motion (the obstacle has left: contact released) -> ``normal`` with
-  the live reference again.
+  (stop, hold the obstacle with a small force), yielding to a standing push by at most
+  ``retract_distance`` away from the surface (``s (q0 - q_cmd) <= retract_distance``: the law
+  would follow a push for ever); once no joint's collision is active and every joint is back
+  in free motion (the obstacle has left: contact released) -> ``normal`` with the live
+  reference again.
 
 Hard limits, checked every cycle in every state but an earlier hard stop: a measured force
 ``|tau_ext_hat| > force_max`` or, in onset or contact, a link speed ``|q'| > contact_speed_max``
@@ -262,6 +264,15 @@ class Reactions:
                         reason='force_limit')
         return Plan(COMMAND, target=np.array(q_cmd, dtype=float),
                     reason=name if name in STOPS else f'collision: {name}')
+
+    def bound(self, q_cmd: np.ndarray) -> Optional[np.ndarray]:
+        """``stop_and_resume``: the law's command limited to ``retract_distance`` away from
+        the surface from the collision's command, or None when it is within."""
+        if self.state != REACTING or self.taken != 'stop_and_resume':
+            return None
+        lim = self.q0 - self.side * self.cfg.retract_distance
+        over = self.side * (lim - q_cmd) > 0.0
+        return np.where(over, lim, q_cmd) if np.count_nonzero(over) else None
 
     def after(self, phase: np.ndarray) -> None:
         """After the law's step: ``stop_and_resume`` resumes once no collision is active and

@@ -42,6 +42,14 @@ free_residual_peak  max ``|tau_hat - tau|`` where the true ``|tau| <
 noise_std           std of ``tau_hat - tau`` over ``windows``             windows
 ripple_rms          RMS of ``ef`` above ``f_min`` (2.5 Hz) over ``window`` (default the last
                     2 s): a limit cycle of the contact loop                window, f_min
+reaction_s          from ``at`` to the first status sample whose collision state is not
+                    ``normal`` (the controller reacting or collided) [s]  at
+reactions           times the collision state left ``normal`` in ``window`` window
+force_below_s       from ``at`` to the start of the last stretch with ``F <= below`` that
+                    lasts to the end of ``window`` (default ``[at, T]``); ``below: 0``: the
+                    contact ended for good [s]                            at, below, window
+retreat             mean ``side (q(at) - q)`` over ``window``: how far the link holds away
+                    from the surface, from where it was at ``at`` [rad]   at, side, window
 ==================  ====================================================  =================
 
 ``inf`` means "never" (not settled, never detected); ``nan`` "undefined" (no contact, no
@@ -70,6 +78,8 @@ METRIC_TYPES: Dict[str, tuple] = {
     'ripple_rms': ('window', 'f_min'),
     'false_contact_s': ('windows', 'threshold', 'lookback'),
     'free_residual_peak': ('windows', 'threshold'),
+    'reaction_s': ('at',), 'reactions': ('window',), 'force_below_s': ('at', 'below', 'window'),
+    'retreat': ('at', 'side', 'window'), 'cmd_step': ('window',),
 }
 #: types that need the ground-truth external torque (observer metrics)
 NEEDS_TRUTH = ('overshoot_ratio', 'plateau_abs_err', 'detect_ms', 'false_contacts',
@@ -86,7 +96,8 @@ class Series:
     [rad]; ``kv`` true stiffness, ``k_est`` the controller's estimate [N/m] (nan where absent);
     ``phase`` the controller phase (nan where absent); ``force_source`` 'truth' or 'estimate';
     ``collision`` the observer's collision flag, ``residual`` its ``estimate - expected`` and
-    ``expected`` the controller's expected torque [Nm] (None: not recorded).
+    ``expected`` the controller's expected torque [Nm] (None: not recorded); ``reaction`` the
+    controller's collision state (0 normal, 1 reacting, 2 collided; None / nan: not recorded).
     """
 
     t: np.ndarray
@@ -105,6 +116,7 @@ class Series:
     collision: Optional[np.ndarray] = None
     residual: Optional[np.ndarray] = None
     expected: Optional[np.ndarray] = None
+    reaction: Optional[np.ndarray] = None
 
     @property
     def ef(self) -> np.ndarray:
@@ -186,6 +198,13 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
         return cm.peak(s.t, s.force, _window(p, (0.0, s.end)))
     if mtype == 'resume_s':
         return _resume(s)
+    if mtype == 'cmd_step':
+        sel = cm.mask(s.t, _window(p, (0.0, s.end)))
+        steps = np.abs(np.diff(s.q_cmd[sel]))
+        steps = steps[np.isfinite(steps)]
+        return float(np.max(steps)) if len(steps) else math.nan
+    if mtype in ('reaction_s', 'reactions', 'force_below_s', 'retreat'):
+        return _reaction_metric(s, mtype, p)
     thr = float(p.get('threshold', threshold))
     tau = s.tau_true
     if mtype == 'overshoot_ratio':
@@ -218,6 +237,35 @@ def _resume(s: Series) -> float:
     t_end = float(s.t[on[-1] + 1])
     free = np.nonzero((s.t >= t_end) & (s.phase == 0.0))[0]
     return float(s.t[free[0]] - t_end) if len(free) else math.inf
+
+
+def _reaction_metric(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
+    """``reaction_s``, ``reactions``, ``force_below_s``, ``retreat`` (module docstring)."""
+    at = float(p.get('at', 0.0))
+    if mtype in ('reaction_s', 'reactions'):
+        if s.reaction is None or not np.any(np.isfinite(s.reaction)):
+            return math.nan
+        off = np.nan_to_num(s.reaction) > 0.5
+        if mtype == 'reactions':
+            sel = cm.mask(s.t, _window(p, (-math.inf, math.inf)))
+            prev = np.concatenate(([False], off[:-1]))
+            return float(np.count_nonzero(off & ~prev & sel))
+        idx = np.nonzero(off & (s.t >= at))[0]
+        return float(s.t[idx[0]] - at) if len(idx) else math.inf
+    w = _window(p, (at, s.end))
+    sel = cm.mask(s.t, w)
+    t = s.t[sel]
+    if mtype == 'force_below_s':
+        above = np.nonzero(s.force[sel] > float(p.get('below', 0.0)))[0]
+        if not len(above):
+            return 0.0
+        if above[-1] == len(t) - 1:
+            return math.inf                  # still above at the end of the window
+        return float(t[above[-1] + 1] - at)
+    i0 = int(np.searchsorted(s.t, at))
+    if i0 >= len(s.t) or not len(t):
+        return math.nan
+    return float(np.mean(float(p.get('side', 1)) * (s.q[i0] - s.q[sel])))
 
 
 def compute(s: Series, metrics: Mapping[str, Mapping[str, Any]],

@@ -180,6 +180,7 @@ def series(cols: Dict[str, Any], side: int = 1) -> Series:
     if source == 'estimate':
         force = np.maximum(0.0, -side * np.nan_to_num(est))
     phase = k_est = np.full(t.shape, math.nan)
+    reaction = None
     if cols['st_t']:
         st = np.asarray(cols['st'], dtype=float)
         sidx = {n.split('/', 1)[-1]: i for i, n in reversed(list(enumerate(names['status'])))}
@@ -187,11 +188,13 @@ def series(cols: Dict[str, Any], side: int = 1) -> Series:
             phase = _by_stamp(t, cols['st_t'], st[:, sidx['phase']])
         if 'k_env' in sidx:
             k_est = _by_stamp(t, cols['st_t'], st[:, sidx['k_env']])
+        if 'collision' in sidx:
+            reaction = _by_stamp(t, cols['st_t'], st[:, sidx['collision']])
     ref0 = cols['ref'][0][1] if cols['ref'] else math.nan
     return Series(t=t, force=force, tau_true=tau, est=est,
                   flag=_held(t, cols['contact'], 0.0) > 0.5, fd=_held(t, cols['fd'], 0.0),
                   q=q, q_cmd=q_cmd, q_ref=_held(t, cols['ref'], ref0), kv=kv, k_est=k_est,
-                  phase=phase, force_source=source)
+                  phase=phase, force_source=source, reaction=reaction)
 
 
 def clean(value: float) -> Optional[float]:

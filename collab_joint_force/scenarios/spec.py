@@ -53,7 +53,7 @@ SENSOR_KEYS = {'effort_noise_std', 'effort_bias', 'effort_source', 'motor_encode
 TARGET_KEYS = {'max', 'min', 'vs_baseline'}
 #: bridge parameters the scenario sets itself (from environment, sensor, seed, q0)
 #: the services a change may call, per node
-CALLS = {'observer': ('identify',)}
+CALLS = {'observer': ('identify',), 'impedance_controller': ('reset',)}
 _OWNED = {'mode', 'seed', 'q0', 'surface_position', 'surface_motion', 'surface_stiffness',
           'stiffness_schedule', 'surface_damping', 'surface_side', 'disturbance'}
 

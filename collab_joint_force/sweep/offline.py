@@ -16,7 +16,10 @@ does with the same objects and in the same order, at about 0.1 ms per 2 ms cycle
   against the controller's ``expected_torque`` of the previous cycle (one cycle late, as over
   DDS: the controller answers the estimate the observer has just published);
 * the controller: :class:`~collab_joint_force.control_cycle.ControlCycle` around
-  ``ImpedanceController``, the node's own input rules.
+  ``ImpedanceController``, the node's own input rules; the detector's collision state goes to
+  ``ControlCycle.collision`` after the contact flag (the observer node publishes
+  ``collision`` after ``external_torque`` and ``contact``, so the live controller acts on it
+  from its next cycle, and so does this loop).
 
 The result is the :class:`~collab_joint_force.scenarios.measures.Series` :mod:`.score` would
 read from the run's bag, so the same metrics apply; ``test/test_sweep.py`` checks that a
@@ -95,7 +98,7 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
     n = int(math.floor(sc.duration / period + 1e-9)) + 1
     cols = {k: np.full(n, math.nan) for k in (
         't', 'force', 'tau', 'q', 'q_cmd', 'kv', 'est', 'flag', 'fd', 'ref', 'phase', 'k_est',
-        'col', 'res', 'exp')}
+        'col', 'res', 'exp', 'react')}
     q_cmd = float(bc['q0'])
     last_flag = None
     status = None
@@ -130,17 +133,19 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
             last_flag = flag
             cyc.contact(flag)
         cols['flag'][i] = float(last_flag)
+        cyc.collision(ns, c.active, c.residual)   # after contact: the node's FIFO order
         if out:
             q, status = out[-1]
             q_cmd = min(max(float(q[0]), bc['q_min']), bc['q_max'])
             cols['phase'][i] = float(status.phase[0])
             cols['k_est'][i] = float(status.k_env[0])
+            cols['react'][i] = float(cyc.reactions.state)
             col.expect(t, status.expected)   # used at the next estimate (one cycle late)
     s = Series(t=cols['t'], force=cols['force'], tau_true=cols['tau'], est=cols['est'],
                flag=np.nan_to_num(cols['flag']) > 0.5, fd=cols['fd'], q=cols['q'],
                q_cmd=cols['q_cmd'], q_ref=cols['ref'], kv=cols['kv'], k_est=cols['k_est'],
                phase=cols['phase'], force_source='truth',
                collision=np.nan_to_num(cols['col']) > 0.5, residual=cols['res'],
-               expected=cols['exp'])
+               expected=cols['exp'], reaction=cols['react'])
     gave = bool(np.any(cols['phase'] == 4.0))
     return OfflineRun(s, steps, cyc.holds, gave, int(core.osc_events.sum()))

@@ -21,6 +21,9 @@ nodes:
     # approach's 0.01 rad/s default, which would crawl toward the hand (the experiment is the
     # collision at speed, not a gentle approach)
     approach_speed: 0.12
+    # the paper's reaction to the hand (5.1): stop with a small force, resume when it leaves
+    # (the shipped default, soften, would hold until ~/reset)
+    collision_reaction: stop_and_resume
 metrics:
   peak_force: {}
   detect_ms: {window: [0.0, 4.0]}

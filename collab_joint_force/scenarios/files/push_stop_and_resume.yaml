@@ -1,0 +1,21 @@
+# Scenario of the demo (python -m collab_joint_force.demo); format: scenarios/spec.py.
+name: push_stop_and_resume
+title: 'A hand pushes 1 Nm on top of a 2.9 Nm contact (10000 N/m): stop_and_resume'
+section: 'issue 16: graded reactions'
+duration: 3.0
+desired_force: 2.9        # Nm
+environment:
+  stiffness: 10000.0      # N/m at the link end
+# the hand: a 1 Nm step on the link at 1.5 s (the contact has settled), pushing it back from the
+# surface: the measured force rises by 1 Nm on top of the tracked 2.9 Nm (F is the surface's)
+disturbance: {type: steps, times: [1.5], values: [-1.0], initial: 0.0}
+nodes:
+  impedance_controller:
+    Kv: 50000.0       # nominal stiffness wrong by x5, as in still_medium_2.9
+    collision_reaction: stop_and_resume
+metrics:
+  peak_force: {window: [1.5, 3.0]}
+  reaction_s: {at: 1.5}
+targets:
+  peak_force: {max: 4.2}
+  reaction_s: {max: 0.05}
