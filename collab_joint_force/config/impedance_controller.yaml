@@ -34,6 +34,16 @@ impedance_controller:
     lag_comp: 'predict'
     # stiffest surface this configuration is meant for: fixed-gain laws (constant) are only stable below about 1.1e4 N/m with B = 45 [N/m] [10, 1e+07]
     k_env_max: 100000.0
+    # what an unexpected collision does: ignore (log only), hold (freeze the command), soften (ramp the tracked force to zero over soften_time, keeping contact), retract (back away from the surface by retract_distance), stop_and_resume (paper 5.1: hold with stop_force, resume when the obstacle leaves); all but ignore and stop_and_resume stay collided until ~/reset (one of: ignore, hold, soften, retract, stop_and_resume)
+    collision_reaction: 'soften'
+    # soften: the tracked force ramps to zero over this [s] [0.01, 10]
+    soften_time: 0.5
+    # retract: back away from the surface this far from the command at the collision (0.02 rad = 5 mm at 0.25 m) [rad] [0.0001, 0.5]
+    retract_distance: 0.02
+    # retract: at this speed (0.1 rad/s = 25 mm/s at 0.25 m); also the back-off of a force_max stop [rad/s] [0.001, 1]
+    retract_speed: 0.1
+    # stop_and_resume: the small force held against the obstacle [Nm] [0, 10]
+    stop_force: 0.3
     # lowest position command [rad] [-6.28319, 6.28319], read-only at run time
     q_min: -3.141592653589793
     # highest position command [rad] [-6.28319, 6.28319], read-only at run time
@@ -52,6 +62,10 @@ impedance_controller:
     backoff_speed: 0.05
     # extra travel allowed after contact is lost [rad] [0, 1], read-only at run time
     release_travel: 0.02
+    # hard limit: a measured external torque above this stops whatever collision_reaction says (backing off while above), collided until ~/reset (25 Nm = 100 N at 0.25 m: README "Collisions", ISO/TS 15066) [Nm] [0.1, 1000], read-only at run time
+    force_max: 25.0
+    # hard limit: a link speed above this in contact stops whatever collision_reaction says, collided until ~/reset (0.4 rad/s = 0.1 m/s at 0.25 m) [rad/s] [0.001, 100], read-only at run time
+    contact_speed_max: 0.4
     # inputs older than this hold the joint [s] [0.001, 10], read-only at run time
     watchdog_timeout: 0.01
     # after a stale input returns from a gap longer than restart_gap, keep holding this long (stamp time) so a restarted observer settles first [s] [0, 10], read-only at run time

@@ -17,7 +17,9 @@ of any joint's active flag in ``normal``) does:
 
   open loop in position, since the measured force holds the push as well as the surface's
   reaction (tracking it to zero would leave the surface, or press it by the push); at
-  ``t = soften_time`` it holds at ``q_e`` -> ``collided``.
+  ``t = soften_time`` it holds at ``q_e`` -> ``collided``.  It ends touching the surface up
+  to the estimate's error: ``F0 (1/k_hat - 1/k)`` away from it (in, a residual force; out,
+  just clear of it).
 * ``retract``: the command backs away from the surface, ``q_goal = q0 - s retract_distance``,
   at ``retract_speed`` (``q_cmd += -s min(retract_speed dt, remaining)``), then holds ->
   ``collided``.
@@ -99,6 +101,9 @@ def check_reaction(cfg: ReactionConfig) -> list[str]:
         r.append(f'stop_force = {v!r} must be finite and >= 0')
     elif not r and cfg.stop_force >= cfg.force_max:
         r.append(f'stop_force {cfg.stop_force:g} must be below force_max {cfg.force_max:g} Nm')
+    if not r and cfg.retract_speed > cfg.contact_speed_max:
+        r.append(f'retract_speed {cfg.retract_speed:g} must not exceed contact_speed_max '
+                 f'{cfg.contact_speed_max:g} rad/s: the retreat would trip the speed limit')
     return r
 
 

@@ -401,11 +401,12 @@ class ImpedanceControllerNode(Node):
         gave = [n for n, p in zip(self.params['joint_names'], st.phase) if p == PHASE_HOLD]
         r = self.cyc.reactions
         level = 2 if self._stale or gave or r.state else (1 if self._bad.count else 0)
+        collided = (f'collision: {STATES[r.state]} ({r.taken})' + (
+            ', call ~/reset to resume' if r.state == 2 else '')) if r.state else ''
         if self._stale:
-            message = f'holding: {self._stale}'
-        elif r.state:
-            message = (f'collision: {STATES[r.state]} ({r.taken})' + (
-                ', call ~/reset to resume' if r.state == 2 else ''))
+            message = f'holding: {self._stale}' + (f'; {collided}' if collided else '')
+        elif collided:
+            message = collided
         elif gave:
             message = (f'gave up on {gave}: |Fd - F| above ef_max for ef_max_time; backed '
                        'off to F <= Fd and holding until restarted')
