@@ -37,25 +37,14 @@ from typing import Any, Callable, Dict, Mapping, Optional
 
 import numpy as np
 
-from collab_joint_force.core.reactions import COMMAND, ReactionConfig, Reactions
+from collab_joint_force.core.reactions import COMMAND, Reactions
+from collab_joint_force.schemas.impedance_controller import reaction_config
 
 Publish = Callable[[np.ndarray, Any, Optional[int]], None]
 
 
 def _quiet(*_args: Any) -> None:
     return None
-
-
-#: node parameter -> ReactionConfig field
-REACTION_PARAMS = {'collision_reaction': 'reaction', 'soften_time': 'soften_time',
-                   'retract_distance': 'retract_distance', 'retract_speed': 'retract_speed',
-                   'stop_force': 'stop_force', 'force_max': 'force_max',
-                   'contact_speed_max': 'contact_speed_max'}
-
-
-def reaction_config(params: Mapping[str, Any]) -> ReactionConfig:
-    """The reactions' configuration from the controller's parameters."""
-    return ReactionConfig(**{f: params[k] for k, f in REACTION_PARAMS.items()})
 
 
 class ControlCycle:

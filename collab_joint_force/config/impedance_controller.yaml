@@ -38,9 +38,9 @@ impedance_controller:
     collision_reaction: 'soften'
     # soften: the tracked force ramps to zero over this [s] [0.01, 10]
     soften_time: 0.5
-    # retract: back away from the surface this far from the command at the collision (0.02 rad = 5 mm at 0.25 m) [rad] [0.0001, 0.5]
+    # retract: back away from the surface this far from the command at the collision (0.02 rad = 5 mm at 0.25 m); also how far stop_and_resume yields to a push [rad] [0.0001, 0.5]
     retract_distance: 0.02
-    # retract: at this speed (0.1 rad/s = 25 mm/s at 0.25 m); also the back-off of a force_max stop [rad/s] [0.001, 1]
+    # retract: at this speed (0.1 rad/s = 25 mm/s at 0.25 m; at most contact_speed_max); also the back-off of a force_max stop [rad/s] [0.001, 1]
     retract_speed: 0.1
     # stop_and_resume: the small force held against the obstacle [Nm] [0, 10]
     stop_force: 0.3
