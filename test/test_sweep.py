@@ -92,8 +92,12 @@ def test_verdicts_on_known_metrics() -> None:
         is None                                           # the target skips > 30000 N/m
     rows = targets([_result(good, {**good, 'mean_abs_ef': 0.3}, cell),
                     _result({**good, 'mean_abs_ef': 0.2}, good, stiff)])
-    assert [r['passed'] for r in rows] == [True, False, False, True]
+    assert [r['passed'] for r in rows] == [True, False, False, True, True]
     assert 'k100000' in rows[1]['worst']
+    rows = targets([_result({**good, 'false_collisions': 2.0}, good, cell),
+                    _result({**good, 'false_collisions': 0.0}, good, stiff)])
+    assert not rows[4]['passed'] and rows[4]['worst'].startswith(f'{cell.name}: 2')
+    assert rows[4]['detail'] == '1 of 2 cells without one'
 
 
 @pytest.mark.parametrize('cell', [grid.Cell('still', 30000.0, 'fd0.5', '4x'),

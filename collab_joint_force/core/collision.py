@@ -116,7 +116,7 @@ class CollisionDetector:
 
     def expected_at(self, stamp: float) -> tuple[np.ndarray, bool]:
         """``(expected, stale)`` for an estimate stamped ``stamp``: zero when stale."""
-        stale = not (stamp - self._e_stamp <= self.timeout)
+        stale = not (stamp - self._e_stamp <= self.timeout + 1e-9)
         return (np.zeros(self.n) if stale else self._e), stale
 
     def update(self, stamp: float, r: np.ndarray) -> CollisionResult:

@@ -102,7 +102,8 @@ class ImpedanceState:
     ``since_onset`` the
     time since the last onset, not counted while every joint is free [s].  Guarded approach:
     ``approach`` the speed limit in force per joint (0: none), ``guarding`` any.  Expectation
-    (``impedance_expect``): ``exp_lag`` the observer-lag model of the desired force, ``exp_run``
+    (``impedance_expect``): ``exp_lag`` the observer-lag model of the desired force, ``exp_force``
+    the force the contact loop is expected to make (before that lag), ``exp_run``
     the joints it runs on (tracking or held), ``expected`` the external torque expected of the
     observer [Nm, the estimate's sign].
     """
@@ -147,6 +148,7 @@ class ImpedanceState:
     approach: np.ndarray
     guarding: bool
     exp_lag: Lag2
+    exp_force: np.ndarray
     exp_run: np.ndarray
     expected: np.ndarray
     phase: np.ndarray = None  # type: ignore[assignment]
@@ -197,7 +199,7 @@ def initial_state(p: LawConstants, est: StiffnessEstimator, q_now: Any) -> Imped
         osc_events=np.zeros(n, dtype=np.int64), ve=z, ve_var=z, ve_used=z, since_onset=z,
         learnt=np.zeros(n, bool), recontact=np.zeros(n, bool), k_onset=z,
         approach=z, guarding=False, exp_lag=Lag2((n,), wn, c.obs_zeta),
-        exp_run=np.zeros(n, bool), expected=z)
+        exp_force=z, exp_run=np.zeros(n, bool), expected=z)
     st.set_phase(np.full(n, PHASE_FREE, dtype=np.int8))
     return st
 

@@ -33,6 +33,11 @@ sample times; ``dt`` the sample period, taken as the median spacing of ``t``):
   here.
 * :func:`free_residual_peak` ``max |tau_hat - tau_ext|`` over the samples (in the windows)
   with the true ``|tau_ext|`` below the threshold: the estimate's worst free-motion error.
+* :func:`flag_latency` ``t_edge - onset`` [s]: the first rising edge of a flag at or after a
+  declared ``onset`` (a disturbance the scenario applies), ``inf`` if none: the collision's
+  detection time.
+* :func:`edge_count` the rising edges of a flag in the windows: ``false_collisions`` in a run
+  (or window) where no collision is intended.
 * :func:`contact_lost` the number of contact-loss events (``F > 0`` then ``F <= 0``) after
   ``t_from``.
 * :func:`peak` ``max x`` over a window; :func:`std` the standard deviation over windows.
@@ -52,7 +57,8 @@ import numpy as np
 ArrayLike = Union[np.ndarray, Sequence[float]]
 Window = Optional[Tuple[float, float]]
 
-__all__ = ['band', 'contact_lost', 'crossing_time', 'detection_latency', 'false_contact_s',
+__all__ = ['band', 'contact_lost', 'crossing_time', 'detection_latency', 'edge_count',
+           'false_contact_s', 'flag_latency', 'masks',
            'false_contacts', 'free_residual_peak', 'hold', 'mask', 'mean_abs', 'overshoot',
            'overshoot_ratio', 'peak', 'recovery_times', 'response_time', 'ripple_rms',
            'rising_edges', 'rms', 'sample_period', 'settling_time', 'std']
@@ -84,6 +90,11 @@ def _masks(t: np.ndarray, windows: Optional[Iterable[Tuple[float, float]]]) -> n
     for w in windows:
         m |= mask(t, w)
     return m
+
+
+def masks(t: ArrayLike, windows: Optional[Iterable[Tuple[float, float]]]) -> np.ndarray:
+    """The samples of ``t`` in any of the windows (all when None)."""
+    return _masks(_a(t), None if windows is None else list(windows))
 
 
 def mean_abs(t: ArrayLike, x: ArrayLike, window: Window = None) -> float:
@@ -224,6 +235,21 @@ def rising_edges(t: ArrayLike, flag: ArrayLike) -> np.ndarray:
     f = np.asarray(flag, dtype=bool)
     prev = np.concatenate(([False], f[:-1]))
     return _a(t)[f & ~prev]
+
+
+def flag_latency(t: ArrayLike, flag: ArrayLike, onset: float) -> float:
+    """``t_edge - onset`` [s]: the first rising edge of ``flag`` at or after ``onset``
+    (``inf`` if none; a flag already set at ``onset`` does not count: its edge came before)."""
+    edges = rising_edges(t, flag)
+    edges = edges[edges >= onset - 1e-9]
+    return float(edges[0] - onset) if len(edges) else math.inf
+
+
+def edge_count(t: ArrayLike, flag: ArrayLike,
+               windows: Optional[Iterable[Tuple[float, float]]] = None) -> int:
+    """Rising edges of ``flag`` in the windows (all of the run when None)."""
+    edges = rising_edges(t, flag)
+    return int(np.count_nonzero(_masks(edges, None if windows is None else list(windows))))
 
 
 def false_contacts(t: ArrayLike, flag: ArrayLike, true_tau: ArrayLike, threshold: float,

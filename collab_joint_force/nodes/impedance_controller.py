@@ -170,7 +170,7 @@ class ImpedanceControllerNode(Node):
                                              qos.CONTROL_PUB)
         self.status_pub = self.create_publisher(JointState, '~/status', qos.STATE)
         self._expected = JointState()
-        self._expected.name = names
+        self._expected.name = list(names)
         self.expected_pub = self.create_publisher(JointState, 'expected_torque',
                                                   qos.CONTROL_PUB)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
@@ -275,16 +275,18 @@ class ImpedanceControllerNode(Node):
             self.cyc.stale = 'joint_states stale'
 
     def _publish(self, q_cmd: np.ndarray, status: Any, t_stamp_ns: Optional[int]) -> None:
-        self._cmd.data = q_cmd.tolist()
-        self.cmd_pub.publish(self._cmd)
         st = self._status
         if t_stamp_ns is not None:
             st.header.stamp.sec, st.header.stamp.nanosec = divmod(t_stamp_ns, 1_000_000_000)
+            # before the command: in lockstep the command makes the next joint state, and
+            # the observer must hold this expectation when that one arrives
             ex = self._expected
             ex.header.stamp.sec, ex.header.stamp.nanosec = st.header.stamp.sec, \
                 st.header.stamp.nanosec
             ex.effort = status.expected.tolist()
             self.expected_pub.publish(ex)
+        self._cmd.data = q_cmd.tolist()
+        self.cmd_pub.publish(self._cmd)
         if not self.status_pub.get_subscription_count():
             return   # nobody listens (volatile: nobody could later): 1 us, not 20
         st.position = status_table(status, bool(self.cyc.stale), self.n).tolist()

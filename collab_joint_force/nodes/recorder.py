@@ -42,7 +42,8 @@ from collab_joint_force.params import Config, ConfigError, NodeParameters, Param
 #: Every topic of this package's nodes (the default recording list).
 PACKAGE_TOPICS = ['/joint_states', '/external_torque', '/contact', '/position_command',
                   '/desired_force', '/reference_position', '/sim_bridge/ground_truth',
-                  '/impedance_controller/status', '/diagnostics', '/clock']
+                  '/impedance_controller/status', '/expected_torque', '/collision',
+                  '/diagnostics', '/clock']
 
 SCHEMA = [
     Param('uri', '', 'bag directory to create (empty = rosbag2_YYYY_MM_DD-HH_MM_SS)',

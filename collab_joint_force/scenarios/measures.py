@@ -42,7 +42,17 @@ free_residual_peak  max ``|tau_hat - tau|`` where the true ``|tau| <
 noise_std           std of ``tau_hat - tau`` over ``windows``             windows
 ripple_rms          RMS of ``ef`` above ``f_min`` (2.5 Hz) over ``window`` (default the last
                     2 s): a limit cycle of the contact loop                window, f_min
+collision_detect_ms latency [ms] from the disturbance ``onset`` [s] the scenario declares to
+                    the first collision flag (rising edge) at or after it  onset
+false_collisions    collision events (rising edges of the flag) in ``windows`` (default all):
+                    every scenario where no collision is intended          windows
+collision_residual_ the detector's input at its peak, ``max z`` over ``windows`` (default all)
+peak                (:func:`~collab_joint_force.core.collision.surprise` of the estimate and
+                    the expectation) [Nm]: the margin to the threshold     windows
 ==================  ====================================================  =================
+
+The collision metrics need the observer's ``collision`` flag and the controller's
+``expected_torque`` (nan where the run did not record them).
 
 ``inf`` means "never" (not settled, never detected); ``nan`` "undefined" (no contact, no
 crossing in the window). Both are written as JSON ``null``.
@@ -70,7 +80,11 @@ METRIC_TYPES: Dict[str, tuple] = {
     'ripple_rms': ('window', 'f_min'),
     'false_contact_s': ('windows', 'threshold', 'lookback'),
     'free_residual_peak': ('windows', 'threshold'),
+    'collision_detect_ms': ('onset',), 'false_collisions': ('windows',),
+    'collision_residual_peak': ('windows',),
 }
+#: types that need the collision flag (and the expectation) of the run
+NEEDS_COLLISION = ('collision_detect_ms', 'false_collisions', 'collision_residual_peak')
 #: types that need the ground-truth external torque (observer metrics)
 NEEDS_TRUTH = ('overshoot_ratio', 'plateau_abs_err', 'detect_ms', 'false_contacts',
                'noise_std', 'false_contact_s', 'free_residual_peak')
@@ -145,6 +159,8 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
         return math.nan
     if mtype in NEEDS_TRUTH and s.tau_true is None:
         return math.nan
+    if mtype in NEEDS_COLLISION:
+        return _collision_metric(s, mtype, p)
     tc = first_contact(s, threshold)
     after = (tc, s.end)
     ef = s.ef
@@ -209,6 +225,21 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
     if mtype == 'noise_std':
         return cm.std(s.t, s.est - tau, _windows(p))
     raise ValueError(f'unknown metric type {mtype!r}; known: {sorted(METRIC_TYPES)}')
+
+
+def _collision_metric(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
+    if s.collision is None:
+        return math.nan
+    if mtype == 'collision_detect_ms':
+        return 1e3 * cm.flag_latency(s.t, s.collision, float(p['onset']))
+    if mtype == 'false_collisions':
+        return float(cm.edge_count(s.t, s.collision, _windows(p)))
+    if s.expected is None:
+        return math.nan
+    from collab_joint_force.core.collision import surprise
+    z = surprise(s.est, np.nan_to_num(s.expected))
+    sel = cm.masks(s.t, _windows(p)) & np.isfinite(z)
+    return float(np.max(z[sel])) if np.any(sel) else math.nan
 
 
 def _resume(s: Series) -> float:

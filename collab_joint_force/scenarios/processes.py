@@ -232,10 +232,10 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
                             if exited else 'nodes did not come up within 30 s')
             return result
         driver.preroll()
-        wanted = {'/external_torque', '/contact', '/reference_position', SCENARIO_TOPIC,
-                  '/position_command'} | (set(BRIDGE_TOPICS) - {'/clock'})
+        wanted = {'/external_torque', '/contact', '/collision', '/reference_position',
+                  SCENARIO_TOPIC, '/position_command'} | (set(BRIDGE_TOPICS) - {'/clock'})
         if sc.controller:
-            wanted |= {'/desired_force', '/impedance_controller/status'}
+            wanted |= {'/desired_force', '/impedance_controller/status', '/expected_torque'}
 
         def connected() -> bool:
             return (wanted <= set(rec.subscriptions_by_topic) and not unmatched(rec, driver)

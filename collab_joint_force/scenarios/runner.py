@@ -44,7 +44,8 @@ from collab_joint_force.scenarios.spec import Scenario
 #: what every run records (the bridge's ground truth and the controller's status included)
 TOPICS = ['/joint_states', '/external_torque', '/contact', '/position_command',
           '/desired_force', '/reference_position', '/sim_bridge/ground_truth',
-          '/impedance_controller/status', '/scenario', '/parameter_events']
+          '/impedance_controller/status', '/expected_torque', '/collision', '/scenario',
+          '/parameter_events']
 SCENARIO_TOPIC = '/scenario'
 PERIOD = 0.002
 Progress = Callable[[float, float], None]

@@ -8,7 +8,9 @@ package's topics scores the same way, a real robot's included:
 
 * the time grid is the stamps of ``/sim_bridge/ground_truth`` (else of ``/joint_states``),
   in seconds;
-* stamped topics (``/external_torque``, ``/impedance_controller/status``) are aligned by stamp,
+* stamped topics (``/external_torque``, ``/impedance_controller/status``, ``/collision``) are
+  aligned by stamp, ``/expected_torque`` one cycle late (the observer's detector uses the
+  expectation of the previous estimate);
   unstamped ones (``/contact``, ``/desired_force``, ``/reference_position``,
   ``/position_command``) held from their log time (the recorder's clock: sim time);
 * ``F`` is the ground truth's ``contact_force`` and ``tau`` its ``tau_ext``; without ground truth
@@ -35,7 +37,8 @@ from collab_joint_force.scenarios.measures import Series, compute
 TRUTH = '/sim_bridge/ground_truth'
 STATUS = '/impedance_controller/status'
 READ_TOPICS = ['/joint_states', '/external_torque', '/contact', '/position_command',
-               '/desired_force', '/reference_position', TRUTH, STATUS, '/scenario']
+               '/desired_force', '/reference_position', TRUTH, STATUS, '/scenario',
+               '/expected_torque', '/collision']
 
 
 class ScoreError(ValueError):
@@ -89,7 +92,8 @@ def _stamp(msg: Any) -> float:
 def read(path: str) -> Tuple[Dict[str, Any], Dict[str, Any]]:
     """Raw columns of a bag and its ``/scenario`` document (``{}`` when absent)."""
     cols: Dict[str, Any] = {k: [] for k in ('truth_t', 'truth', 'js_t', 'js_q', 'et_t', 'et',
-                                            'st_t', 'st', 'contact', 'fd', 'ref', 'cmd')}
+                                            'st_t', 'st', 'contact', 'fd', 'ref', 'cmd',
+                                            'ex_t', 'ex', 'col_t', 'col')}
     names: Dict[str, List[str]] = {}
     scens: List[str] = []
     for topic, log_ns, m in messages(path, READ_TOPICS):
@@ -110,6 +114,14 @@ def read(path: str) -> Tuple[Dict[str, Any], Dict[str, Any]]:
             names.setdefault('status', list(m.name))
             cols['st_t'].append(_stamp(m))
             cols['st'].append(list(m.position))
+        elif topic == '/expected_torque':
+            if m.effort:
+                cols['ex_t'].append(_stamp(m))
+                cols['ex'].append(m.effort[0])
+        elif topic == '/collision':
+            if m.position:   # the first joint's <joint>/active
+                cols['col_t'].append(_stamp(m))
+                cols['col'].append(m.position[0])
         elif topic == '/contact':
             cols['contact'].append((lt, float(m.data)))
         elif topic in ('/desired_force', '/reference_position', '/position_command'):
@@ -188,10 +200,15 @@ def series(cols: Dict[str, Any], side: int = 1) -> Series:
         if 'k_env' in sidx:
             k_est = _by_stamp(t, cols['st_t'], st[:, sidx['k_env']])
     ref0 = cols['ref'][0][1] if cols['ref'] else math.nan
+    collision = expected = None
+    if cols['col_t'] or cols['ex_t']:   # a run with the collision detector (issue 16)
+        collision = cm.hold(t, np.asarray(cols['col_t']), np.asarray(cols['col']), 0.0) > 0.5
+    if cols['ex_t']:   # the expectation of the previous stamp is the one used at t
+        expected = cm.hold(t - 1e-4, np.asarray(cols['ex_t']), np.asarray(cols['ex']), 0.0)
     return Series(t=t, force=force, tau_true=tau, est=est,
                   flag=_held(t, cols['contact'], 0.0) > 0.5, fd=_held(t, cols['fd'], 0.0),
                   q=q, q_cmd=q_cmd, q_ref=_held(t, cols['ref'], ref0), kv=kv, k_est=k_est,
-                  phase=phase, force_source=source)
+                  phase=phase, force_source=source, collision=collision, expected=expected)
 
 
 def clean(value: float) -> Optional[float]:

@@ -18,8 +18,11 @@ as ``position_command``);
 (or ``{time, node: observer, call: identify}``: a service call, as ``ros2 service call``);
 ``variants``: ``{name: {node: {param: value}}}`` the runs to compare on identical inputs, with
 ``ours`` and ``baseline`` naming two of them; ``metrics``: ``{name: {type?, params}}``
-(:mod:`.measures`); ``targets``: ``{metric: {max?, min?, vs_baseline?}}`` (``vs_baseline: r``:
-ours <= r x baseline); ``claims``: ``{metric: text}``, what the paper states.
+(:mod:`.measures`; a scenario with the controller also has :data:`IMPLICIT_METRICS`, the
+collision metrics of issue 16, unless it declares them: ``false_collisions`` over the whole
+run, with the target 0, and ``collision_residual_peak``, the margin to the threshold);
+``targets``: ``{metric: {max?, min?, vs_baseline?}}`` (``vs_baseline: r``: ours <= r x
+baseline); ``claims``: ``{metric: text}``, what the paper states.
 
 Profiles are :mod:`collab_joint_force.core.profiles` specs. ``_defaults.yaml`` is merged under
 every scenario (``nodes`` per node and ``sensor`` and ``environment`` key by key, anything else
@@ -56,6 +59,11 @@ TARGET_KEYS = {'max', 'min', 'vs_baseline'}
 CALLS = {'observer': ('identify',)}
 _OWNED = {'mode', 'seed', 'q0', 'surface_position', 'surface_motion', 'surface_stiffness',
           'stiffness_schedule', 'surface_damping', 'surface_side', 'disturbance'}
+
+#: metrics every scenario with a controller has (declared ones replace them): no collision is
+#: intended in a run unless the scenario says where (``false_collisions: {windows: ...}``)
+IMPLICIT_METRICS: Dict[str, Dict[str, Any]] = {
+    'false_collisions': {}, 'collision_residual_peak': {}}
 
 
 class ScenarioError(ValueError):
@@ -340,12 +348,19 @@ def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Sc
         _check_keys(spec, set(METRIC_TYPES[mtype]) | {'type'}, f'{where}: metrics.{m}')
         metrics[str(m)] = spec
     targets = {}
+    if controller:
+        # every run with the controller is scored for collisions (issue 16), declared or not
+        for m, spec in IMPLICIT_METRICS.items():
+            metrics.setdefault(m, dict(spec))
     for m, tgt in _mapping(doc.get('targets'), f'{where}: targets').items():
         tgt = _mapping(tgt, f'{where}: targets.{m}')
         if m not in metrics:
             raise _err(where, f'targets.{m}: no such metric; metrics: {sorted(metrics)}')
         _check_keys(tgt, TARGET_KEYS, f'{where}: targets.{m}')
         targets[str(m)] = {k: _number(tgt, k, f'{where}: targets.{m}') for k in tgt}
+    if controller and 'false_collisions' not in targets and \
+            metrics['false_collisions'] == IMPLICIT_METRICS['false_collisions']:
+        targets['false_collisions'] = {'max': 0.0}
     claims = {str(k): str(v) for k, v in _mapping(doc.get('claims'),
                                                   f'{where}: claims').items()}
     sc = Scenario(

@@ -14,7 +14,10 @@ Targets (ours, every cell; the law does not know which cell it is in):
    least 80 % of all cells;
 3. ``onset_overshoot <= max(0.25 Nm, 0.1 Fd)`` (``Fd`` the cell's largest desired force) on
    every cell whose surface is at most 30000 N/m, at the still_* approach speed (``1x``);
-4. the shipped demo scenarios keep their results: judged by ``make demo`` against the
+4. ``false_collisions == 0`` on every cell (issue 16: no cell intends a collision; a
+   collision flag there is the observer's residual against the controller's expectation
+   leaving ``collision_threshold``);
+5. the shipped demo scenarios keep their results: judged by ``make demo`` against the
    previous ``metrics.json`` (:func:`demo_regressions`), not by the sweep.
 """
 
@@ -67,7 +70,9 @@ def judge_cell(result: Dict[str, Any]) -> Dict[str, Any]:
     ratio = a / b if b > 0 else math.inf
     onset_applies = c.k_max <= ONSET_K_MAX and c.approach == '1x'
     ons = _v(ours.get('onset_overshoot'))
+    fc = _v(ours.get('false_collisions'))
     return {'stable': s_ours, 'why_unstable': why_ours, 'baseline_stable': s_base,
+            'false_collisions': fc, 'collisions_ok': None if math.isnan(fc) else fc == 0.0,
             'baseline_why_unstable': why_base, 'ratio': ratio,
             'ratio_ok': (ratio <= RATIO_ALL) if s_base else None,
             'onset_applies': onset_applies, 'onset_overshoot': ons,
@@ -104,6 +109,12 @@ def targets(results: List[Dict[str, Any]]) -> List[Dict[str, Any]]:
                  'passed': not over, 'detail': f'{len(ons) - len(over)} of {len(ons)} cells',
                  'worst': (f"{over[0][0]}: {over[0][1]['onset_overshoot']:.3f} Nm"
                            if over else '')})
+    hit = sorted([(n, j) for n, j in v if j['collisions_ok'] is False],
+                 key=lambda x: -_v(x[1]['false_collisions']))
+    rows.append({'target': 'no false collision on any cell', 'passed': not hit,
+                 'detail': f'{len(v) - len(hit)} of {len(v)} cells without one',
+                 'worst': (f"{hit[0][0]}: {hit[0][1]['false_collisions']:.0f}; "
+                           + ', '.join(n for n, _ in hit[1:]) if hit else '')})
     return rows
 
 
