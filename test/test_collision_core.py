@@ -93,7 +93,8 @@ def test_bad_expectations_are_ignored() -> None:
 
 
 def _controller(side: float = 1.0):
-    from collab_joint_force.core.impedance import ImpedanceConfig, ImpedanceController
+    from collab_joint_force.core.impedance import ImpedanceController
+    from collab_joint_force.core.impedance_config import ImpedanceConfig
     c = ImpedanceController(ImpedanceConfig(), 1, 0.25, side)
     c.reset([0.29 * side])
     return c
