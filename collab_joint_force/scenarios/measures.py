@@ -50,7 +50,17 @@ force_below_s       from ``at`` to the start of the last stretch with ``F <= bel
                     contact ended for good [s]                            at, below, window
 retreat             mean ``side (q(at) - q)`` over ``window``: how far the link holds away
                     from the surface, from where it was at ``at`` [rad]   at, side, window
+collision_detect_ms latency [ms] from the disturbance ``onset`` [s] the scenario declares to
+                    the first collision flag (rising edge) at or after it  onset
+false_collisions    collision events (rising edges of the flag) in ``windows`` (default all):
+                    every scenario where no collision is intended          windows
+collision_residual_ the detector's input at its peak, ``max z`` over ``windows`` (default all)
+peak                (:func:`~collab_joint_force.core.collision.surprise` of the estimate and
+                    the expectation) [Nm]: the margin to the threshold     windows
 ==================  ====================================================  =================
+
+The collision metrics need the observer's ``collision`` flag and the controller's
+``expected_torque`` (nan where the run did not record them).
 
 ``inf`` means "never" (not settled, never detected); ``nan`` "undefined" (no contact, no
 crossing in the window). Both are written as JSON ``null``.
@@ -80,7 +90,11 @@ METRIC_TYPES: Dict[str, tuple] = {
     'free_residual_peak': ('windows', 'threshold'),
     'reaction_s': ('at',), 'reactions': ('window',), 'force_below_s': ('at', 'below', 'window'),
     'retreat': ('at', 'side', 'window'), 'cmd_step': ('window',),
+    'collision_detect_ms': ('onset',), 'false_collisions': ('windows',),
+    'collision_residual_peak': ('windows',),
 }
+#: types that need the collision flag (and the expectation) of the run
+NEEDS_COLLISION = ('collision_detect_ms', 'false_collisions', 'collision_residual_peak')
 #: types that need the ground-truth external torque (observer metrics)
 NEEDS_TRUTH = ('overshoot_ratio', 'plateau_abs_err', 'detect_ms', 'false_contacts',
                'noise_std', 'false_contact_s', 'free_residual_peak')
@@ -157,6 +171,8 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
         return math.nan
     if mtype in NEEDS_TRUTH and s.tau_true is None:
         return math.nan
+    if mtype in NEEDS_COLLISION:
+        return _collision_metric(s, mtype, p)
     tc = first_contact(s, threshold)
     after = (tc, s.end)
     ef = s.ef
@@ -228,6 +244,21 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
     if mtype == 'noise_std':
         return cm.std(s.t, s.est - tau, _windows(p))
     raise ValueError(f'unknown metric type {mtype!r}; known: {sorted(METRIC_TYPES)}')
+
+
+def _collision_metric(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
+    if s.collision is None:
+        return math.nan
+    if mtype == 'collision_detect_ms':
+        return 1e3 * cm.flag_latency(s.t, s.collision, float(p['onset']))
+    if mtype == 'false_collisions':
+        return float(cm.edge_count(s.t, s.collision, _windows(p)))
+    if s.expected is None:
+        return math.nan
+    from collab_joint_force.core.collision import surprise
+    z = surprise(s.est, np.nan_to_num(s.expected))
+    sel = cm.masks(s.t, _windows(p)) & np.isfinite(z)
+    return float(np.max(z[sel])) if np.any(sel) else math.nan
 
 
 def _resume(s: Series) -> float:

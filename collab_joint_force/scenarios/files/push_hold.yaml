@@ -16,10 +16,14 @@ nodes:
 changes:   # leave the collided state: free motion from the last command, no jump
   - {time: 2.7, node: impedance_controller, call: reset}
 metrics:
+  collision_detect_ms: {onset: 1.5}
+  false_collisions: {windows: [[0.0, 1.5]]}
   reset_step: {type: cmd_step, window: [2.6, 3.0]}
   peak_force: {window: [1.5, 2.7]}
   reaction_s: {at: 1.5}
 targets:
+  collision_detect_ms: {max: 30.0}
+  false_collisions: {max: 0}
   reset_step: {max: 0.004}     # step_max: no command jump
   peak_force: {max: 4.2}
   reaction_s: {max: 0.05}

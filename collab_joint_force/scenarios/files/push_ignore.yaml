@@ -14,8 +14,12 @@ nodes:
     Kv: 50000.0       # nominal stiffness wrong by x5, as in still_medium_2.9
     collision_reaction: ignore
 metrics:
+  collision_detect_ms: {onset: 1.5}
+  false_collisions: {windows: [[0.0, 1.5]]}
   peak_force: {window: [1.5, 3.0]}
   reaction_s: {at: 1.5}
   reactions: {}
 targets:
+  collision_detect_ms: {max: 30.0}
+  false_collisions: {max: 0}
   reactions: {max: 0}
