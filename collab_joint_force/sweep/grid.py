@@ -147,6 +147,10 @@ def document(cell: Cell) -> Dict[str, Any]:
         'reference': {'type': 'ramp', 'start': 0.0, 'initial': q0, 'slope': speed,
                       'end': reach / speed},
         'desired_force': FORCES[cell.force], 'environment': env,
+        # the grid measures the force laws: a collision flagged on a cell (there is none to
+        # flag: each one is a false collision, scored as such) must not also stop the law
+        # and corrupt its tracking figures, so the reaction is ignore (log only)
+        'nodes': {'impedance_controller': {'collision_reaction': 'ignore'}},
         'metrics': {
             'mean_abs_ef': {}, 'overshoot': {}, 'peak_force': {}, 'contact_lost': {},
             'onset_overshoot': {'type': 'overshoot', 'window': [0.0, MOTION_START]},

@@ -35,6 +35,10 @@ nodes:
 # environment is unknown to both laws, and what happens there is part of the comparison.
 variants:
   adaptive: {impedance_controller: {law: adaptive}}
-  constant: {impedance_controller: {law: constant, lag_comp: none, k_env_max: 10000.0}}
+  # collision_reaction ignore: the controller's expectation (what the collision residual is
+  # taken against) models the shipped law's contact loop, not the baseline's; the baseline is
+  # compared as a force law, its collisions scored but not reacted to
+  constant: {impedance_controller: {law: constant, lag_comp: none, k_env_max: 10000.0,
+                                    collision_reaction: ignore}}
 ours: adaptive
 baseline: constant
