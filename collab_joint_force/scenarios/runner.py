@@ -282,7 +282,7 @@ def run_inprocess(sc: Scenario, variant: str, bag_dir: pathlib.Path,
         driver.preroll()
         wanted = {t for t in TOPICS if t != '/parameter_events'}
         if not sc.controller:
-            wanted -= {'/desired_force', '/impedance_controller/status'}
+            wanted -= {'/desired_force', '/impedance_controller/status', '/expected_torque'}
         if not spin_until(ex, lambda: wanted <= set(rec.subscriptions_by_topic), 10.0):
             missing = sorted(wanted - set(rec.subscriptions_by_topic))
             result.error = f'recorder did not subscribe to {missing} within 10 s'
