@@ -48,6 +48,8 @@ def worst_cells(results: List[Dict[str, Any]], n: int = WORST) -> List[Dict[str,
             fails.append(f"worse than the baseline ({v['ratio']:.2f}x)")
         if v['onset_ok'] is False:
             fails.append(f"onset overshoot {v['onset_overshoot']:.3f} Nm")
+        if v.get('collisions_ok') is False:
+            fails.append(f"{v['false_collisions']:.0f} false collision(s)")
         if not fails:
             continue
         m = r['metrics']
@@ -68,7 +70,7 @@ def terminal(doc: Dict[str, Any], worst: List[Dict[str, Any]]) -> str:
     for t in doc['targets']:
         lines.append(f"  {'PASS' if t['passed'] else 'FAIL'}  {t['target']}: {t['detail']}"
                      + (f"  (worst: {t['worst']})" if t['worst'] else ''))
-    lines.append('  target 4 (shipped demo scenarios keep their results): make demo')
+    lines.append('  target 5 (shipped demo scenarios keep their results): make demo')
     if worst:
         lines.append(f'worst cells ({len(worst)} shown): mean |ef| ours / baseline [Nm]')
         w = max(len(r['cell']) for r in worst)
@@ -87,7 +89,7 @@ def markdown(doc: Dict[str, Any], worst: List[Dict[str, Any]], images: List[str]
     for t in doc['targets']:
         out.append(f"| {t['target']} | {'PASS' if t['passed'] else 'FAIL'} | {t['detail']} | "
                    f"{t['worst'] or '-'} |")
-    out += ['', 'Target 4 (the shipped demo scenarios keep their results) is judged by '
+    out += ['', 'Target 5 (the shipped demo scenarios keep their results) is judged by '
             '`make demo`, not here.', '']
     for img in images:
         out += [f'![{img}]({img})', '']
@@ -99,13 +101,16 @@ def markdown(doc: Dict[str, Any], worst: List[Dict[str, Any]], images: List[str]
     else:
         out.append('No cell fails a target.')
     out += ['', '## Every cell', '',
-            '| cell | ours mean abs(ef) | baseline | ratio | onset overshoot | stable |',
-            '|---|---|---|---|---|---|']
+            '| cell | ours mean abs(ef) | baseline | ratio | onset overshoot | false collisions '
+            '(residual peak) | stable |',
+            '|---|---|---|---|---|---|---|']
     for c in doc['cells']:
         m, v = c['metrics'], c['verdict']
         out.append(f"| {c['cell']['name']} | {_f(m['adaptive'].get('mean_abs_ef'))} | "
                    f"{_f(m['constant'].get('mean_abs_ef'))} | {_f(v['ratio'], '.2f')} | "
                    f"{_f(m['adaptive'].get('onset_overshoot'))} | "
+                   f"{_f(m['adaptive'].get('false_collisions'), '.0f')} "
+                   f"({_f(m['adaptive'].get('collision_residual_peak'))}) | "
                    f"{'yes' if v['stable'] else 'no: ' + v['why_unstable']} |")
     return '\n'.join(out) + '\n'
 

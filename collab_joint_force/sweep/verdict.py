@@ -1,4 +1,4 @@
-"""The sweep's four targets, judged on the cells' metrics (pure Python, no ROS).
+"""The sweep's five targets, judged on the cells' metrics (pure Python, no ROS).
 
 Per cell and law, from the metrics of :mod:`.grid`:
 
@@ -113,8 +113,10 @@ def targets(results: List[Dict[str, Any]]) -> List[Dict[str, Any]]:
                  key=lambda x: -_v(x[1]['false_collisions']))
     rows.append({'target': 'no false collision on any cell', 'passed': not hit,
                  'detail': f'{len(v) - len(hit)} of {len(v)} cells without one',
-                 'worst': (f"{hit[0][0]}: {hit[0][1]['false_collisions']:.0f}; "
-                           + ', '.join(n for n, _ in hit[1:]) if hit else '')})
+                 'worst': (f"{hit[0][0]}: {hit[0][1]['false_collisions']:.0f}" + (
+                     f"; also {', '.join(n for n, _ in hit[1:4])}"
+                     + (f' and {len(hit) - 4} more' if len(hit) > 4 else '')
+                     if len(hit) > 1 else '') if hit else '')})
     return rows
 
 
@@ -125,7 +127,7 @@ def _roles(variants: Dict[str, Any]) -> Tuple[str, str]:
 
 def demo_regressions(before: Dict[str, Any], after: Dict[str, Any],
                      rel: float = 0.10) -> List[str]:
-    """Target 4: what got worse between two demo ``metrics.json`` documents (every metric of
+    """Target 5: what got worse between two demo ``metrics.json`` documents (every metric of
     the package is better lower). A target that passed before and fails now, or a metric of
     ours more than ``rel`` (and 1e-3) worse, is listed."""
     from collab_joint_force.scenarios.report import judge
