@@ -22,7 +22,7 @@ nodes:
     # collision at speed, not a gentle approach)
     approach_speed: 0.12
     # the paper's reaction to the hand (5.1): stop with a small force, resume when it leaves
-    # (the shipped default, soften, would hold until ~/reset)
+    # through the reaction machinery (a latching reaction would hold until ~/reset)
     collision_reaction: stop_and_resume
 metrics:
   peak_force: {}
