@@ -277,3 +277,17 @@ def test_collision_older_than_the_last_is_dropped() -> None:
     cyc.collision(s['ns'] - 2_000_000, np.array([True]), np.array([1.0]))
     step()
     assert cyc.reactions.state == NORMAL
+
+
+def test_bag_replay_feeds_the_collision_topic_to_the_same_rules() -> None:
+    """The offline controller stage decodes a recorded ``collision`` like the node."""
+    from collab_joint_force.bag import cdr
+    from collab_joint_force.bag.controller_stage import ControllerStage
+    stage = ControllerStage({'collision_reaction': 'hold'})
+    names = ['joint1/active', 'joint1/residual', 'joint1/threshold', 'joint1/expected']
+    msg = cdr.encode_joint_state((5, 0), names, position=[1.0, 0.6, 0.3, -2.9])
+    stage.process('/collision', 1, msg)
+    assert stage.cyc.reactions.active.tolist() == [True]
+    assert stage.cyc.reactions.residual.tolist() == [0.6]
+    stage.process('/collision', 2, cdr.encode_joint_state((5, 0), names[:1], position=[1.0]))
+    assert stage.rejected == 1                       # no residual: refused, not applied

@@ -139,6 +139,7 @@ class Reactions:
         self.side = np.broadcast_to(np.asarray(side, dtype=float), (self.n,)).copy()
         self.active = np.zeros(self.n, bool)
         self.residual = np.zeros(self.n)
+        self._any = False
         self._was_active = False
         self.events = 0
         self.log: list[tuple[str, str]] = []
@@ -170,6 +171,7 @@ class Reactions:
         """The detector's state per joint: ``active`` flags and ``residual`` [Nm]."""
         self.active = np.asarray(active, dtype=bool).reshape(self.n)
         self.residual = np.asarray(residual, dtype=float).reshape(self.n)
+        self._any = bool(np.count_nonzero(self.active))
 
     @property
     def state_name(self) -> str:
@@ -183,7 +185,7 @@ class Reactions:
         """Back to ``normal`` from any state (the caller restarts the law without a jump)."""
         was = STATES[self.state]
         self._clear()
-        self._was_active = bool(np.count_nonzero(self.active))  # a standing one is no new one
+        self._was_active = self._any     # a collision still standing is no new one
         return was
 
     # ---------------------------------------------------------------- the cycle
@@ -206,10 +208,12 @@ class Reactions:
             self.ref = self.q0.copy()
 
     def _hard_limits(self, tau: np.ndarray, qd: Any, last: Any) -> str:
+        # every cycle: the common case (all within) in four reductions, ~2 us
         c = self.cfg
-        if np.count_nonzero(np.abs(tau) > c.force_max):
+        if tau.max() > c.force_max or tau.min() < -c.force_max:
             return 'force_limit'
-        if qd is not None:
+        if qd is not None and (qd.max() > c.contact_speed_max or
+                               qd.min() < -c.contact_speed_max):
             tracking = (last.phase == _PHASE_ONSET) | (last.phase == _PHASE_CONTACT)
             if np.count_nonzero(tracking & (np.abs(qd) > c.contact_speed_max)):
                 return 'speed_limit'
@@ -229,7 +233,7 @@ class Reactions:
                 self._start(stop, q_cmd, last)
                 self.log.append(('error', f'{stop}: {self._limit_text(stop, tau, qd)}; '
                                           'stopped, holding until ~/reset'))
-        new = bool(np.count_nonzero(self.active))
+        new = self._any
         rising, self._was_active = new and not self._was_active, new
         if rising:
             self.events += 1
@@ -282,8 +286,7 @@ class Reactions:
     def after(self, phase: np.ndarray) -> None:
         """After the law's step: ``stop_and_resume`` resumes once no collision is active and
         every joint is in free motion (the obstacle left, the contact released)."""
-        if self.state == REACTING and self.taken == 'stop_and_resume' and \
-                not np.count_nonzero(self.active) and \
+        if self.state == REACTING and self.taken == 'stop_and_resume' and not self._any and \
                 not np.count_nonzero(phase != _PHASE_FREE):
             self._clear()
             self.log.append(('info', 'collision over: resuming free motion (stop_and_resume)'))
