@@ -52,6 +52,36 @@ def test_push_on_top_is_a_collision_softening_is_not() -> None:
     assert not res[0].active[0] and res[0].changed
 
 
+def _ramp(det: CollisionDetector, t0: float, seconds: float, r0: float, r1: float,
+          e: float) -> list:
+    n = int(round(seconds / DT))
+    out = []
+    for k in range(n):
+        t = t0 + k * DT
+        det.expect(t - DT, np.array([e]))
+        out.append(det.update(t, np.array([r0 + (r1 - r0) * (k + 1) / n])))
+    return out
+
+
+def test_slow_drift_along_the_contact_is_followed_a_collision_is_not() -> None:
+    det = CollisionDetector(1, PARAMS, drift_rate=4.0)
+    _feed(det, 0.0, 100, -2.9, -2.9)
+    # a surface moving in: 0.6 Nm more over 0.3 s (2 Nm/s), then back
+    res = _ramp(det, 0.2, 0.3, -2.9, -3.5, -2.9) + _ramp(det, 0.5, 0.3, -3.5, -2.9, -2.9)
+    assert not any(r.active[0] for r in res)
+    assert max(r.expected[0] for r in res) == -2.9          # followed: more expected
+    assert min(r.expected[0] for r in res) < -3.3
+    _feed(det, 0.8, 150, -2.9, -2.9)                        # the drift followed back to 0
+    assert det.update(1.101, np.array([-2.9])).expected[0] == pytest.approx(-2.9)
+    # the same 0.6 Nm at 40 Nm/s is a collision, and stays one for as long as it lasts
+    res = _ramp(det, 1.2, 0.015, -2.9, -3.5, -2.9) + _feed(det, 1.215, 1000, -3.5, -2.9)
+    active = [r.active[0] for r in res]
+    assert active.index(True) < 10 and all(active[active.index(True):])
+    det = CollisionDetector(1, PARAMS, drift_rate=0.0)       # off: the slow drift trips it
+    _feed(det, 0.0, 100, -2.9, -2.9)
+    assert any(r.active[0] for r in _ramp(det, 0.2, 0.3, -2.9, -3.5, -2.9))
+
+
 def test_free_motion_is_two_sided_as_today() -> None:
     for r in (0.5, -0.5):
         det = CollisionDetector(1, PARAMS)

@@ -106,7 +106,9 @@ def test_intended_contact_is_no_collision_a_push_on_top_is(context: object,
         assert list(first.name) == ['joint1/active', 'joint1/residual', 'joint1/threshold',
                                     'joint1/expected']
         assert v['joint1/threshold'] == 0.3
-        assert v['joint1/expected'] == -2.9
+        # the controller's -2.9 plus the drift followed while the estimate rose past it,
+        # before the collision was pending (at most 4 Nm/s)
+        assert -3.0 < v['joint1/expected'] <= -2.9
         assert -1.0 < v['joint1/residual'] < -0.3, v     # estimate - expected, just over
         stamp = first.header.stamp.sec + first.header.stamp.nanosec * 1e-9
         assert 100.0 < stamp <= feed.t + 1e-6

@@ -26,6 +26,20 @@ its hysteresis and minimum duration), reused, not copied: ``active`` once ``z > 
 held ``min_duration``, released once ``z < release_ratio threshold`` has held
 ``release_duration``.
 
+Drift (``drift_rate``, default 4 Nm/s): along an intended contact the law's force is not all
+predictable: a surface moving in or stiffening under the contact, or the estimate's own model
+error (friction of a motor-current torque), raises it above the expectation, slowly. A
+collision (a hand, an obstacle) raises it as fast as the observer shows a step (~20 Nm/s at
+Ka = 2000 for 1 Nm). So the detector follows the excess slowly: ``b_i >= 0`` tracks
+``max(d_i (r_i - e_i), 0)`` at most at ``drift_rate``, only while the joint is neither pending
+nor active (a collision is not absorbed while it lasts: the flag stays up until it ends), zero
+where ``e_i = 0``; the expectation used is ``e_i + d_i b_i``. Measured on the offline plant
+(``collision_threshold`` 0.08 Nm): the shipped demo scenarios lose their false collisions
+(a surface moving 2 deg at 0.5 Hz: residual peak 0.45 -> 0.02 Nm; the motor-current torque:
+0.20 -> 0.06 Nm) while a 1 Nm push on 2.9 Nm is detected in 18 ms instead of 16. What it
+costs: along a contact, a collision building up slower than ``drift_rate`` is taken for the
+surface (the 5 Nm/s ramp of paper eq. 15 still shows, 1 Nm/s of it); 0 turns it off.
+
 The expectation arrives one cycle late (the controller's answer to the observer's previous
 estimate: over DDS and in the offline loops alike). Stale (no expectation yet, or its stamp more
 than ``timeout`` behind the estimate's: the controller is gone), it is taken as zero, the rule
@@ -44,14 +58,19 @@ from collab_joint_force.core.contact import ContactDetector, ContactParams
 
 #: an expectation older than this behind the estimate is stale by default [s stamp time]
 DEFAULT_TIMEOUT = 0.02
+#: the drift along a contact the detector follows by default [Nm/s]
+DEFAULT_DRIFT = 4.0
+#: the longest step the drift integrates over [s] (a gap in the samples is not drift)
+_DRIFT_DT_MAX = 0.02
 
 
 @dataclass(frozen=True)
 class CollisionResult:
     """One update: per joint ``active`` flags, ``residual = r - expected`` [Nm], the
-    ``expected`` torque used [Nm] (0 where stale), ``surprise`` the detector's input ``z``,
-    ``onset`` the stamp of the active collision's first crossing (NaN: none), ``changed`` the
-    active flags differ from the previous update's, ``stale`` the expectation was not used."""
+    ``expected`` torque used [Nm] (0 where stale; the controller's plus the drift followed),
+    ``surprise`` the detector's input ``z``, ``onset`` the stamp of the active collision's
+    first crossing (NaN: none), ``changed`` the active flags differ from the previous
+    update's, ``stale`` the expectation was not used."""
 
     active: np.ndarray
     residual: np.ndarray
@@ -73,10 +92,13 @@ class CollisionDetector:
     """Residual collision flags, one per joint; ``params`` as the contact detector's."""
 
     def __init__(self, n: int, params: ContactParams = ContactParams(),
-                 timeout: float = DEFAULT_TIMEOUT) -> None:
+                 timeout: float = DEFAULT_TIMEOUT, drift_rate: float = DEFAULT_DRIFT) -> None:
         self.n = int(n)
         self.detector = ContactDetector(self.n, params)
         self.timeout = float(timeout)
+        self.drift_rate = float(drift_rate)
+        self._b = np.zeros(self.n)
+        self._t_prev = math.nan
         self._e = np.zeros(self.n)
         self._e_stamp = -math.inf
         self._active = np.zeros(self.n, dtype=bool)
@@ -84,15 +106,20 @@ class CollisionDetector:
         self.expectations = 0
         self.events = 0
 
-    def set_params(self, params: ContactParams, timeout: Optional[float] = None) -> None:
+    def set_params(self, params: ContactParams, timeout: Optional[float] = None,
+                   drift_rate: Optional[float] = None) -> None:
         """New threshold / durations (ValueError as :meth:`ContactDetector.set_params`)."""
         self.detector.set_params(params)
         if timeout is not None:
             self.timeout = float(timeout)
+        if drift_rate is not None:
+            self.drift_rate = float(drift_rate)
 
     def reset(self) -> None:
         """Forget the events and the expectation."""
         self.detector.reset()
+        self._b = np.zeros(self.n)
+        self._t_prev = math.nan
         self._e = np.zeros(self.n)
         self._e_stamp = -math.inf
         self._active = np.zeros(self.n, dtype=bool)
@@ -123,10 +150,41 @@ class CollisionDetector:
         """Feed the estimate ``r`` (n,) of ``stamp`` [s]."""
         r = np.asarray(r, dtype=float).reshape(self.n)
         e, self.stale = self.expected_at(stamp)
-        z = surprise(r, e)
+        d = np.sign(e)
+        b = self._b = np.where(d == 0.0, 0.0, self._b)
+        e_used = e + d * b
+        z = surprise(r, e_used)
         active, onset = self.detector.update(stamp, z)
+        dt = stamp - self._t_prev
+        self._t_prev = stamp
+        if self.drift_rate > 0.0 and dt > 0.0 and np.count_nonzero(d):
+            # follow the excess along the contact slowly, never while a collision is pending
+            # or active (it is not absorbed while it lasts)
+            lim = self.drift_rate * min(dt, _DRIFT_DT_MAX)
+            step = np.clip(np.maximum(d * (r - e), 0.0) - b, -lim, lim)
+            follow = (d != 0.0) & ~self.detector.busy & np.isfinite(step)
+            self._b = np.where(follow, b + step, b)
         changed = bool(np.any(active != self._active))
         if changed:
             self.events += int(np.count_nonzero(active & ~self._active))
         self._active = active
-        return CollisionResult(active, r - e, e.copy(), z, onset, changed, self.stale)
+        return CollisionResult(active, r - e_used, e_used, z, onset, changed, self.stale)
+
+
+def replay(t: np.ndarray, r: np.ndarray, e: np.ndarray, params: ContactParams = ContactParams(),
+           drift_rate: float = DEFAULT_DRIFT) -> tuple[np.ndarray, np.ndarray]:
+    """The detector over one joint's series: estimates ``r`` at ``t`` with the controller's
+    expectation ``e`` already aligned (the one each estimate was judged against; NaN: none);
+    returns ``(active, z)`` per sample (``z`` NaN where ``r`` is). For the metrics: the same
+    figures from a bag as from the live detector."""
+    det = CollisionDetector(1, params, math.inf, drift_rate)
+    n = len(t)
+    active, z = np.zeros(n, dtype=bool), np.full(n, np.nan)
+    for i in range(n):
+        if not math.isfinite(r[i]):
+            continue
+        ei = e[i] if math.isfinite(e[i]) else 0.0
+        det.expect(float(t[i]), np.array([ei]))
+        res = det.update(float(t[i]), np.array([r[i]]))
+        active[i], z[i] = res.active[0], res.surprise[0]
+    return active, z

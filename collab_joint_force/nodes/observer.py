@@ -73,7 +73,8 @@ class ObserverNode(Node):
                                  qos.CONTROL_SUB, raw=decode == 'cdr')
         self.create_service(Trigger, '~/identify', self.ident.on_identify)
         self.collision = NodeCollision(self, cfg['joint_names'], contact_params(cfg),
-                                       cfg['expected_timeout'], raw=decode == 'cdr')
+                                       cfg['expected_timeout'], cfg['collision_drift_rate'],
+                                       raw=decode == 'cdr')
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / cfg['contact_rate'], self._on_state_timer, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
@@ -93,8 +94,10 @@ class ObserverNode(Node):
                                 order=cfg['order'])
         elif rest:
             self.core.reconfigure(observer_params(cfg), contact_params(cfg))
-        if rest & {'collision_threshold', 'release_ratio', 'min_duration', 'expected_timeout'}:
-            self.collision.reconfigure(contact_params(cfg), cfg['expected_timeout'])
+        if rest & {'collision_threshold', 'release_ratio', 'min_duration', 'expected_timeout',
+                   'collision_drift_rate'}:
+            self.collision.reconfigure(contact_params(cfg), cfg['expected_timeout'],
+                                       cfg['collision_drift_rate'])
         self.ident.reconfigure(cfg, changed)
 
     def _on_joint_state(self, msg: Any) -> None:

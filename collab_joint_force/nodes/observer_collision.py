@@ -43,9 +43,9 @@ class NodeCollision:
     """The collision part of the observer ``node`` (publisher, subscription, state)."""
 
     def __init__(self, node: Any, joints: Any, params: ContactParams, timeout: float,
-                 raw: bool) -> None:
+                 drift_rate: float, raw: bool) -> None:
         self.node = node
-        self.core = CollisionDetector(len(joints), params, timeout)
+        self.core = CollisionDetector(len(joints), params, timeout, drift_rate)
         self.matcher = JointMatcher(list(joints))
         self._thr = self._threshold(params)
         self._msg = JointState()
@@ -62,9 +62,9 @@ class NodeCollision:
         return np.broadcast_to(np.asarray(params.threshold, dtype=float),
                                (self.core.n,)).copy()
 
-    def reconfigure(self, params: ContactParams, timeout: float) -> None:
+    def reconfigure(self, params: ContactParams, timeout: float, drift_rate: float) -> None:
         """New detector parameters (validated by the node), the state kept."""
-        self.core.set_params(params, timeout)
+        self.core.set_params(params, timeout, drift_rate)
         self._thr = self._threshold(params)
 
     def _on_expected(self, msg: Any) -> None:

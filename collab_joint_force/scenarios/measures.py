@@ -46,9 +46,11 @@ collision_detect_ms latency [ms] from the disturbance ``onset`` [s] the scenario
                     the first collision flag (rising edge) at or after it  onset
 false_collisions    collision events (rising edges of the flag) in ``windows`` (default all):
                     every scenario where no collision is intended          windows
-collision_residual_ the detector's input at its peak, ``max z`` over ``windows`` (default all)
-peak                (:func:`~collab_joint_force.core.collision.surprise` of the estimate and
-                    the expectation) [Nm]: the margin to the threshold     windows
+collision_residual_ the detector's input at its peak, ``max z`` over ``windows`` (default all),
+peak                the detector replayed on the estimate and the controller's expectation
+                    (:func:`~collab_joint_force.core.collision.replay`, the scenario's
+                    threshold, default durations and drift) [Nm]: the margin to the
+                    threshold                                              windows
 ==================  ====================================================  =================
 
 The collision metrics need the observer's ``collision`` flag and the controller's
@@ -160,7 +162,7 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
     if mtype in NEEDS_TRUTH and s.tau_true is None:
         return math.nan
     if mtype in NEEDS_COLLISION:
-        return _collision_metric(s, mtype, p)
+        return _collision_metric(s, mtype, p, threshold)
     tc = first_contact(s, threshold)
     after = (tc, s.end)
     ef = s.ef
@@ -227,7 +229,7 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
     raise ValueError(f'unknown metric type {mtype!r}; known: {sorted(METRIC_TYPES)}')
 
 
-def _collision_metric(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
+def _collision_metric(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -> float:
     if s.collision is None:
         return math.nan
     if mtype == 'collision_detect_ms':
@@ -236,8 +238,9 @@ def _collision_metric(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
         return float(cm.edge_count(s.t, s.collision, _windows(p)))
     if s.expected is None:
         return math.nan
-    from collab_joint_force.core.collision import surprise
-    z = surprise(s.est, np.nan_to_num(s.expected))
+    from collab_joint_force.core.collision import replay
+    from collab_joint_force.core.contact import ContactParams
+    _, z = replay(s.t, s.est, s.expected, ContactParams(threshold=threshold))
     sel = cm.masks(s.t, _windows(p)) & np.isfinite(z)
     return float(np.max(z[sel])) if np.any(sel) else math.nan
 

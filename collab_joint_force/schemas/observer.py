@@ -85,6 +85,9 @@ SCHEMA = [
     Param('expected_timeout', 0.02, 'an expected_torque this far (stamp time) behind the joint '
           'state is stale: the collision residual falls back to the estimate itself', 's',
           1e-4, 10.0),
+    Param('collision_drift_rate', 4.0, 'along an intended contact, a residual building up '
+          'slower than this is followed as the surface (moving, stiffening), faster is a '
+          'collision (0 = off)', 'Nm/s', 0.0, 1e4),
 ]
 
 

@@ -80,7 +80,8 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
     plant.reset(bc['q0'])
     period = 1.0 / bc['rate']
     obs = MomentumObserver(build_model(oc), observer_params(oc), contact_params(oc))
-    col = CollisionDetector(1, contact_params(oc), oc['expected_timeout'])
+    col = CollisionDetector(1, contact_params(oc), oc['expected_timeout'],
+                            oc['collision_drift_rate'])
     core = ImpedanceController(law_config(cc), 1, cc['link_length'],
                                cc['surface_side'])
     clock = [0.0]
@@ -118,9 +119,9 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
         if res.status in ('rejected', 'held'):
             continue      # no estimate: no cycle, the servo keeps the last command
         cols['est'][i] = res.r[0]
+        e_ctrl, _ = col.expected_at(t)      # the controller's, as a bag records it
         c = col.update(t, res.r)
-        cols['col'][i], cols['res'][i], cols['exp'][i] = c.active[0], c.residual[0], \
-            c.expected[0]
+        cols['col'][i], cols['res'][i], cols['exp'][i] = c.active[0], c.residual[0], e_ctrl[0]
         out.clear()
         cyc.estimate(ns, res.r.copy())
         flag = bool(res.contact.any())
