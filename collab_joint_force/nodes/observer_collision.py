@@ -6,7 +6,9 @@ the observer node subscribes ``expected_torque`` (sensor_msgs/JointState, ``effo
 external torque the controller expects, stamped with the joint state of its cycle) and publishes
 ``collision`` (sensor_msgs/JointState as a named vector, the package's ``~/status`` convention):
 ``name`` = for each joint ``<joint>/active``, ``<joint>/residual``, ``<joint>/threshold``,
-``<joint>/expected``; ``position`` their values (1.0 / 0.0, Nm); ``header.stamp`` = the stamp of
+``<joint>/expected``; ``position`` their values (1.0 / 0.0, Nm; ``expected`` the expectation
+the residual was taken against: the controller's plus the drift the detector followed, see
+``collision_drift_rate``); ``header.stamp`` = the stamp of
 the joint state whose estimate gave these values (on a change: the one that changed the state).
 Published on every change of a joint's flag and at ``contact_rate`` while any is active.
 """
