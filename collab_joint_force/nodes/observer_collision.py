@@ -6,7 +6,9 @@ the observer node subscribes ``expected_torque`` (sensor_msgs/JointState, ``effo
 external torque the controller expects, stamped with the joint state of its cycle) and publishes
 ``collision`` (sensor_msgs/JointState as a named vector, the package's ``~/status`` convention):
 ``name`` = for each joint ``<joint>/active``, ``<joint>/residual``, ``<joint>/threshold``,
-``<joint>/expected``; ``position`` their values (1.0 / 0.0, Nm); ``header.stamp`` = the stamp of
+``<joint>/expected``; ``position`` their values (1.0 / 0.0, Nm; ``expected`` the expectation
+the residual was taken against: the controller's plus the drift the detector followed, see
+``collision_drift_rate``); ``header.stamp`` = the stamp of
 the joint state whose estimate gave these values (on a change: the one that changed the state).
 Published on every change of a joint's flag and at ``contact_rate`` while any is active.
 """
@@ -43,9 +45,9 @@ class NodeCollision:
     """The collision part of the observer ``node`` (publisher, subscription, state)."""
 
     def __init__(self, node: Any, joints: Any, params: ContactParams, timeout: float,
-                 raw: bool) -> None:
+                 drift_rate: float, raw: bool) -> None:
         self.node = node
-        self.core = CollisionDetector(len(joints), params, timeout)
+        self.core = CollisionDetector(len(joints), params, timeout, drift_rate)
         self.matcher = JointMatcher(list(joints))
         self._thr = self._threshold(params)
         self._msg = JointState()
@@ -62,9 +64,9 @@ class NodeCollision:
         return np.broadcast_to(np.asarray(params.threshold, dtype=float),
                                (self.core.n,)).copy()
 
-    def reconfigure(self, params: ContactParams, timeout: float) -> None:
+    def reconfigure(self, params: ContactParams, timeout: float, drift_rate: float) -> None:
         """New detector parameters (validated by the node), the state kept."""
-        self.core.set_params(params, timeout)
+        self.core.set_params(params, timeout, drift_rate)
         self._thr = self._threshold(params)
 
     def _on_expected(self, msg: Any) -> None:
