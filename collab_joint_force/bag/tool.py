@@ -1,5 +1,7 @@
 """``bag info|recover|reprocess <bag>``: the ``ros2 bag info|reindex`` of this package.
 
+(The ``bag`` console script, :mod:`collab_joint_force.bag_command`, adds ``bag score``.)
+
 * ``info <bag>``: files, size, storage, distro, duration, start/end, per-topic counts, types,
   QoS summary and whether each file is complete and indexed (``docs/bags.md``). Counts and
   times are what the files hold; a ``Warning:`` line per field where metadata.yaml disagrees
@@ -29,7 +31,7 @@ import datetime
 import json
 import os
 import sys
-from typing import Any, Dict, List, Optional
+from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
 
 from .mcap_io import McapError
 from .metadata import INT64_MAX, MetadataError
@@ -121,7 +123,11 @@ def _params(pairs: List[str], params_file: Optional[str], stages: List[str]) -> 
     return out
 
 
-def _parser() -> argparse.ArgumentParser:
+#: a subcommand added by the caller: (help line, ``main(args) -> exit code``)
+Command = Tuple[str, Callable[[List[str]], int]]
+
+
+def _parser(more: Mapping[str, Command]) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='bag', description=__doc__.split('\n')[0])
     sub = p.add_subparsers(dest='command', required=True)
     info = sub.add_parser('info', help='describe a bag')
@@ -144,20 +150,22 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument('--namespace', default='', help='namespace the live nodes ran in')
     rep.add_argument('--no-copy', action='store_true', help='do not copy the input topics')
     rep.add_argument('--json', action='store_true', help='print the report as JSON')
-    sub.add_parser('score', help='metrics of a recorded run (see scenarios.score)',
-                   add_help=False)
+    for name, (text, _) in more.items():
+        sub.add_parser(name, help=text, add_help=False)
     return p
 
 
-def main(argv: Optional[List[str]] = None) -> int:
-    """Entry point; returns the exit code."""
+def main(argv: Optional[List[str]] = None, more: Optional[Mapping[str, Command]] = None) -> int:
+    """Entry point; returns the exit code. ``more``: subcommands of layers above this one
+    (the ``bag`` console script adds ``score``: :mod:`collab_joint_force.bag_command`), each
+    given the arguments after its name."""
     args = list(sys.argv[1:] if argv is None else argv)
+    more = more or {}
     if '--ros-args' in args:
         args = args[:args.index('--ros-args')]
-    if args[:1] == ['score']:
-        from collab_joint_force.scenarios.score import main as score_main
-        return score_main(args[1:], prog='bag score')
-    ns = _parser().parse_args(args)
+    if args[:1] and args[0] in more:
+        return more[args[0]][1](args[1:])
+    ns = _parser(more).parse_args(args)
     try:
         if ns.command == 'info':
             print(info_text(ns.bag))
