@@ -1,4 +1,20 @@
-"""collab_joint_force: sensorless force tracking for a collaborative joint (ICIRA 2021)."""
+"""collab_joint_force: sensorless force tracking for a collaborative joint (ICIRA 2021).
+
+* ``core/``: the algorithms, pure numpy (plant, observers, force law, drive logic, metrics)
+* ``schemas/``: each node's parameters, whole-configuration checks, config -> core (no rclpy)
+* ``params.py``: the declarative parameter machinery (``Param``, ``NodeParameters``)
+* ``qos.py``: the named QoS profiles
+* ``conversions.py``: messages <-> numpy, joint-name matching, input checks
+* ``control_cycle.py``: the controller's input rules (shared by node, replay and sweep)
+* ``bag/``: MCAP bags the rosbag2 way, and the offline replay
+* ``drive/``: CiA 402 drives over CANopen
+* ``nodes/``: the ROS 2 nodes
+* ``scenarios/``: the demo's scenarios, runner, scoring and report
+* ``sweep/``: the force law over its envelope
+* ``bench/``: the benchmarks
+* ``demo.py``: the ``demo`` command
+* ``bag_command.py``: the ``bag`` command
+"""
 
 __version__ = '0.1.0'
 PACKAGE = 'collab_joint_force'

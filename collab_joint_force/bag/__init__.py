@@ -1,12 +1,21 @@
-"""MCAP bags in rosbag2 Jazzy's layout, without rosbag2.
+"""MCAP bags in rosbag2 Jazzy's layout, without rosbag2; the offline replay.
 
-The format and the rosbag2 behaviour it follows: ``docs/bags.md``. Modules: :mod:`.msgdefs`
-(schema text and type hashes), :mod:`.metadata` (QoS and metadata.yaml), :mod:`.mcap_io` (one
-MCAP file: writer with the storage presets and the bounded-loss flush policy), :mod:`.mcap_read`
-(tolerant reader), :mod:`.storage` (bag directories: splitting, reading),
-:mod:`.recover` (after a crash), :mod:`.cdr` (exact CDR of a few types), :mod:`.reprocess`
-(the offline observer path) and :mod:`.tool` (``bag info|recover|reprocess``). Nothing here
-needs a running ROS graph; the nodes are ``nodes/recorder.py`` and ``nodes/player.py``.
+The format and the rosbag2 behaviour it follows: ``docs/bags.md``. Nothing here needs a running
+ROS graph; the nodes are ``nodes/recorder.py`` and ``nodes/player.py``.
+
+* :mod:`.msgdefs`: schema text and type hash of a ROS type
+* :mod:`.metadata`: QoS and metadata.yaml
+* :mod:`.mcap_io`: one MCAP file: the writer, its storage presets and flush policy
+* :mod:`.mcap_read`: the tolerant MCAP reader
+* :mod:`.storage`: bag directories: writing with splitting, opening
+* :mod:`.consistency`: metadata.yaml against the files
+* :mod:`.recover`: rebuilding a bag after a crash
+* :mod:`.cdr`: exact CDR of the few types the offline path reads and writes
+* :mod:`.batch`: runs of messages as columns
+* :mod:`.reprocess`: the offline path over a bag
+* :mod:`.stages`: its observer stage and what the stages share
+* :mod:`.controller_stage`: its controller stage
+* :mod:`.tool`: ``bag info|recover|reprocess`` (``bag score``: ``bag_command.py``)
 """
 
 from .mcap_io import FLUSH_PERIOD, McapError, McapFileWriter  # noqa: F401

@@ -1,4 +1,17 @@
-"""Thin ROS 2 nodes: parameters, message conversion, calls into the core, publishing."""
+"""Thin ROS 2 nodes: parameters, message conversion, calls into the core, publishing.
+
+Each node's parameters are ``schemas/<node>.py``.
+
+* :mod:`.sim_bridge`: the simulated joint behind ROS topics
+* :mod:`.drive_bridge`: CiA 402 drives over CANopen behind the same topics
+* :mod:`.observer`: joint states in, external torque and contact out
+* :mod:`.observer_identify`: the observer's ``~/identify`` and continuous identification
+* :mod:`.impedance_controller`: desired force and estimate in, position command out
+* :mod:`.recorder`: topics into a bag
+* :mod:`.player`: a bag onto topics
+* :mod:`.stack`: several nodes composed in one process
+* :mod:`.runtime`: what every ``main()`` shares (``--ros-args``, executor, exit, diagnostics)
+"""
 
 from collab_joint_force.schemas import NODES
 

@@ -1,2 +1,11 @@
-"""Declarative scenarios of the demo: spec (YAML), runner (closed loop), score (bag -> metrics),
-report (table, report.md, metrics.json, plots)."""
+"""Declarative scenarios of the demo.
+
+* :mod:`.spec`: the scenario format (YAML), merged and validated
+* :mod:`.library`: finding and loading the scenario files (``files/``)
+* :mod:`.runner`: one variant in closed loop on simulated time, recorded to a bag
+* :mod:`.processes`: the same with the nodes as separate processes over DDS
+* :mod:`.score`: bag -> time series -> the scenario's metrics
+* :mod:`.measures`: the metrics
+* :mod:`.report`: terminal table, ``report.md``, ``metrics.json``
+* :mod:`.plots`: the PNG plots
+"""

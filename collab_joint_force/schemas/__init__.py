@@ -1,21 +1,18 @@
 """Each node's parameters without rclpy: the schema (name, default, range, description), the
 whole-configuration check and the conversions from a configuration to the core's objects.
 
-One module per node, each with ``SCHEMA`` and ``validate(config) -> [reasons]``:
+* :mod:`.sim_bridge`: the simulated joint (``plant_config``, ``environment``, ``TRUTH_FIELDS``)
+* :mod:`.observer`: the momentum observer (``build_model``, ``observer_params``, ...)
+* :mod:`.impedance_controller`: the force law (``law_config``, ``STATUS_FIELDS``)
+* :mod:`.recorder`: the bag recorder (``PACKAGE_TOPICS``)
+* :mod:`.player`: the bag player
+* :mod:`.drive_bridge`: the CANopen drives (``master_config``, ``per_joint``)
 
-* :mod:`.sim_bridge`: the simulated joint (``plant_config``, ``environment``,
-  ``TRUTH_FIELDS``);
-* :mod:`.observer`: the momentum observer (``build_model``, ``observer_params``,
-  ``contact_params``, ``identify_params``, ``monitor_params``);
-* :mod:`.impedance_controller`: the force law (``law_config``, ``STATUS_FIELDS``);
-* :mod:`.recorder`: the bag recorder (``PACKAGE_TOPICS``);
-* :mod:`.player`: the bag player;
-* :mod:`.drive_bridge`: the CANopen drives (``master_config``, ``per_joint``).
-
-The nodes (``nodes/``), the offline replay (``bag/``), the scenarios, the sweep and
-``tools/gen_config.py`` import these; none of them needs a ROS runtime to read a parameter
-table. Defaults the core also uses are taken from the core's dataclasses (written once there).
-The machinery (``Param``, ``node_config``, ``NodeParameters``) is :mod:`collab_joint_force.params`.
+Each has ``SCHEMA`` and ``validate(config) -> [reasons]``. The nodes (``nodes/``), the offline
+replay (``bag/``), the scenarios, the sweep and ``tools/gen_config.py`` read them; none needs a
+ROS runtime to read a parameter table. Defaults the core also uses are taken from the core's
+dataclasses (written once, there). The machinery (``Param``, ``node_config``,
+``NodeParameters``) is :mod:`collab_joint_force.params`.
 """
 
 from __future__ import annotations

@@ -1,9 +1,11 @@
 """The force law over its envelope: ``python -m collab_joint_force.sweep`` (``make sweep``).
 
-* :mod:`.grid`: the cells (stiffness x surface motion x desired force x approach speed), each
-  a validated scenario with ours and the constant-impedance baseline;
-* :mod:`.offline`: one variant in closed loop through the nodes' cores and input rules, no
-  DDS (the same metrics as the node runner, checked by ``test/test_sweep.py``);
-* :mod:`.run`: cells in a worker pool; :mod:`.verdict`: the targets; :mod:`.report`:
-  ``sweep.json``, heatmaps, ``report.md`` and the terminal table.
+* :mod:`.__main__`: the command line
+* :mod:`.grid`: the cells (stiffness x surface motion x desired force x approach speed)
+* :mod:`.offline`: one variant in closed loop through the nodes' cores and rules, no DDS
+* :mod:`.run`: cells in a worker pool, ours and the baseline on identical inputs
+* :mod:`.verdict`: the four targets
+* :mod:`.report`: ``sweep.json``, the heatmaps, ``report.md``, the terminal table
+
+``test/test_sweep.py`` checks that :mod:`.offline` scores as the node runner does.
 """
