@@ -2,7 +2,9 @@
 configuration (:class:`~collab_joint_force.drive.master.MasterConfig`) they make.
 
 No rclpy: the node (:mod:`collab_joint_force.nodes.drive_bridge`) and ``tools/gen_config.py``
-read the table here.
+read the table here. The bus settings take their defaults from the master's
+:class:`~collab_joint_force.drive.master.MasterConfig`, the per-joint ones from
+:class:`~collab_joint_force.core.cia402.Scaling` and ``Envelope`` (written once, there).
 """
 
 from __future__ import annotations
@@ -20,52 +22,55 @@ from collab_joint_force.params import Config, Param
 PER_JOINT = ('motor_cpr', 'link_cpr', 'gear_ratio', 'rated_torque', 'polarity', 'motor_offset',
              'link_offset', 'transmission_stiffness', 'q_min', 'q_max')
 
+_MASTER, _SCALING, _ENVELOPE = MasterConfig(), Scaling(), Envelope()
+
 SCHEMA = [
     Param('joint_names', ['joint1'], 'one name per drive, in node_ids order', read_only=True),
     Param('interface', 'socketcan', 'python-can interface: socketcan on a robot; virtual, '
           'udp_multicast for tests', read_only=True),
-    Param('channel', 'can0', 'python-can channel (can0; a name for virtual; a multicast group '
-          'for udp_multicast)', read_only=True),
-    Param('bitrate', 1000000, 'CAN bit rate (SocketCAN: set by ip link)', 'bit/s', 10000,
+    Param('channel', _MASTER.channel, 'python-can channel (can0; a name for virtual; a multicast '
+          'group for udp_multicast)', read_only=True),
+    Param('bitrate', _MASTER.bitrate, 'CAN bit rate (SocketCAN: set by ip link)', 'bit/s', 10000,
           1000000, read_only=True),
-    Param('node_ids', [1], 'CANopen node id of each joint drive', '', 1, 127, read_only=True),
+    Param('node_ids', list(_MASTER.node_ids), 'CANopen node id of each joint drive', '', 1, 127,
+          read_only=True),
     Param('eds', '', "the drives' EDS/DCF file ('' = the package's simulated drive)",
           read_only=True),
-    Param('sync_period', 0.002, 'SYNC period, also written to 0x60C2 (the paper: 2 ms)', 's',
-          2.5e-4, 0.1, read_only=True),
-    Param('heartbeat_period', 0.05, 'producer heartbeat time written to 0x1017', 's', 0.001,
-          10.0, read_only=True),
-    Param('heartbeat_timeout', 0.2, 'no heartbeat for this long: the joint is lost', 's',
-          0.002, 60.0, read_only=True),
-    Param('sdo_timeout', 0.3, 'SDO response timeout at bring-up', 's', 0.01, 10.0,
+    Param('sync_period', _MASTER.sync_period, 'SYNC period, also written to 0x60C2 (the '
+          'paper: 2 ms)', 's', 2.5e-4, 0.1, read_only=True),
+    Param('heartbeat_period', _MASTER.heartbeat_period, 'producer heartbeat time written to '
+          '0x1017', 's', 0.001, 10.0, read_only=True),
+    Param('heartbeat_timeout', _MASTER.heartbeat_timeout, 'no heartbeat for this long: the joint '
+          'is lost', 's', 0.002, 60.0, read_only=True),
+    Param('sdo_timeout', _MASTER.sdo_timeout, 'SDO response timeout at bring-up', 's', 0.01, 10.0,
           read_only=True),
     # per joint: one value for every joint, or one per joint in node_ids order
-    Param('motor_cpr', [131072], 'motor encoder increments per motor revolution (position '
-          'units of 0x6064, 0x607A), per joint', '', 1, 2 ** 31 - 1, read_only=True),
-    Param('link_cpr', [2097152], 'link encoder increments per revolution (0x60E4:1), per '
-          'joint', '', 1, 2 ** 31 - 1, read_only=True),
-    Param('gear_ratio', [100.0], 'gear ratio N (motor turns per link turn), per joint', '',
-          1e-3, 1e4, read_only=True),
-    Param('rated_torque', [0.4], 'rated motor torque 0x6076 (0x6077 is in 1/1000 of it), per '
-          'joint', 'Nm', 1e-6, 1e4, read_only=True),
-    Param('polarity', [1], '+1, or -1 when the drive counts the other way, per joint', '', -1,
-          1, read_only=True),
-    Param('motor_offset', [0], 'motor increments at link angle 0, per joint', '', -2 ** 31,
-          2 ** 31 - 1, read_only=True),
-    Param('link_offset', [0], 'link increments at link angle 0, per joint', '', -2 ** 31,
-          2 ** 31 - 1, read_only=True),
-    Param('transmission_stiffness', [1.0e4], 'K_t of the dual_encoder joint torque, per joint',
-          'Nm/rad', 1.0, 1e8, read_only=True),
-    Param('effort_source', 'dual_encoder', 'effort: dual_encoder = K_t (theta / N - q); '
+    Param('motor_cpr', [_SCALING.motor_cpr], 'motor encoder increments per motor revolution '
+          '(position units of 0x6064, 0x607A), per joint', '', 1, 2 ** 31 - 1, read_only=True),
+    Param('link_cpr', [_SCALING.link_cpr], 'link encoder increments per revolution (0x60E4:1), '
+          'per joint', '', 1, 2 ** 31 - 1, read_only=True),
+    Param('gear_ratio', [_SCALING.gear_ratio], 'gear ratio N (motor turns per link turn), per '
+          'joint', '', 1e-3, 1e4, read_only=True),
+    Param('rated_torque', [_SCALING.rated_torque], 'rated motor torque 0x6076 (0x6077 is in '
+          '1/1000 of it), per joint', 'Nm', 1e-6, 1e4, read_only=True),
+    Param('polarity', [_SCALING.polarity], '+1, or -1 when the drive counts the other way, per '
+          'joint', '', -1, 1, read_only=True),
+    Param('motor_offset', [_SCALING.motor_offset], 'motor increments at link angle 0, per joint',
+          '', -2 ** 31, 2 ** 31 - 1, read_only=True),
+    Param('link_offset', [_SCALING.link_offset], 'link increments at link angle 0, per joint', '',
+          -2 ** 31, 2 ** 31 - 1, read_only=True),
+    Param('transmission_stiffness', [_SCALING.transmission_stiffness], 'K_t of the dual_encoder '
+          'joint torque, per joint', 'Nm/rad', 1.0, 1e8, read_only=True),
+    Param('effort_source', _MASTER.effort_source, 'effort: dual_encoder = K_t (theta / N - q); '
           'torque_actual = 0x6077 scaled', read_only=True, choices=EFFORT_SOURCES),
-    Param('q_min', [-math.pi], 'lowest target position (envelope), per joint', 'rad',
+    Param('q_min', [_ENVELOPE.q_min], 'lowest target position (envelope), per joint', 'rad',
           -2 * math.pi, 2 * math.pi, read_only=True),
-    Param('q_max', [math.pi], 'highest target position (envelope), per joint', 'rad',
+    Param('q_max', [_ENVELOPE.q_max], 'highest target position (envelope), per joint', 'rad',
           -2 * math.pi, 2 * math.pi, read_only=True),
-    Param('max_step', 0.002, 'largest target change per SYNC (envelope; 1 rad/s at 2 ms)',
-          'rad', 1e-6, 0.1, read_only=True),
-    Param('command_timeout', 0.1, 'no command for this long: hold the position and say so',
-          's', 1e-3, 60.0, read_only=True),
+    Param('max_step', _ENVELOPE.max_step, 'largest target change per SYNC (envelope; 1 rad/s at '
+          '2 ms)', 'rad', 1e-6, 0.1, read_only=True),
+    Param('command_timeout', _MASTER.command_timeout, 'no command for this long: hold the '
+          'position and say so', 's', 1e-3, 60.0, read_only=True),
 ]
 
 
