@@ -8,8 +8,9 @@ joint). Services (std_srvs/Trigger, as ros2_canopen's): ``~/recover`` (fault res
 from the actual position), ``~/enable``, ``~/disable``.
 
 The bus work is :class:`collab_joint_force.drive.master.DriveMaster` (python-canopen), the
-per-joint rules :class:`collab_joint_force.core.cia402.Axis`; this node declares parameters,
-converts messages and publishes. A joint whose heartbeat is lost is left out of
+per-joint rules :class:`collab_joint_force.core.cia402.Axis`, the parameters
+:mod:`collab_joint_force.schemas.drive_bridge`; this node declares them, converts messages and
+publishes. A joint whose heartbeat is lost is left out of
 ``joint_states`` (the controller's watchdog then holds) and its diagnostics go ERROR until
 ``~/recover``. On SIGINT/SIGTERM ``close()`` runs the shutdown sequence: quick stop, disable
 voltage, NMT pre-operational. A bring-up failure prints one line naming the node id and the

@@ -16,8 +16,9 @@ time, the command holds the last safe position and the status says why; it resum
 A ``desired_force`` older than ``desired_force_timeout`` is replaced by zero, which the law ramps
 out rather than steps.
 
-The law is :mod:`collab_joint_force.core.impedance`; this node only declares parameters,
-converts messages and publishes.
+The law is :mod:`collab_joint_force.core.impedance`, the parameters
+:mod:`collab_joint_force.schemas.impedance_controller`; this node only declares them, converts
+messages and publishes.
 """
 
 from __future__ import annotations

@@ -7,8 +7,9 @@ contact, on every change and at ``contact_rate``), and ``/diagnostics``. Service
 (std_srvs/Trigger): payload and friction identification from the last free motion, applied
 through the parameters (:mod:`.observer_identify`).
 
-The math is :mod:`collab_joint_force.core.observer` (paper eqs. 3-7); this node only declares
-parameters, converts messages and publishes.
+The math is :mod:`collab_joint_force.core.observer` (paper eqs. 3-7), the parameters
+:mod:`collab_joint_force.schemas.observer`; this node only declares them, converts messages and
+publishes.
 """
 
 from __future__ import annotations

@@ -21,7 +21,8 @@ keep_last(10) / reliable / volatile).
 * A metadata.yaml that disagrees with its files (counts, topics, types, times): the files are
   played as they are (timing from their first message), one warning per mismatch, once.
 
-The timing loop runs in its own thread; the executor only serves the node's services.
+The timing loop runs in its own thread; the executor only serves the node's services. The
+parameters are :mod:`collab_joint_force.schemas.player`.
 """
 
 from __future__ import annotations

@@ -17,7 +17,8 @@ stored. The file format (``docs/bags.md``), the storage presets (``storage_prese
 rosbag2's names; default ``none``: uncompressed, as rosbag2), the bounded-loss flush policy
 (chunks closed every ``flush_period`` = 1 s and fsync-ed, so SIGKILL loses at most that window
 plus a tick) and splitting are :mod:`collab_joint_force.bag`. SIGINT / SIGTERM finalize a
-complete bag in :meth:`close`. An existing bag directory is refused (exit code 2).
+complete bag in :meth:`close`. An existing bag directory is refused (exit code 2). The
+parameters are :mod:`collab_joint_force.schemas.recorder`.
 """
 
 from __future__ import annotations

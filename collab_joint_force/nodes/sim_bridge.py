@@ -20,8 +20,9 @@ Two clock modes (``mode``, fixed at startup):
 ``-p paused:=true`` publishes nothing until it is unpaused (``ros2 param set /sim_bridge paused
 false``), so a recorder or a driver in another process can connect first and miss nothing.
 
-The physics is :mod:`collab_joint_force.core.plant`; this node only declares parameters,
-converts messages and publishes.
+The physics is :mod:`collab_joint_force.core.plant`, the parameters
+:mod:`collab_joint_force.schemas.sim_bridge`; this node only declares them, converts messages
+and publishes.
 """
 
 from __future__ import annotations
