@@ -3,9 +3,11 @@
 Same schema and validation (``schemas.impedance_controller.SCHEMA`` / ``validate``), same core
 (``ImpedanceController(law_config(cfg), n, link_length, surface_side)``) and the node's rules.
 
-The input rules (pairing, dt, desired force and reference, stamp watchdog and resume) are
-:class:`collab_joint_force.control_cycle.ControlCycle`, the same object the node uses, and are
-written out once, in :mod:`collab_joint_force.control_cycle`.
+The input rules (pairing, dt, desired force and reference, the collision reaction, stamp
+watchdog and resume) are :class:`collab_joint_force.control_cycle.ControlCycle`, the same object
+the node uses, and are written out once, in :mod:`collab_joint_force.control_cycle`. Here the
+observer's ``collision`` named vector goes to ``ControlCycle.collision`` as live (a
+``~/reset`` service call is not in a bag: none is replayed).
 
 The node's clock is the bag's: a message's log_time is its "receive time" (for the age of the
 desired force); the node's wall-time watchdog on joint states (off on simulated time) has no
@@ -54,7 +56,7 @@ class ControllerStage:
         self.et_matcher = JointMatcher(names)
         ns = namespace.rstrip('/')
         kinds = ('joint_states', 'external_torque', 'contact', 'desired_force',
-                 'reference_position')
+                 'reference_position', 'collision')
         self.topics = {f'{ns}/{t}': t for t in kinds}
         self.inputs = tuple(self.topics)
         self.cmd_topic = f'{ns}/position_command'
@@ -66,7 +68,9 @@ class ControllerStage:
         self._handlers = {'joint_states': self._on_joint_state,
                           'external_torque': self._on_estimate, 'contact': self._on_contact,
                           'desired_force': self._on_desired_force,
-                          'reference_position': self._on_reference}
+                          'reference_position': self._on_reference,
+                          'collision': self._on_collision}
+        self.joints = names
         self._stamp = (0, 0)
         self._now = 0.0
         self._out: List[Emitted] = []
@@ -131,6 +135,16 @@ class ControllerStage:
         if q is not None:
             self.cyc.reference(q)
 
+    def _on_collision(self, data: bytes) -> None:
+        from collab_joint_force.conversions import collision_arrays, MessageError, stamp_key
+        try:
+            msg = decode_joint_state(data)
+            active, residual = collision_arrays(msg, self.joints)
+        except MessageError:
+            self.rejected += 1
+            return
+        self.cyc.collision(stamp_key(msg.header.stamp), active, residual)
+
     def _count_reject(self, reason: str) -> None:
         self.rejected += 1
 
@@ -140,7 +154,7 @@ class ControllerStage:
         self._out.append((self.cmd_topic, when, cdr.encode_float64_array(q_cmd.tolist())))
         if key is not None:
             self._stamp = divmod(key, 1_000_000_000)
-        table = status_table(status, bool(self.cyc.stale), self.n)
+        table = status_table(status, bool(self.cyc.stale), self.n, self.cyc.reactions)
         self._out.append((self.status_topic, when,
                           cdr.encode_joint_state(self._stamp, self.status_names,
                                                  position=table.tolist())))

@@ -14,6 +14,7 @@ import numpy as np
 
 from collab_joint_force.core.impedance_config import check_params, ImpedanceConfig
 from collab_joint_force.core.impedance_estimator import StiffnessEstimator
+from collab_joint_force.core.impedance_output import clamp_output
 from collab_joint_force.core.impedance_state import (
     ImpedanceState, LawConstants, derive, initial_state)
 from collab_joint_force.core.impedance_status import ImpedanceStatus
@@ -86,6 +87,7 @@ class ImpedanceBase:
         p = self.consts = derive(cfg, self.n, self.L2, self.side)
         st = self.state
         st.lag.set_params(p.lag_wn, cfg.obs_zeta)
+        st.exp_lag.set_params(cfg.obs_wn if cfg.obs_wn > 0 else 1.0, cfg.obs_zeta)
         e = st.est
         e.k_lo, e.k_hi = cfg.k_min * self.L2, cfg.k_max * self.L2
         e.forget, e.df_min, e.dx_min, e.window, e.df_break = (
@@ -117,7 +119,8 @@ class ImpedanceBase:
         c, p, st = self.cfg, self.consts, self.state
         return ImpedanceStatus(st.phase, ef, ef_c, fd_eff, force, st.phi, clamped, held,
                                rejected, st.est.k, st.k_sched, self.L2,
-                               c.B * p.inv_kd if p.scheduled else 0.0, c.B, st.approach)
+                               c.B * p.inv_kd if p.scheduled else 0.0, c.B, st.approach,
+                               st.expected)
 
     def hold(self, reason: str) -> tuple[np.ndarray, ImpedanceStatus]:
         """Hold the last safe command on every joint (a watchdog: an input went stale).
@@ -126,6 +129,27 @@ class ImpedanceBase:
         position, without a command jump. Returns ``(q_cmd, status)`` like ``step``.
         """
         return self._hold_all(reason)
+
+    def command(self, dt: float, target: np.ndarray,
+                reason: str) -> tuple[np.ndarray, ImpedanceStatus]:
+        """Send ``target`` instead of the law's output (a collision reaction), through the
+        envelope: ``clamp_output`` (step ``min(step_max, v_max dt)``, ``[q_min, q_max]``)
+        from the last command; a non-finite target entry keeps that joint's command.
+
+        The law's state is left at rest at the command sent (``vc = 0``, phase unchanged), so
+        ``reset(q_out)`` afterwards restarts it there without a jump. Returns ``(q_cmd,
+        status)`` like ``step``, ``held`` set and ``rejected = (reason,)``.
+        """
+        st, p, c = self.state, self.consts, self.cfg
+        dt = min(float(dt), c.dt_max) if dt > 0.0 else c.dt_nominal
+        target = np.where(np.isfinite(target), target, st.q_out)
+        q_out, _v, flags = clamp_output(np.asarray(target, dtype=float), np.zeros(self.n),
+                                        st.q_out, dt, p.q_min, p.q_max, c.v_max, c.step_max)
+        st.q_out = q_out
+        st.vc = np.zeros(self.n)
+        self.last_status = self.last_status._replace(
+            held=np.ones(self.n, bool), rejected=(reason,), clamped=flags, phase=st.phase)
+        return q_out.copy(), self.last_status
 
     def _hold_all(self, reason: str) -> tuple[np.ndarray, ImpedanceStatus]:
         st = self.state

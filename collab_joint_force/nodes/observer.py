@@ -3,12 +3,15 @@
 Subscribes ``joint_states`` (sensor_msgs/JointState). Publishes ``external_torque``
 (sensor_msgs/JointState: the input's names and stamp, ``effort`` = estimated external torque on
 each joint [Nm], the convention franka_ros2 uses), ``contact`` (std_msgs/Bool: any joint in
-contact, on every change and at ``contact_rate``), and ``/diagnostics``. Service ``~/identify``
+contact, on every change and at ``contact_rate``), ``collision`` (the residual against the
+controller's ``expected_torque``, which it subscribes: :mod:`.observer_collision`) and
+``/diagnostics``. Service ``~/identify``
 (std_srvs/Trigger): payload and friction identification from the last free motion, applied
 through the parameters (:mod:`.observer_identify`).
 
-The math is :mod:`collab_joint_force.core.observer` (paper eqs. 3-7); this node only declares
-parameters, converts messages and publishes.
+The math is :mod:`collab_joint_force.core.observer` (paper eqs. 3-7), the parameters
+:mod:`collab_joint_force.schemas.observer`; this node only declares them, converts messages and
+publishes.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from collab_joint_force import qos
 from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
                                             decode_joint_state, joint_state_arrays)
 from collab_joint_force.core.observer import MomentumObserver
+from collab_joint_force.nodes.observer_collision import NodeCollision
 from collab_joint_force.nodes.observer_identify import NodeIdentifier
 from collab_joint_force.nodes.runtime import (diagnostic_array, LOG_WINDOW, Recurring, run,
                                               Throttle)
@@ -69,8 +73,11 @@ class ObserverNode(Node):
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
                                  qos.CONTROL_SUB, raw=decode == 'cdr')
         self.create_service(Trigger, '~/identify', self.ident.on_identify)
+        self.collision = NodeCollision(self, cfg['joint_names'], contact_params(cfg),
+                                       cfg['expected_timeout'], cfg['collision_drift_rate'],
+                                       raw=decode == 'cdr')
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0 / cfg['contact_rate'], self._publish_contact, clock=steady)
+        self.create_timer(1.0 / cfg['contact_rate'], self._on_state_timer, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
 
     def _apply(self, cfg: Config, changed: Dict[str, Any]) -> None:
@@ -88,6 +95,10 @@ class ObserverNode(Node):
                                 order=cfg['order'])
         elif rest:
             self.core.reconfigure(observer_params(cfg), contact_params(cfg))
+        if rest & {'collision_threshold', 'release_ratio', 'min_duration', 'expected_timeout',
+                   'collision_drift_rate'}:
+            self.collision.reconfigure(contact_params(cfg), cfg['expected_timeout'],
+                                       cfg['collision_drift_rate'])
         self.ident.reconfigure(cfg, changed)
 
     def _on_joint_state(self, msg: Any) -> None:
@@ -126,6 +137,7 @@ class ObserverNode(Node):
         if contact != self._last_contact:
             self._last_contact = contact
             self._publish_contact()
+        self.collision.update(t, stamp, res.r)
 
     def _reject(self, reason: str) -> None:
         self._last_note = reason
@@ -133,6 +145,10 @@ class ObserverNode(Node):
             more = f' ({self._bad.suppressed} more since)' if self._bad.suppressed else ''
             self.get_logger().warning(f'joint_states rejected: {reason}{more}')
             self._bad.suppressed = 0
+
+    def _on_state_timer(self) -> None:
+        self._publish_contact()
+        self.collision.on_timer()
 
     def _publish_contact(self) -> None:
         if self._last_contact is None:
@@ -149,13 +165,16 @@ class ObserverNode(Node):
         id_level, id_msg, id_values = self.ident.diagnostics(self.params.values)
         if id_level:
             level, msg = max(level, id_level), id_msg if level == 0 else f'{msg}; {id_msg}'
+        c_level, c_msg, c_values = self.collision.diagnostics()
+        if c_level:
+            level, msg = max(level, c_level), c_msg if level == 0 else f'{msg}; {c_msg}'
         last = self.core.last
         values = {'received': self._received, 'rejected': self._bad.count,
                   'held': self._held, 'resets': self._resets,
                   'longest_reset_gap_s': f'{self._reset_log.longest:.6f}',
                   'last_stamp': f'{self._last_stamp:.6f}',
                   'last_dt': f'{last.dt:.6f}', 'estimate': list(last.r.round(4)),
-                  'contact': list(last.contact), **id_values}
+                  'contact': list(last.contact), **c_values, **id_values}
         self.diag_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(), f'{self.get_name()}: observer',
             'collab_joint_force', level, msg, values))

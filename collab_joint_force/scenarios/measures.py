@@ -42,7 +42,27 @@ free_residual_peak  max ``|tau_hat - tau|`` where the true ``|tau| <
 noise_std           std of ``tau_hat - tau`` over ``windows``             windows
 ripple_rms          RMS of ``ef`` above ``f_min`` (2.5 Hz) over ``window`` (default the last
                     2 s): a limit cycle of the contact loop                window, f_min
+reaction_s          from ``at`` to the first status sample whose collision state is not
+                    ``normal`` (the controller reacting or collided) [s]  at
+reactions           times the collision state left ``normal`` in ``window`` window
+force_below_s       from ``at`` to the start of the last stretch with ``F <= below`` that
+                    lasts to the end of ``window`` (default ``[at, T]``); ``below: 0``: the
+                    contact ended for good [s]                            at, below, window
+retreat             mean ``side (q(at) - q)`` over ``window``: how far the link holds away
+                    from the surface, from where it was at ``at`` [rad]   at, side, window
+collision_detect_ms latency [ms] from the disturbance ``onset`` [s] the scenario declares to
+                    the first collision flag (rising edge) at or after it  onset
+false_collisions    collision events (rising edges of the flag) in ``windows`` (default all):
+                    every scenario where no collision is intended          windows
+collision_residual_ the detector's input at its peak, ``max z`` over ``windows`` (default all),
+peak                the detector replayed on the estimate and the controller's expectation
+                    (:func:`~collab_joint_force.core.collision.replay`, the scenario's
+                    threshold, default durations and drift) [Nm]: the margin to the
+                    threshold                                              windows
 ==================  ====================================================  =================
+
+The collision metrics need the observer's ``collision`` flag and the controller's
+``expected_torque`` (nan where the run did not record them).
 
 ``inf`` means "never" (not settled, never detected); ``nan`` "undefined" (no contact, no
 crossing in the window). Both are written as JSON ``null``.
@@ -70,7 +90,13 @@ METRIC_TYPES: Dict[str, tuple] = {
     'ripple_rms': ('window', 'f_min'),
     'false_contact_s': ('windows', 'threshold', 'lookback'),
     'free_residual_peak': ('windows', 'threshold'),
+    'reaction_s': ('at',), 'reactions': ('window',), 'force_below_s': ('at', 'below', 'window'),
+    'retreat': ('at', 'side', 'window'), 'cmd_step': ('window',),
+    'collision_detect_ms': ('onset',), 'false_collisions': ('windows',),
+    'collision_residual_peak': ('windows',),
 }
+#: types that need the collision flag (and the expectation) of the run
+NEEDS_COLLISION = ('collision_detect_ms', 'false_collisions', 'collision_residual_peak')
 #: types that need the ground-truth external torque (observer metrics)
 NEEDS_TRUTH = ('overshoot_ratio', 'plateau_abs_err', 'detect_ms', 'false_contacts',
                'noise_std', 'false_contact_s', 'free_residual_peak')
@@ -84,7 +110,10 @@ class Series:
     truth); ``est`` estimated external torque [Nm]; ``flag`` the contact flag; ``fd`` desired
     force [Nm]; ``q`` link angle, ``q_cmd`` position command, ``q_ref`` free-motion reference
     [rad]; ``kv`` true stiffness, ``k_est`` the controller's estimate [N/m] (nan where absent);
-    ``phase`` the controller phase (nan where absent); ``force_source`` 'truth' or 'estimate'.
+    ``phase`` the controller phase (nan where absent); ``force_source`` 'truth' or 'estimate';
+    ``collision`` the observer's collision flag, ``residual`` its ``estimate - expected`` and
+    ``expected`` the controller's expected torque [Nm] (None: not recorded); ``reaction`` the
+    controller's collision state (0 normal, 1 reacting, 2 collided; None / nan: not recorded).
     """
 
     t: np.ndarray
@@ -100,6 +129,10 @@ class Series:
     k_est: np.ndarray
     phase: np.ndarray
     force_source: str = 'truth'
+    collision: Optional[np.ndarray] = None
+    residual: Optional[np.ndarray] = None
+    expected: Optional[np.ndarray] = None
+    reaction: Optional[np.ndarray] = None
 
     @property
     def ef(self) -> np.ndarray:
@@ -140,6 +173,8 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
         return math.nan
     if mtype in NEEDS_TRUTH and s.tau_true is None:
         return math.nan
+    if mtype in NEEDS_COLLISION:
+        return _collision_metric(s, mtype, p, threshold)
     tc = first_contact(s, threshold)
     after = (tc, s.end)
     ef = s.ef
@@ -181,6 +216,13 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
         return cm.peak(s.t, s.force, _window(p, (0.0, s.end)))
     if mtype == 'resume_s':
         return _resume(s)
+    if mtype == 'cmd_step':
+        sel = cm.mask(s.t, _window(p, (0.0, s.end)))
+        steps = np.abs(np.diff(s.q_cmd[sel]))
+        steps = steps[np.isfinite(steps)]
+        return float(np.max(steps)) if len(steps) else math.nan
+    if mtype in ('reaction_s', 'reactions', 'force_below_s', 'retreat'):
+        return _reaction_metric(s, mtype, p)
     thr = float(p.get('threshold', threshold))
     tau = s.tau_true
     if mtype == 'overshoot_ratio':
@@ -206,6 +248,22 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
     raise ValueError(f'unknown metric type {mtype!r}; known: {sorted(METRIC_TYPES)}')
 
 
+def _collision_metric(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -> float:
+    if s.collision is None:
+        return math.nan
+    if mtype == 'collision_detect_ms':
+        return 1e3 * cm.flag_latency(s.t, s.collision, float(p['onset']))
+    if mtype == 'false_collisions':
+        return float(cm.edge_count(s.t, s.collision, _windows(p)))
+    if s.expected is None:
+        return math.nan
+    from collab_joint_force.core.collision import replay
+    from collab_joint_force.core.contact import ContactParams
+    _, z = replay(s.t, s.est, s.expected, ContactParams(threshold=threshold))
+    sel = cm.masks(s.t, _windows(p)) & np.isfinite(z)
+    return float(np.max(z[sel])) if np.any(sel) else math.nan
+
+
 def _resume(s: Series) -> float:
     on = np.nonzero(s.force > 0.0)[0]
     if not len(on) or on[-1] == len(s.t) - 1:
@@ -213,6 +271,35 @@ def _resume(s: Series) -> float:
     t_end = float(s.t[on[-1] + 1])
     free = np.nonzero((s.t >= t_end) & (s.phase == 0.0))[0]
     return float(s.t[free[0]] - t_end) if len(free) else math.inf
+
+
+def _reaction_metric(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
+    """``reaction_s``, ``reactions``, ``force_below_s``, ``retreat`` (module docstring)."""
+    at = float(p.get('at', 0.0))
+    if mtype in ('reaction_s', 'reactions'):
+        if s.reaction is None or not np.any(np.isfinite(s.reaction)):
+            return math.nan
+        off = np.nan_to_num(s.reaction) > 0.5
+        if mtype == 'reactions':
+            sel = cm.mask(s.t, _window(p, (-math.inf, math.inf)))
+            prev = np.concatenate(([False], off[:-1]))
+            return float(np.count_nonzero(off & ~prev & sel))
+        idx = np.nonzero(off & (s.t >= at))[0]
+        return float(s.t[idx[0]] - at) if len(idx) else math.inf
+    w = _window(p, (at, s.end))
+    sel = cm.mask(s.t, w)
+    t = s.t[sel]
+    if mtype == 'force_below_s':
+        above = np.nonzero(s.force[sel] > float(p.get('below', 0.0)))[0]
+        if not len(above):
+            return 0.0
+        if above[-1] == len(t) - 1:
+            return math.inf                  # still above at the end of the window
+        return float(t[above[-1] + 1] - at)
+    i0 = int(np.searchsorted(s.t, at))
+    if i0 >= len(s.t) or not len(t):
+        return math.nan
+    return float(np.mean(float(p.get('side', 1)) * (s.q[i0] - s.q[sel])))
 
 
 def compute(s: Series, metrics: Mapping[str, Mapping[str, Any]],
