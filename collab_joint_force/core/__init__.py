@@ -10,6 +10,7 @@
 * :mod:`.observer_batch`: batch stepping over a whole recording
 * :mod:`.observer_limits`: the bias re-zero's and the sensor resolution's limits
 * :mod:`.contact`: contact detection on the estimate
+* :mod:`.collision`: collision detection: the estimate against what the controller expects
 * :mod:`.identification`: payload and friction identification (RLS)
 * :mod:`.payload`: the identification online beside the observer, the model-error check
 * :mod:`.impedance`: the force law, ``ImpedanceController``
@@ -20,6 +21,8 @@
 * :mod:`.impedance_stages`: its cycle, first half (inputs to force errors)
 * :mod:`.impedance_output`: its cycle, second half (gains to the clamped command)
 * :mod:`.impedance_estimator`: the lag model and the stiffness estimator
+* :mod:`.impedance_expect`: the law's expectation of the observer's estimate
+* :mod:`.reactions`: graded reactions to a collision and the hard limits
 * :mod:`.cia402`: the CiA 402 drive logic, transport-free
 * :mod:`.metrics`: scores of force-tracking and observer runs
 """

@@ -6,6 +6,7 @@ Each node's parameters are ``schemas/<node>.py``.
 * :mod:`.drive_bridge`: CiA 402 drives over CANopen behind the same topics
 * :mod:`.observer`: joint states in, external torque and contact out
 * :mod:`.observer_identify`: the observer's ``~/identify`` and continuous identification
+* :mod:`.observer_collision`: the observer's collision flags (``expected_torque`` in)
 * :mod:`.impedance_controller`: desired force and estimate in, position command out
 * :mod:`.recorder`: topics into a bag
 * :mod:`.player`: a bag onto topics
