@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from typing import List
 
+from collab_joint_force.core.collision import DEFAULT_DRIFT, DEFAULT_TIMEOUT
 from collab_joint_force.core.contact import check_contact_params, ContactParams
 from collab_joint_force.core.dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
 from collab_joint_force.core.identification import check_identify_params, IdentifyParams
@@ -82,11 +83,11 @@ SCHEMA = [
           1e-4, 10.0),
     Param('contact_rate', 10.0, 'steady publishing rate of the contact flag (and of the '
           'collision state while one is active)', 'Hz', 0.1, 1000.0, read_only=True),
-    Param('expected_timeout', 0.02, 'an expected_torque this far (stamp time) behind the joint '
-          'state is stale: the collision residual falls back to the estimate itself', 's',
-          1e-4, 10.0),
-    Param('collision_drift_rate', 4.0, 'along an intended contact, a residual building up '
-          'slower than this is followed as the surface (moving, stiffening), faster is a '
+    Param('expected_timeout', DEFAULT_TIMEOUT, 'an expected_torque this far (stamp time) behind '
+          'the joint state is stale: the collision residual falls back to the estimate itself',
+          's', 1e-4, 10.0),
+    Param('collision_drift_rate', DEFAULT_DRIFT, 'along an intended contact, a residual building '
+          'up slower than this is followed as the surface (moving, stiffening), faster is a '
           'collision (0 = off)', 'Nm/s', 0.0, 1e4),
 ]
 
