@@ -20,6 +20,12 @@ import pytest
 
 from conftest import spin_until
 
+# A bumpless resume starts from rest at the held command with a settled estimate: the force
+# error is what tracking leaves (< 0.15 Nm, `tracking`), and the admittance moves at most
+# ef / B_s = 0.15 / 45 rad/s (B_s at the learnt 1e4 N/m), 6.7e-5 rad in a missed-cycle period
+# (dt_max, 20 ms, a loaded machine). The bound: 3x that, a tenth of the rate limiter's 2e-3 rad
+# a 2 ms cycle (v_max dt; step_max is 4e-3), which alone would pass any resume.
+RESUME_STEP = 2e-4
 SURFACE = ['-p', 'surface_position:=0.02', '-p', 'surface_stiffness:=10000.0']
 
 
@@ -83,6 +89,13 @@ class _Watch:
     def get(self, name: str) -> float:
         return self.truth[-1][self.fields.index(name)]
 
+    def resumed_at(self) -> float:
+        """Stamp [s] of the first cycle not held after the last held one."""
+        from collab_joint_force.conversions import stamp_to_sec
+        i = self.status[-1].name.index('joint1/stale')
+        k = max(k for k, m in enumerate(self.status) if m.position[i] == 1.0)
+        return stamp_to_sec(self.status[k + 1].header.stamp)
+
     def stale(self) -> bool:
         st = self.status[-1]
         return st.position[st.name.index('joint1/stale')] == 1.0
@@ -130,16 +143,22 @@ def test_kill_and_restart_each_node(context: object, executor: object) -> None:
         assert len(held) == 1, f'command moved while holding: {sorted(held)[:3]}...'
         assert watch.get('contact_force') < 2.9 + 0.5
 
-        # -- a restarted observer brings it back without a command jump
-        n0 = len(watch.truth)
+        # -- a restarted observer brings it back without a command jump: from the held command
+        # on, through the resume (the first cycle not held, resume_settle after the return) and
+        # 1 s beyond, the command moves by less than RESUME_STEP a cycle
         procs['observer'] = _start('observer')
         assert spin_until(executor, lambda: not watch.stale(), timeout=20.0)
-        assert spin_until(executor, lambda: len(watch.truth) > n0 + 500 and tracking(),
-                          timeout=20.0), f'force {watch.get("contact_force"):.3f} Nm'
-        q_cmd = [row[watch.fields.index('q_cmd')] for row in watch.truth[n0:]]
-        jumps = max(abs(b - a) for a, b in zip(q_cmd, q_cmd[1:]))
-        assert jumps < 0.004 + 1e-9, f'command jumped {jumps:.5f} rad on resume'
-        peak = max(row[watch.fields.index('contact_force')] for row in watch.truth[n0:])
+        t_resume = watch.resumed_at()
+        assert spin_until(executor, lambda: len(watch.q_cmd_after(t_resume)) > 500
+                          and tracking(), timeout=20.0), \
+            f'force {watch.get("contact_force"):.3f} Nm'
+        # the held command and every one after the resume
+        q_cmd = watch.q_cmd_after(t_resume - 0.0021)
+        steps = [abs(b - a) for a, b in zip(q_cmd, q_cmd[1:])]
+        assert max(steps) < RESUME_STEP, \
+            f'command moved {max(steps):.2e} rad in one cycle after the resume'
+        peak = max(row[watch.fields.index('contact_force')]
+                   for row, s in zip(watch.truth, watch.stamps) if s > t_resume)
         assert peak < 2.9 + 0.5, f'force peaked at {peak:.3f} Nm on resume'
 
         # -- controller dies: the servo holds the last command, the bridge reports it stale
