@@ -113,26 +113,56 @@ def test_a_flood_of_bad_input_logs_once_a_second(context: object, executor: obje
 
 
 def test_stamps_zero_repeated_backwards_and_jumps(context: object, executor: object) -> None:
-    """A stamp of zero, a repeated or an older one takes no cycle; a jump of seconds is one
-    cycle integrated as at most dt_max, and the command moves by at most step_max."""
-    ctl, rig = _setup(context, executor)
+    """A stamp of zero, a repeated or an older one takes no cycle; a jump of seconds, taken in
+    contact with a force error (the command moving), is one cycle integrated as dt_max
+    (20 ms): the command moves by about ten 2 ms cycles' worth, far below the rate limit
+    (integrated over 5 s, the admittance would hit the limiter: step_max). The watchdog is
+    0.5 s here: the test waits 0.2 s after each message, which the 10 ms default would take
+    for stale joint states."""
+    from std_msgs.msg import Bool, Float64MultiArray
+    from collab_joint_force.core.impedance_safety import PHASE_CONTACT
+    ctl, rig = _setup(context, executor, watchdog_timeout=0.5)
     rig.q = 0.1
     rig.run(executor, 10)
+    # pressed: the observer flags contact and reads 1 Nm (tau_ext = -1 on side +1), Fd = 2 Nm
+    rig.contact.publish(Bool(data=True))
+    rig.fd.publish(Float64MultiArray(data=[2.0]))
+    phase = rig.status[-1].name.index('joint1/phase')
+
+    def pressed() -> bool:
+        rig.run(executor, 1, tau_ext=-1.0)
+        return rig.status[-1].position[phase] == PHASE_CONTACT
+    assert spin_until(executor, pressed, timeout=10.0), 'never in contact'
+    rig.run(executor, 20, tau_ext=-1.0)
     t_good = rig.t
 
-    def send(t: float) -> None:
+    def send(t: float, topics: tuple = ('et', 'js')) -> None:
         from sensor_msgs.msg import JointState
         from collab_joint_force.conversions import fill_joint_state
-        rig.js.publish(fill_joint_state(JointState(), t, ['joint1'], [rig.q], [0.0], [0.0]))
-        rig.et.publish(fill_joint_state(JointState(), t, ['joint1'], [], [], [0.0]))
+        for topic in topics:
+            if topic == 'js':
+                rig.js.publish(fill_joint_state(JointState(), t, ['joint1'], [rig.q], [0.0],
+                                                [0.0]))
+            else:
+                rig.et.publish(fill_joint_state(JointState(), t, ['joint1'], [], [], [-1.0]))
+            deadline = time.monotonic() + 0.2
+            spin_until(executor, lambda: time.monotonic() > deadline, timeout=1.0)
     for t in (0.0, t_good, t_good - 1.0):
         c0 = ctl.cycles
         send(t)
-        deadline = time.monotonic() + 0.3
-        spin_until(executor, lambda: time.monotonic() > deadline, timeout=1.0)
         assert ctl.cycles == c0, f'stamp {t} made a cycle'
-    q_before = rig.cmds[-1][0]
-    rig.t = t_good + 5.0
-    rig.run(executor, 20)
+    step_2ms = rig.cmds[-1][0] - rig.cmds[-2][0]
+    assert step_2ms > 1e-6, f'the command is not moving ({step_2ms:.2e} rad a cycle)'
+    # the jump: its estimate first, so the pair is complete when the joint state comes (the
+    # other order holds on the stamp watchdog, and no cycle spans the jump)
+    n0, c0 = len(rig.cmds), ctl.cycles
+    send(t_good + 5.0)
+    assert spin_until(executor, lambda: len(rig.cmds) > n0, timeout=2.0)
+    assert ctl.cycles == c0 + 1 and ctl.holds == 0
+    step_jump = rig.cmds[-1][0] - rig.cmds[-2][0]
     assert all(math.isfinite(v) for c in rig.cmds for v in c)
-    assert abs(rig.cmds[-1][0] - q_before) <= ctl.params['step_max'] + 1e-12
+    # dt_max / 2 ms = 10 cycles' worth at most; the damped admittance (B_s / M_s = 37.5 1/s)
+    # gives 4.8 of them. Integrated over 5 s: the rate limit, -step_max (the admittance
+    # overshoots), bit exactly dt_max: test_impedance_core.py
+    assert 2.0 * step_2ms < step_jump < 10.0 * step_2ms, (step_2ms, step_jump)
+    assert step_jump < 0.1 * ctl.params['step_max']

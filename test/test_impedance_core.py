@@ -277,6 +277,25 @@ def test_bad_dt_holds_output(dt):
     assert np.isfinite(q2[0]) and abs(q2[0] - q0[0]) < 1e-3 and not st.held.any()
 
 
+def test_a_stamp_jump_in_contact_is_integrated_as_dt_max():
+    """Seconds between two cycles (a stamp jump), taken in contact 20 ms after an Fd step
+    (force error, command moving): exactly the cycle of dt_max, far below the rate limit."""
+    import copy
+    ctl = make(10000.0)
+    loop = Loop(10000.0, noise=0.0)
+    ctl.reset([loop.q])
+    run(ctl, loop, 1.52, lambda t: 1.0 if t < 1.5 else 2.0, approach())
+    args = ([loop.q], [loop.v], [loop.y], [loop.flag], [2.0], [approach()(1.52)])
+    q_before = float(ctl.q_out[0])
+    twin = copy.deepcopy(ctl)
+    q_jump, st = ctl.step(5.0, *args)
+    q_max, _ = twin.step(ctl.cfg.dt_max, *args)
+    assert st.phase[0] == PHASE_CONTACT and st.ef[0] > 0.3, (st.phase, st.ef)
+    assert q_jump[0] == q_max[0], (q_jump, q_max)
+    # toward the surface (Fd above the force), well inside the rate limit
+    assert 0.0 < q_jump[0] - q_before < 0.1 * ctl.cfg.step_max, q_jump[0] - q_before
+
+
 def test_check_params_rejects_unstable_with_the_limit_named():
     ok = ImpedanceConfig()
     assert check_params(ok, 0.002) == []
