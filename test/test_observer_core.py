@@ -252,30 +252,74 @@ def test_long_gap_resets_with_flag_and_recovers():
 # ---------------------------------------------------------------- gains
 
 
+def continuation(r0, rdot0, d, Ka, Kb, n):
+    """The second-order observer's next ``n`` samples from ``r(0) = r0``, ``r'(0) = rdot0``
+    with ``d`` held, exact (``x = (e, r)``, ``e = Kb r + r' / Ka``, ``x* = (Kb d, d)``)."""
+    p11, p12, p21, p22 = (float(x) for x in second_order_transition(np.array(Ka),
+                                                                    np.array(Kb), DT))
+    e, r, out = Kb * r0 + rdot0 / Ka, r0, []
+    for _ in range(n):
+        de, dr = e - Kb * d, r - d
+        e, r = Kb * d + p11 * de + p12 * dr, d + p21 * de + p22 * dr
+        out.append(r)
+    return np.array(out)
+
+
+def _mid_transient(obs_params=ObserverParams(), n=181):
+    """A 3 Nm step at 0.3 s on a PD-held link; the change comes 20 ms later (sample 160),
+    where r' is ~50 Nm/s: a change that lost r' would show at once."""
+    t = np.arange(0, n) * DT
+    q, qd, tau = simulate(JOINT, t, [0.3], [0.0], pd_hold(JOINT, 0.3), step_ext(0.3, 3.0))
+    ref, obs = MomentumObserver(JOINT, obs_params), MomentumObserver(JOINT, obs_params)
+    for k in range(161):
+        a = ref.step(t[k], q[k], qd[k], tau[k])
+        obs.step(t[k], q[k], qd[k], tau[k])
+    rest = [(t[k], q[k], qd[k], tau[k]) for k in range(161, n)]
+    return ref, obs, a, rest
+
+
 @pytest.mark.parametrize('change', [dict(Ka=8000.0, Kb=2.2 / math.sqrt(8000)),
                                     dict(Ka=500.0, Kb=0.1), dict(Kb=0.06), dict(order=1)])
-def test_gain_change_mid_plateau_is_bumpless(change):
-    t = np.arange(0, 701) * DT
-    q, qd, tau = simulate(JOINT, t, [0.3], [0.0], pd_hold(JOINT, 0.3), step_ext(0.3, 3.0))
-    ref, obs = MomentumObserver(JOINT), MomentumObserver(JOINT)
-    k_change = 600
-    for k in range(k_change + 1):
-        a, b = ref.step(t[k], q[k], qd[k], tau[k]), obs.step(t[k], q[k], qd[k], tau[k])
+def test_gain_change_mid_transient_is_bumpless(change):
+    """r and r' continue across a gain change: the samples after it are the new observer's
+    exact response from (r, r') at the change (1e-3 Nm: the quadrature of the sampled
+    torque gives 4e-5; resetting r' misses by 0.19-0.6 Nm)."""
+    ref, obs, a, rest = _mid_transient()
+    st = ref.state()
+    rdot = 2000.0 * (st.e[0] - 0.045 * st.r_raw[0])
+    assert rdot > 40.0, 'not mid-transient'
     obs.set_gains(**change)
     np.testing.assert_array_equal(obs.r, a.r)
-    k = k_change + 1
-    a, b = ref.step(t[k], q[k], qd[k], tau[k]), obs.step(t[k], q[k], qd[k], tau[k])
-    assert abs(b.r[0] - a.r[0]) < 1e-3
+    got = np.array([obs.step(*x).r[0] for x in rest[:10]])
+    if change.get('order') == 1:   # first order keeps r; its r' = K1 (d - r) follows K1
+        want = 3.0 + (a.r[0] - 3.0) * np.exp(-50.0 * DT * np.arange(1, 11))
+    else:
+        want = continuation(a.r[0], rdot, 3.0, change.get('Ka', 2000.0),
+                            change.get('Kb', 0.045), 10)
+    np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-3)
+
+
+def test_reconfigure_mid_transient_follows_the_unchanged_observer():
+    """A whole reconfiguration (here max_gap) keeps r and r': the estimate goes on exactly as
+    the unchanged observer's."""
+    ref, obs, a, rest = _mid_transient()
+    obs.reconfigure(ObserverParams(max_gap=0.1))
+    got = np.array([obs.step(*x).r[0] for x in rest[:10]])
+    want = np.array([ref.step(*x).r[0] for x in rest[:10]])
+    np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-9)
 
 
 def test_order_switch_first_to_second_is_bumpless():
-    t = np.arange(0, 501) * DT
-    q, qd, tau = simulate(JOINT, t, [0.3], [0.0], pd_hold(JOINT, 0.3), step_ext(0.3, 3.0))
-    obs = MomentumObserver(JOINT, ObserverParams(order=1))
-    r, _ = run(obs, t[:400], q[:400], qd[:400], tau[:400])
+    """First order 20 ms into a step (r' = K1 (d - r), ~55 Nm/s) switched to second: the
+    second-order observer's response from that r and r'."""
+    ref, obs, a, rest = _mid_transient(ObserverParams(order=1), n=501)
+    rdot = 50.0 * (3.0 - a.r[0])
+    assert rdot > 40.0, 'not mid-transient'
     obs.set_gains(order=2)
-    nxt = obs.step(t[400], q[400], qd[400], tau[400]).r[0]
-    assert abs(nxt - r[-1, 0]) < 1e-3 and abs(nxt - 3.0) < 0.01
+    got = np.array([obs.step(*x).r[0] for x in rest])
+    np.testing.assert_allclose(got[:10], continuation(a.r[0], rdot, 3.0, 2000.0, 0.045, 10),
+                               rtol=0.0, atol=1e-3)
+    assert abs(got[-1] - 3.0) < 0.01
 
 
 def test_set_gains_rejects_and_keeps_old():
