@@ -93,10 +93,20 @@ def test_bad_input_never_reaches_the_estimate(context: object, executor: object)
     assert abs(feed.out[-1].effort[0] - 1.0) < 0.02
 
 
+def _rdot(node: object, Ka: float, Kb: float) -> tuple:
+    """The node's estimate and its rate [Nm/s] from the core's state, ``Ka (e - Kb r)``."""
+    st = node.core.state()
+    return float(st.r_raw[0]), Ka * (float(st.e[0]) - Kb * float(st.r_raw[0]))
+
+
 def test_runtime_gains_bumpless_and_validated(context: object, executor: object) -> None:
+    """Gains set 20 ms into a torque step (r' ~30 Nm/s): the estimates after the change are
+    the new observer's exact response from (r, r') at the change, as is the whole
+    reconfiguration 20 ms into the next step. Resetting r' would miss by 0.1 Nm and more."""
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
+    from test_observer_core import continuation
     node = _observer(context)
     feed = _Feed(context)
     executor.add_node(node)
@@ -107,12 +117,17 @@ def test_runtime_gains_bumpless_and_validated(context: object, executor: object)
     assert spin_until(executor, client.services_are_ready, timeout=10.0)
     assert spin_until(executor, lambda: feed.pub.get_subscription_count() > 0, timeout=5.0)
     _run(executor, feed, 2.0, 300)
-    before = feed.out[-1].effort[0]
+    _run(executor, feed, 4.0, 10)     # a 2 Nm step, 20 ms ago
+    r0, rdot = _rdot(node, 2000.0, 0.045)
+    assert rdot > 20.0 and abs(feed.out[-1].effort[0] - r0) < 1e-12, (r0, rdot)
     res = spin_future(executor, client.set_parameters([Parameter('Ka', value=8000.0),
                                                        Parameter('Kb', value=0.0225)]))
     assert all(r.successful for r in res.results), res
-    _run(executor, feed, 2.0, 1)
-    assert abs(feed.out[-1].effort[0] - before) < 1e-3, 'gain change moved the estimate'
+    _run(executor, feed, 4.0, 10)
+    got = [m.effort[0] for m in feed.out[-10:]]
+    # the link is at rest: d is the 4 Nm exactly, and so is the continuation
+    want = continuation(r0, rdot, 4.0, 8000.0, 0.0225, 10)
+    assert max(abs(g - w) for g, w in zip(got, want)) < 1e-6, (got, list(want))
     # outside the accuracy region wn * dt <= 1 at the 2 ms nominal period: Ka > 250000
     res = spin_future(executor, client.set_parameters([Parameter('Ka', value=1e6)]))
     assert not res.results[0].successful and '250000' in res.results[0].reason, res
@@ -120,13 +135,17 @@ def test_runtime_gains_bumpless_and_validated(context: object, executor: object)
     res = spin_future(executor, client.set_parameters([Parameter('Ka', value=math.nan)]))
     assert not res.results[0].successful
     # non-gain parameters: whole reconfiguration, still bumpless, contact flag kept
-    _run(executor, feed, 2.0, 5)
-    before = feed.out[-1].effort[0]
+    _run(executor, feed, 4.0, 200)
+    _run(executor, feed, 2.0, 10)     # a step down, 20 ms ago
+    r0, rdot = _rdot(node, 8000.0, 0.0225)
+    assert rdot < -20.0, (r0, rdot)
     res = spin_future(executor, client.set_parameters_atomically(
         [Parameter('collision_threshold', value=0.5), Parameter('max_gap', value=0.1)]))
     assert res.result.successful, res.result.reason
-    _run(executor, feed, 2.0, 1)
-    assert abs(feed.out[-1].effort[0] - before) < 1e-3
+    _run(executor, feed, 2.0, 10)
+    got = [m.effort[0] for m in feed.out[-10:]]
+    want = continuation(r0, rdot, 2.0, 8000.0, 0.0225, 10)
+    assert max(abs(g - w) for g, w in zip(got, want)) < 1e-6, (got, list(want))
     assert node.core.detector.contact.all() and node.core.detector.params.threshold == 0.5
 
 
