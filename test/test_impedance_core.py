@@ -317,26 +317,43 @@ def test_check_params_rejects_unstable_with_the_limit_named():
 
 
 def test_bumpless_parameter_changes_in_contact():
+    """Parameters changed in contact 20 ms after an Fd step (the command moving): the state
+    (qc, qc', Phi) is kept, so only the next acceleration changes. The step of the cycle
+    after the change is the unchanged twin's (a deep copy) within 20 %: M, B, sigma, Kv or
+    the law change it by 0-10 % here; a change that zeroed the admittance velocity makes it
+    40-120 % off. The force settles on each Fd before the next step."""
+    import copy
     ctl = make(10000.0)
     loop = Loop(10000.0, noise=0.0)
     ctl.reset([loop.q])
     changes = {1.2: dict(M=2.4, B=90.0), 1.5: dict(sigma=0.03), 1.8: dict(Kv=50000.0),
                2.1: dict(law='constant', lag_comp='none', k_env_max=1.0e4),
                2.4: dict(law='adaptive', lag_comp='predict', k_env_max=1.0e5)}
-    jumps = []
+    fd_steps = [tc - 0.02 for tc in changes]     # Fd 1.0 -> 1.5 -> 1.0 ... 20 ms before each
+
+    def fd(t: float) -> float:
+        return 1.0 + 0.5 * (sum(t >= ts - 1e-9 for ts in fd_steps) % 2)
+    q_ref = approach()
+    seen = []
 
     def change(i, t, c, lp):
         for tc, kw in changes.items():
             if abs(t - tc) < DT / 2:
-                before = c.q_out[0]
+                twin = copy.deepcopy(c)
+                q_twin, _ = twin.step(DT, [lp.q], [lp.v], [lp.y], [lp.flag], [fd(t)],
+                                      [q_ref(t)])
+                before = float(c.q_out[0])
                 assert c.set_config(c.cfg.replace(**kw)) == []
-                jumps.append((before, i))
-    t, f, q_cmd = run(ctl, loop, 3.0, lambda t: 1.0, approach(), change)
-    steps = np.abs(np.diff(q_cmd[t > 1.0]))
-    for before, i in jumps:
-        assert abs(q_cmd[i] - before) < 2e-5             # no jump at the change (20 urad)
-    assert np.max(steps) < 2e-5
-    assert np.max(np.abs(1.0 - f[t > 1.1])) < 0.1        # force stays within 0.1 Nm
+                seen.append((kw, i, before, float(q_twin[0]) - before))
+    t, f, q_cmd = run(ctl, loop, 3.0, fd, q_ref, change)
+    assert len(seen) == len(changes)
+    for kw, i, before, step_twin in seen:
+        assert abs(step_twin) > 4e-7, f'{kw}: not moving ({step_twin:.1e} rad a cycle)'
+        step = q_cmd[i] - before
+        assert abs(step - step_twin) < 0.2 * abs(step_twin), (kw, step, step_twin)
+    for end in fd_steps[1:] + [3.0]:
+        last = (t > end - 0.02) & (t < end - 1e-9)
+        assert np.max(np.abs(f[last] - fd(end - 0.01))) < 0.15, end
 
 
 def test_vectorized_n3_matches_three_single_joint_controllers():
