@@ -132,7 +132,42 @@ def test_bad_desired_force_rejected_and_never_nan(context: object, executor: obj
     assert all(math.isfinite(v) for c in rig.cmds for v in c)
 
 
+def _press(executor: object, ctl: object, rig: _Rig, fd: float = 1.0) -> None:
+    """Into contact: the observer flags it and reads 1 Nm (tau_ext = -1 on side +1)."""
+    from std_msgs.msg import Bool
+    from collab_joint_force.core.impedance_safety import PHASE_CONTACT
+    rig.contact.publish(Bool(data=True))
+    _set_fd(executor, ctl, rig, fd)
+    phase = rig.status[-1].name.index('joint1/phase')
+
+    def pressed() -> bool:
+        rig.run(executor, 1, tau_ext=-1.0)
+        return rig.status[-1].position[phase] == PHASE_CONTACT
+    assert spin_until(executor, pressed, timeout=10.0), 'never in contact'
+
+
+def _set_fd(executor: object, ctl: object, rig: _Rig, fd: float) -> None:
+    """Publish a desired force and spin until the controller has taken it."""
+    from std_msgs.msg import Float64MultiArray
+    rig.fd.publish(Float64MultiArray(data=[fd]))
+    assert spin_until(executor, lambda: float(ctl.cyc.fd[0]) == fd, timeout=5.0)
+
+
+def _velocity_kept(executor: object, rig: _Rig, change: object) -> tuple:
+    """The command's step in the cycle before ``change()`` and in the one after it."""
+    rig.run(executor, 1, tau_ext=-1.0)
+    before = rig.cmds[-1][0] - rig.cmds[-2][0]
+    change()
+    rig.run(executor, 1, tau_ext=-1.0)
+    return before, rig.cmds[-1][0] - rig.cmds[-2][0]
+
+
 def test_parameters_runtime_and_envelope(context: object, executor: object) -> None:
+    """Gains and the law changed in contact 20 ms after an Fd step (the command moving):
+    the command's velocity continues, its step within half the cycle's before. The change
+    alters the next acceleration (15-23 % of a step here: the rig's force does not follow
+    the command, so the error terms are large); zeroing the admittance velocity on a change
+    takes 77-116 %. The envelope is read-only."""
     from rclpy.node import Node
     from rclpy.parameter_client import AsyncParameterClient
     ctl, rig = _setup(context, executor)
@@ -142,20 +177,27 @@ def test_parameters_runtime_and_envelope(context: object, executor: object) -> N
     assert spin_until(executor, client.services_are_ready, timeout=10.0)
     rig.q = 0.05
     rig.run(executor, 10)
-    before = rig.cmds[-1][0]
-    res = spin_future(executor, client.set_parameters(_params(B=60.0, sigma=0.02)))
-    assert all(r.successful for r in res.results), res
-    rig.run(executor, 3)
-    assert abs(rig.cmds[-1][0] - before) < 1e-6, 'gain change bumped the command'
+    _press(executor, ctl, rig)
+    rig.run(executor, 100, tau_ext=-1.0)
+
+    def set_ok(**kw: object) -> None:
+        res = spin_future(executor, client.set_parameters_atomically(_params(**kw)))
+        assert res.result.successful, res.result.reason
+    _set_fd(executor, ctl, rig, 2.0)
+    rig.run(executor, 9, tau_ext=-1.0)
+    before, after = _velocity_kept(executor, rig, lambda: set_ok(M=2.4, B=90.0, sigma=0.02))
+    assert abs(before) > 1e-6 and abs(after - before) < 0.5 * abs(before), (before, after)
     # the fixed-gain baseline is refused for the default 1e5 N/m range, with the limit named,
     # and accepted (bumplessly) once the range is declared within its stability limit
     res = spin_future(executor, client.set_parameters(_params(law='constant')))
     assert not res.results[0].successful and 'k_env_max' in res.results[0].reason, res
-    res = spin_future(executor, client.set_parameters_atomically(
-        _params(law='constant', k_env_max=1.0e4, lag_comp='none')))
-    assert res.result.successful, res.result.reason
-    rig.run(executor, 3)
-    assert ctl.core.cfg.law == 'constant' and abs(rig.cmds[-1][0] - before) < 1e-6
+    rig.run(executor, 100, tau_ext=-1.0)
+    _set_fd(executor, ctl, rig, 1.0)
+    rig.run(executor, 9, tau_ext=-1.0)
+    before, after = _velocity_kept(executor, rig, lambda: set_ok(
+        law='constant', k_env_max=1.0e4, lag_comp='none'))
+    assert abs(before) > 1e-6 and abs(after - before) < 0.5 * abs(before), (before, after)
+    assert ctl.core.cfg.law == 'constant'
     # a runtime attempt to widen the safety envelope is refused; gains stay tunable
     res = spin_future(executor, client.set_parameters(_params(v_max=50.0)))
     assert not res.results[0].successful and 'read-only' in res.results[0].reason
