@@ -7,6 +7,7 @@ import json
 import math
 import os
 import pathlib
+import re
 import subprocess
 import sys
 
@@ -68,7 +69,62 @@ def test_progress_and_table_in_the_terminal(quick: pathlib.Path) -> None:
     assert '[6/6] ' in text and 'simulated 36.0/36.0 s | elapsed' in text
     for line in ('paper_4_1            detect_step_ms', 'still_avg            ss_mean_abs_ef'):
         assert line in text
-    assert ' PASS ' in text or ' FAIL ' in text
+
+
+def _quick_targets(doc: dict) -> list:
+    """(scenario, metric, passed) of every target the quick run's scenario files (and the
+    aggregates over them, ``_aggregates.yaml``) set, judged here from metrics.json by the
+    rule of scenarios/report.py's docstring."""
+    from collab_joint_force.demo import QUICK
+    scenarios = [library.load(name) for name in QUICK]
+    out = []
+
+    def passed(target: dict, ours: object, base: object) -> bool:
+        if ours is None:
+            return False
+        ok = ours <= target.get('max', math.inf) and ours >= target.get('min', -math.inf)
+        if 'vs_baseline' in target:
+            ok = ok and base is not None and (
+                (math.isinf(base) and math.isfinite(ours)) or ours <= target['vs_baseline'] * base)
+        return ok
+    for sc in scenarios:
+        for metric, target in sc.targets.items():
+            ours = doc['scenarios'][sc.name][sc.ours][metric]
+            base = doc['scenarios'][sc.name][sc.baseline][metric]
+            out.append((sc.name, metric, passed(target, ours, base)))
+    aggs = library.read_yaml(spec.FILES / '_aggregates.yaml')
+    for name, agg in aggs.items():
+        members = [sc for sc in scenarios if sc.name in agg['of']]
+        if not members:
+            continue
+        for metric, target in agg.get('targets', {}).items():
+            def mean(variant: str) -> object:
+                xs = [doc['scenarios'][sc.name][variant][metric] for sc in members]
+                return None if None in xs else sum(xs) / len(xs)
+            out.append((name, metric, passed(target, mean(members[0].ours),
+                                             mean(members[0].baseline))))
+    return out
+
+
+def test_summary_counts_the_scenario_files_targets(quick: pathlib.Path) -> None:
+    """'N of M targets met': M is every target the quick scenarios' files set, N those the
+    figures of metrics.json meet, and each target's row says PASS or FAIL accordingly."""
+    doc = json.loads((quick / 'metrics.json').read_text())
+    targets = _quick_targets(doc)
+    met = sum(ok for _, _, ok in targets)
+    assert len(targets) >= 8, targets       # 5 + 2 + 1 in the files today
+    line = f'{met} of {len(targets)} targets met'
+    if met < len(targets):
+        line += f'; {len(targets) - met} FAIL'
+    text = (quick / 'stdout.txt').read_text()
+    assert line in text.splitlines(), (line, text[-400:])
+    assert f'**{line}' in (quick / 'report.md').read_text()
+    marks = {}
+    for row in text.splitlines():
+        found = re.search(r' (PASS|FAIL)( |$)', row)
+        if found and 'targets met' not in row:
+            marks[tuple(row.split()[:2])] = found.group(1)
+    assert marks == {(sc, m): 'PASS' if ok else 'FAIL' for sc, m, ok in targets}
 
 
 def test_report_figures_are_the_bags_scores(quick: pathlib.Path) -> None:
