@@ -35,3 +35,33 @@ def test_named_sections_of_the_bag_doc_exist() -> None:
     assert len(named) >= 5
     missing = sorted(n for n in named if not any(h.startswith(n) for h in headings))
     assert not missing, missing
+
+
+def _bench_defaults(monkeypatch: object, *argv: str) -> object:
+    """The options ``python -m collab_joint_force.bench`` would run with (nothing runs)."""
+    import argparse
+    from collab_joint_force.bench import __main__ as bench
+
+    class Parsed(Exception):
+        pass
+
+    def grab(self: argparse.ArgumentParser, args: object = None, namespace: object = None):
+        raise Parsed(self.parse_known_args(list(argv))[0])
+    monkeypatch.setattr(argparse.ArgumentParser, 'parse_args', grab)
+    try:
+        bench.main(list(argv))
+    except Parsed as got:
+        return got.args[0]
+    raise AssertionError('bench.main did not parse its arguments')
+
+
+def test_readme_bench_windows_are_what_make_bench_runs(monkeypatch: object) -> None:
+    """The README's bench figures say how they were taken ('the median of 3 consecutive 10 s
+    windows'): that must be what `make bench` (no ARGS) runs."""
+    text = re.sub(r'\s+', ' ', (REPO / 'README.md').read_text(encoding='utf-8'))
+    said = re.findall(r'median of (\d+) consecutive (\d+(?:\.\d+)?) s windows', text)
+    assert said, 'the README no longer says how the bench figures were taken'
+    ns = _bench_defaults(monkeypatch)
+    assert {(int(n), float(s)) for n, s in said} == {(ns.windows, ns.seconds)}, said
+    make = (REPO / 'Makefile').read_text(encoding='utf-8')
+    assert '$(PY) -m collab_joint_force.bench $(ARGS)' in make
