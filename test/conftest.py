@@ -61,9 +61,30 @@ def spin_future(executor: object, future: object, timeout: float = 5.0) -> objec
     return future.result()
 
 
+#: the team's real rosbag2 bags (recorded by rosbag2 itself), outside the repository
+ROSBAG2 = SHARED / 'fixtures' / 'rosbag2'
+ALL_ROSBAG2 = ('bag_with_topics_and_service_events', 'cdr_test', 'only_topics', 'talker')
+
+
+def in_ci() -> bool:
+    """CI is set (.ci/run exports CI=true): a test that cannot run there fails, never skips."""
+    return os.environ.get('CI', '').strip().lower() not in ('', '0', 'false', 'no')
+
+
 @pytest.fixture
-def shared_dir() -> pathlib.Path:
-    """../shared, or a skip that names what is missing."""
-    if not SHARED.is_dir():
-        pytest.skip(f'team shared folder {SHARED} is missing (needed for the rosbag2 fixtures)')
-    return SHARED
+def rosbag2() -> Callable[..., pathlib.Path]:
+    """``rosbag2(*names)``: the folder ../shared/fixtures/rosbag2 once every named bag is in it.
+
+    A clone of the repository alone has no ../shared: the test skips, naming each path it
+    needs; with CI set it fails instead. A ../shared that lacks one of them fails too.
+    """
+    def need(*names: str) -> pathlib.Path:
+        missing = [str(ROSBAG2 / n) for n in names if not (ROSBAG2 / n).exists()]
+        if missing:
+            why = (f'needs {", ".join(missing)}: the rosbag2 fixture bags of the team shared '
+                   f'folder {SHARED}, next to the repository')
+            if in_ci() or SHARED.is_dir():
+                pytest.fail(why + (' (CI is set)' if in_ci() else ''))
+            pytest.skip(why)
+        return ROSBAG2
+    return need

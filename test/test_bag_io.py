@@ -1,7 +1,7 @@
 """Bag files without ROS: layout, schema text, metadata.yaml v9, QoS, split, recover, reprocess.
 
 The format is ``docs/bags.md``; the real rosbag2 bags are the team's fixtures
-(``shared_dir`` fixture, skipped when absent).
+(``rosbag2`` fixture of conftest.py: skipped without ../shared, failing when CI is set).
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 import pathlib
 import shutil
-from typing import List, Tuple
+from typing import Callable, List, Tuple
 
 import numpy as np
 import pytest
@@ -42,8 +42,8 @@ QOS_TEXT = """- history: unknown
   avoid_ros_namespace_conventions: false"""
 
 
-def _fixture_file(shared: pathlib.Path, name: str) -> pathlib.Path:
-    return sorted((shared / 'fixtures' / 'rosbag2' / name).glob('*.mcap'))[0]
+def _fixture_file(root: pathlib.Path, name: str) -> pathlib.Path:
+    return sorted((root / name).glob('*.mcap'))[0]
 
 
 def _sections(text: str) -> Tuple[str, dict]:
@@ -56,12 +56,14 @@ def _sections(text: str) -> Tuple[str, dict]:
 
 
 # ------------------------------------------------------------------------------ schema text
-def test_schema_algorithm_reproduces_rosbag2_fixtures(shared_dir: pathlib.Path) -> None:
+def test_schema_algorithm_reproduces_rosbag2_fixtures(rosbag2: Callable) -> None:
     """Fed the .msg/.srv texts a rosbag2 bag embeds, we rebuild its schema byte for byte."""
     from mcap.reader import make_reader
+    names = ('cdr_test', 'only_topics', 'bag_with_topics_and_service_events')
+    root = rosbag2(*names)
     checked = 0
-    for name in ('cdr_test', 'only_topics', 'bag_with_topics_and_service_events'):
-        with open(_fixture_file(shared_dir, name), 'rb') as f:
+    for name in names:
+        with open(_fixture_file(root, name), 'rb') as f:
             schemas = make_reader(f).get_summary().schemas.values()
         for s in schemas:
             root, deps = _sections(s.data.decode())
@@ -78,10 +80,11 @@ def test_schema_algorithm_reproduces_rosbag2_fixtures(shared_dir: pathlib.Path) 
     assert checked >= 8
 
 
-def test_schema_text_of_installed_types_matches_fixtures(shared_dir: pathlib.Path) -> None:
+def test_schema_text_of_installed_types_matches_fixtures(rosbag2: Callable) -> None:
     """Same sections, same order; each section is the installed file (versions may differ)."""
     from mcap.reader import make_reader
-    with open(_fixture_file(shared_dir, 'only_topics'), 'rb') as f:
+    root = rosbag2('only_topics', 'talker')
+    with open(_fixture_file(root, 'only_topics'), 'rb') as f:
         summary = make_reader(f).get_summary()
     by_name = {s.name: s for s in summary.schemas.values()}
     for type_name in ('rcl_interfaces/msg/ParameterEvent', 'rcl_interfaces/msg/Log'):
@@ -98,7 +101,7 @@ def test_schema_text_of_installed_types_matches_fixtures(shared_dir: pathlib.Pat
         hashes = {c.topic: c.metadata['topic_type_hash'] for c in summary.channels.values()}
         topic = '/parameter_events' if 'Parameter' in type_name else '/rosout'
         assert msgdefs.type_hash(type_name) == hashes[topic]
-    with open(_fixture_file(shared_dir, 'talker'), 'rb') as f:
+    with open(_fixture_file(root, 'talker'), 'rb') as f:
         talker = {s.name: s for s in make_reader(f).get_summary().schemas.values()}
     assert msgdefs.definition('std_msgs/msg/String') == ('ros2msg',
                                                          talker['std_msgs/msg/String'].data)
@@ -149,9 +152,10 @@ def test_qos_serialization_and_adaptation() -> None:
     assert adapt_offer_to_recorded_offers([be, tl])['reliability'] == 'reliable'
 
 
-def test_fixture_metadata_parses(shared_dir: pathlib.Path) -> None:
+def test_fixture_metadata_parses(rosbag2: Callable) -> None:
+    root = rosbag2(*FIXTURES)
     for name in FIXTURES:
-        bag = Bag(str(shared_dir / 'fixtures' / 'rosbag2' / name / (
+        bag = Bag(str(root / name / (
             'only_topics.mcap' if name == 'only_topics' else '')))
         assert bag.metadata.message_count == sum(t.message_count for t in bag.topics.values())
         assert len(list(bag.messages())) == bag.metadata.message_count, name
@@ -342,8 +346,8 @@ def test_bad_inputs_give_one_line_naming_the_file(tmp_path: pathlib.Path,
     assert 'not an MCAP' in capsys.readouterr().err
 
 
-def test_info_on_fixtures(shared_dir: pathlib.Path, capsys: pytest.CaptureFixture) -> None:
-    assert tool_main(['info', str(shared_dir / 'fixtures/rosbag2/talker'), '--ros-args']) == 0
+def test_info_on_fixtures(rosbag2: Callable, capsys: pytest.CaptureFixture) -> None:
+    assert tool_main(['info', str(rosbag2('talker') / 'talker'), '--ros-args']) == 0
     out = capsys.readouterr().out
     assert 'Messages:          20' in out and 'std_msgs/msg/String' in out
 

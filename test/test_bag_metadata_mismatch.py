@@ -30,16 +30,10 @@ Msg = Tuple[str, int, bytes]
 
 
 @pytest.fixture
-def rosbag2_root(shared_dir: pathlib.Path) -> pathlib.Path:
-    """../shared/fixtures/rosbag2 with the four rosbag2 bags. Without ../shared at all: the
-    ``shared_dir`` skip (as every fixture test); ../shared without them: a failure naming what
-    lacks."""
-    root = shared_dir / 'fixtures' / 'rosbag2'
-    missing = [n for n in FIXTURES if not (root / n).is_dir()]
-    if missing:
-        pytest.fail(f'rosbag2 fixtures missing: {", ".join(str(root / n) for n in missing)} '
-                    f'(the team shared folder {shared_dir} must hold fixtures/rosbag2/)')
-    return root
+def rosbag2_root(rosbag2: Callable) -> pathlib.Path:
+    """../shared/fixtures/rosbag2 with the four rosbag2 bags (conftest's ``rosbag2``: a skip
+    naming them without ../shared, a failure when CI is set or ../shared lacks one)."""
+    return rosbag2(*FIXTURES)
 
 
 def _string(text: str) -> bytes:

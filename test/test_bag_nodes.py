@@ -13,11 +13,11 @@ import signal
 import subprocess
 import sys
 import time
-from typing import Dict, List
+from typing import Callable, Dict, List
 
 import pytest
 
-from conftest import spin_until
+from conftest import ALL_ROSBAG2, spin_until
 
 _N = itertools.count()
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -208,15 +208,14 @@ def test_reprocess_gives_the_live_estimate(context: object, executor: object,
     assert offline[:len(live)] == live and abs(live[-1] - 2.0) < 0.05
 
 
-def test_rosbag2_fixtures_play(context: object, executor: object, shared_dir: pathlib.Path
-                               ) -> None:
+def test_rosbag2_fixtures_play(context: object, executor: object, rosbag2: Callable) -> None:
     """Installed types arrive byte-identical, the others are skipped with a warning."""
     from rcl_interfaces.msg import Log, ParameterEvent
     from std_msgs.msg import String
     from collab_joint_force.bag import Bag
     from collab_joint_force.nodes.player import PlayerNode, remap_args
     ns = _ns()
-    root = shared_dir / 'fixtures' / 'rosbag2'
+    root = rosbag2(*ALL_ROSBAG2)
     remaps = [f'/{t}:={ns}/{t}' for t in ('rosout', 'parameter_events', 'topic')]
     probe = _Probe(context, ns, {'rosout': Log, 'parameter_events': ParameterEvent,
                                  'topic': String})

@@ -11,7 +11,7 @@ import os
 import pathlib
 import subprocess
 import sys
-from typing import List
+from typing import Callable, List
 
 import pytest
 
@@ -59,8 +59,7 @@ def _play(executor: object, args: List[str]) -> subprocess.CompletedProcess:
 @pytest.mark.parametrize('which', ['short', 'talker'])
 def test_waiting_subscriber_receives_every_message(context: object, executor: object,
                                                    tmp_path: pathlib.Path,
-                                                   shared_dir: pathlib.Path,
-                                                   which: str) -> None:
+                                                   rosbag2: Callable, which: str) -> None:
     from rclpy.node import Node
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
@@ -71,7 +70,7 @@ def test_waiting_subscriber_receives_every_message(context: object, executor: ob
         want = _short_bag(uri, f'{ns}/chatter')
         args = [str(uri)]
     else:
-        uri = shared_dir / 'fixtures' / 'rosbag2' / 'talker'
+        uri = rosbag2('talker') / 'talker'
         want = [m.data for m in Bag(str(uri)).messages(['/topic'])]
         args = [str(uri), '--topics', '/topic', '--remap', f'/topic:={ns}/chatter']
     assert len(want) >= 10

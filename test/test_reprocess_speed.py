@@ -32,6 +32,7 @@ from collab_joint_force.bag.tool import main as tool_main
 from collab_joint_force.core.contact import ContactParams
 from collab_joint_force.core.dynamics import SingleJoint, TwoLinkPlanar
 from collab_joint_force.core.observer import MomentumObserver, ObserverParams, STATUSES
+from conftest import ALL_ROSBAG2
 
 T0 = 1_797_285_062_589_468_135
 JS = 'sensor_msgs/msg/JointState'
@@ -268,9 +269,9 @@ def test_read_runs_equals_bag_messages(tmp_path: pathlib.Path) -> None:
         assert _stream(bag, topics, True) == _stream(bag, topics, False), path
 
 
-def test_read_runs_on_real_rosbag2_bags(shared_dir: pathlib.Path) -> None:
+def test_read_runs_on_real_rosbag2_bags(rosbag2: Callable) -> None:
     """rosbag2's own files (one zstd-compressed) read the fast way, identically."""
-    root = shared_dir / 'fixtures' / 'rosbag2'
+    root = rosbag2(*ALL_ROSBAG2)
     for name in ('talker', 'only_topics/only_topics.mcap', 'cdr_test',
                  'bag_with_topics_and_service_events'):
         bag = Bag(str(root / name))
