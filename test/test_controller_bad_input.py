@@ -120,7 +120,7 @@ def test_stamps_zero_repeated_backwards_and_jumps(context: object, executor: obj
     0.5 s here: the test waits 0.2 s after each message, which the 10 ms default would take
     for stale joint states."""
     from std_msgs.msg import Bool, Float64MultiArray
-    from collab_joint_force.core.impedance_safety import PHASE_CONTACT
+    from collab_joint_force.core.impedance_status import PHASE_CONTACT
     ctl, rig = _setup(context, executor, watchdog_timeout=0.5)
     rig.q = 0.1
     rig.run(executor, 10)
