@@ -52,6 +52,7 @@ class ControlCycle:
         self._et_last_ns = -1
         self._t_prev: Optional[float] = None
         self.q_ref: Optional[np.ndarray] = None
+        self.started = False    # the first joint state has reset the core
         self.fd = np.zeros(self.n)
         self._fd_time = -math.inf
         self.contact_flags = np.zeros(self.n, dtype=bool)   # per joint: the core's shape
@@ -64,9 +65,12 @@ class ControlCycle:
     # ---------------------------------------------------------------- inputs
     def joint_state(self, key: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
         """A valid joint state stamped ``key`` [ns] (``t`` [s])."""
-        if self.q_ref is None:
-            self.q_ref = q.copy()
+        if not self.started:
+            # the core starts where the joint is, even when a reference came first
+            self.started = True
             self.core.reset(q)
+            if self.q_ref is None:
+                self.q_ref = q.copy()
         self._js[key] = (t, q, qd)
         if len(self._js) > 8:
             del self._js[next(iter(self._js))]

@@ -173,7 +173,7 @@ class ImpedanceControllerNode(Node):
         nothing to command from (the drive's servo keeps holding the last command), and a
         command sent on a wall timer would advance a lockstep simulation out of turn. Off on
         simulated time, where a slow wall clock says nothing about the inputs."""
-        if self.cyc.q_ref is None or self.get_parameter('use_sim_time').value:
+        if not self.cyc.started or self.get_parameter('use_sim_time').value:
             return  # on simulated time staleness is judged on stamps only
         if time.monotonic() - self._js_wall > self.params['watchdog_timeout'] * 2 + 0.05:
             if not self.cyc.stale:
