@@ -89,7 +89,7 @@ def test_bad_joint_states_refused_counted_and_reported(context: object,
     # good input that follows is served (after resume_settle, 0.3 s: the joint states were
     # missed long enough for the watchdog), commands finite and where they were
     rig.run(executor, 200)
-    assert ctl._stale == '' and ctl.cycles >= cycles0 + 20, (ctl._stale, ctl.cycles)
+    assert not rig.stale(executor) and ctl.cycles >= cycles0 + 20, ctl.cycles
     assert all(math.isfinite(v) for c in rig.cmds for v in c)
     assert abs(rig.cmds[-1][0] - 0.1) < 1e-6
 

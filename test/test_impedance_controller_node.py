@@ -47,6 +47,17 @@ class _Rig:
             self.et.publish(fill_joint_state(JointState(), self.t, ['joint1'], [], [],
                                              [tau_ext]))
 
+    def stale(self, executor: object) -> bool:
+        """The ``stale`` field of the controller's ~/status for the last joint state sent."""
+        from collab_joint_force.conversions import stamp_to_sec
+
+        def arrived() -> bool:
+            return bool(self.status) and abs(stamp_to_sec(self.status[-1].header.stamp)
+                                             - self.t) < 1e-6
+        assert spin_until(executor, arrived, timeout=5.0), 'no status for the last cycle'
+        st = self.status[-1]
+        return st.position[st.name.index('joint1/stale')] == 1.0
+
     def run(self, executor: object, n: int, tau_ext: float = 0.0,
             with_estimate: bool = True) -> None:
         start = len(self.cmds)
@@ -89,9 +100,8 @@ def test_free_motion_holds_start_and_watchdog_holds(context: object, executor: o
     n0 = len(rig.cmds)
     rig.run(executor, 10, with_estimate=False)
     assert len(rig.cmds) > n0, 'no command while the estimate is stale'
-    assert ctl.holds >= 1 and ctl._stale == 'external_torque stale'
+    assert ctl.holds >= 1 and rig.stale(executor)
     stale_idx = rig.status[-1].name.index('joint1/stale')
-    assert spin_until(executor, lambda: rig.status[-1].position[stale_idx] == 1.0, timeout=2.0)
     # the hold came within 3 cycles of the estimate going stale (10 ms watchdog)
     from collab_joint_force.conversions import stamp_to_sec
     first = next(st for st in rig.status if st.position[stale_idx] == 1.0)
@@ -102,17 +112,18 @@ def test_free_motion_holds_start_and_watchdog_holds(context: object, executor: o
     # observer): it resumes at once
     cycles = ctl.cycles
     rig.run(executor, 5)
-    assert ctl._stale == '' and ctl.cycles >= cycles + 3, 'a short gap did not resume at once'
+    assert not rig.stale(executor) and ctl.cycles >= cycles + 3, \
+        'a short gap did not resume at once'
     # silent for 0.2 s (an observer restart): back, it keeps holding for resume_settle
     # (0.3 s) so the restarted observer settles
     rig.run(executor, 100, with_estimate=False)
-    assert ctl._stale == 'external_torque stale'
+    assert rig.stale(executor)
     t_back = rig.t + 0.002
     for _ in range(400):
         rig.run(executor, 1)
-        if not ctl._stale:
+        if not rig.stale(executor):
             break
-    assert ctl._stale == '', 'never resumed'
+    assert not rig.stale(executor), 'never resumed'
     assert rig.t - t_back >= 0.3 - 1e-9, f'resumed {rig.t - t_back:.3f} s after the return'
     assert abs(rig.cmds[-1][0] - 0.1) < 1e-6, 'no jump on resume'
 
@@ -125,10 +136,10 @@ def test_bad_desired_force_rejected_and_never_nan(context: object, executor: obj
         rig.fd.publish(Float64MultiArray(data=bad))
         rig.run(executor, 2)
     assert ctl._bad.count >= 4
-    assert float(ctl._fd[0]) == 0.0
+    assert float(ctl.cyc.fd[0]) == 0.0
     rig.fd.publish(Float64MultiArray(data=[1e6]))
     rig.run(executor, 2)
-    assert float(ctl._fd[0]) == ctl.params['fd_max'], 'beyond fd_max is clamped'
+    assert float(ctl.cyc.fd[0]) == ctl.params['fd_max'], 'beyond fd_max is clamped'
     assert all(math.isfinite(v) for c in rig.cmds for v in c)
 
 

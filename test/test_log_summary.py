@@ -37,7 +37,7 @@ def test_controller_holds_one_line_then_a_summary(context: object, executor: obj
     for _ in range(5):                    # five short observer stalls, each a hold and resume
         rig.run(executor, 10, with_estimate=False)
         rig.run(executor, 5)
-        assert ctl._stale == ''
+        assert not rig.stale(executor)
     assert log.lines == ['holding position: external_torque stale']
     ctl._holds.window = 0.0               # the window is over
     diags: list = []

@@ -153,20 +153,12 @@ class ImpedanceControllerNode(Node):
 
     # ---------------------------------------------------------------- the cycle state
     @property
-    def _stale(self) -> str:
-        return self.cyc.stale
-
-    @property
     def holds(self) -> int:
         return self.cyc.holds
 
     @property
     def cycles(self) -> int:
         return self.cyc.cycles
-
-    @property
-    def _fd(self) -> np.ndarray:
-        return self.cyc.fd
 
     def _on_watchdog(self) -> None:
         """Wall-time check of joint_states: report only. Without joint states there is
@@ -218,7 +210,7 @@ class ImpedanceControllerNode(Node):
     def _publish_diagnostics(self) -> None:
         folded = self._holds.summary(time.monotonic())
         if folded:
-            state = f'holding position: {self._stale}' if self._stale else 'running'
+            state = f'holding position: {self.cyc.stale}' if self.cyc.stale else 'running'
             self.get_logger().warning(f'holds: {folded}; now {state}')
         st = self.core.last_status
         osc = self.core.osc_events
@@ -228,9 +220,9 @@ class ImpedanceControllerNode(Node):
                 'force oscillation: the stiffness estimate was low, raised to '
                 f'{[round(float(k)) for k in self.core.k_env]} N/m')
         gave = [n for n, p in zip(self.params['joint_names'], st.phase) if p == PHASE_HOLD]
-        level = 2 if self._stale or gave else (1 if self._bad.count else 0)
-        if self._stale:
-            message = f'holding: {self._stale}'
+        level = 2 if self.cyc.stale or gave else (1 if self._bad.count else 0)
+        if self.cyc.stale:
+            message = f'holding: {self.cyc.stale}'
         elif gave:
             message = (f'gave up on {gave}: |Fd - F| above ef_max for ef_max_time; backed '
                        'off to F <= Fd and holding until restarted')
