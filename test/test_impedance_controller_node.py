@@ -226,37 +226,14 @@ def test_refuses_unstable_startup(context: object) -> None:
         _controller(context, B=1000.0)
 
 
-def test_closed_loop_tracks_force_on_sim_joint(context: object, executor: object) -> None:
+def test_closed_loop_tracks_force_on_sim_joint(closed_loop: object) -> None:
     """Bridge (lockstep) + observer + controller: 2.9 Nm on a 10000 N/m surface, Kv x5 off."""
-    from std_msgs.msg import Float64MultiArray
-    from collab_joint_force.nodes.impedance_controller import ImpedanceControllerNode
-    from collab_joint_force.nodes.observer import ObserverNode
-    from collab_joint_force.nodes.sim_bridge import SimBridge
-    from collab_joint_force import qos
-    from rclpy.node import Node
-    bridge = SimBridge(context=context, parameter_overrides=_params(
-        mode='lockstep', surface_position=0.02, surface_stiffness=10000.0))
-    obs = ObserverNode(context=context, parameter_overrides=_params(use_sim_time=True))
-    ctl = ImpedanceControllerNode(context=context, parameter_overrides=_params(
-        use_sim_time=True, Kv=2000.0))
-    driver = Node('fd_driver', context=context)
-    fd_pub = driver.create_publisher(Float64MultiArray, 'desired_force', qos.CONTROL_PUB)
-    ref_pub = driver.create_publisher(Float64MultiArray, 'reference_position', qos.CONTROL_PUB)
-    for n in (bridge, obs, ctl, driver):
-        executor.add_node(n)
+    loop = closed_loop(controller=dict(Kv=2000.0))
     forces = []
-    last = [-1]
 
-    def step() -> bool:
-        t = bridge.plant.t
-        if bridge.steps == last[0]:
-            return False
-        last[0] = bridge.steps
-        fd_pub.publish(Float64MultiArray(data=[2.9 if t > 0.3 else 0.0]))
-        ref_pub.publish(Float64MultiArray(data=[min(0.01 * t, 0.03)]))
+    def record(t: float) -> None:
         if t > 2.5:
-            forces.append(bridge.plant.truth().contact_force)
-        return t >= 3.0
-    assert spin_until(executor, step, timeout=60.0), f'sim reached {bridge.plant.t:.3f} s'
+            forces.append(loop.bridge.plant.truth().contact_force)
+    loop.drive(3.0, lambda t: 2.9 if t > 0.3 else 0.0, lambda t: min(0.01 * t, 0.03), record)
     mean_err = sum(abs(2.9 - f) for f in forces) / len(forces)
     assert mean_err < 0.05, f'mean |ef| {mean_err:.4f} Nm over the last 0.5 s'

@@ -503,44 +503,21 @@ def _offline_equals_live(live: pathlib.Path, tmp: pathlib.Path, ns: str,
 
 
 def test_controller_stage_equals_the_live_closed_loop(context: object, executor: object,
+                                                      closed_loop: Any,
                                                       tmp_path: pathlib.Path) -> None:
     """Bridge (lockstep) + observer + controller recorded in-process, desired force lost
     for a while (timeout): offline commands and status == live, byte for byte."""
-    from rclpy.node import Node
-    from std_msgs.msg import Float64MultiArray
-    from collab_joint_force import qos
-    from collab_joint_force.nodes.impedance_controller import ImpedanceControllerNode
-    from collab_joint_force.nodes.observer import ObserverNode
-    from collab_joint_force.nodes.sim_bridge import SimBridge
     from conftest import spin_until
     ns = f'/reprocess_{os.getpid()}_{next(_N)}'
     ctl_params = dict(Kv=2000.0, desired_force_timeout=0.1)
-    bridge = SimBridge(namespace=ns, context=context, parameter_overrides=_params(
-        mode='lockstep', surface_position=0.02, surface_stiffness=10000.0))
-    obs = ObserverNode(namespace=ns, context=context, parameter_overrides=_params(
-        use_sim_time=True))
-    ctl = ImpedanceControllerNode(namespace=ns, context=context, parameter_overrides=_params(
-        use_sim_time=True, **ctl_params))
-    driver = Node('fd_driver', namespace=ns, context=context)
-    fd_pub = driver.create_publisher(Float64MultiArray, 'desired_force', qos.CONTROL_PUB)
-    ref_pub = driver.create_publisher(Float64MultiArray, 'reference_position', qos.CONTROL_PUB)
+    loop = closed_loop(namespace=ns, controller=ctl_params, spin=False)
     rec, *_ = _sim_recorder(context, executor, ns, tmp_path / 'live', CONTROLLER_TOPICS, 7,
-                            (obs, ctl, driver))
-    assert spin_until(executor, lambda: bridge.js_pub.get_subscription_count() >= 3, 5.0)
-    executor.add_node(bridge)          # starts stepping once everything listens
-    last = [-1]
-
-    def step() -> bool:
-        t = bridge.plant.t
-        if bridge.steps == last[0]:
-            return False
-        last[0] = bridge.steps
-        if not 1.2 < t < 1.5:
-            fd_pub.publish(Float64MultiArray(data=[2.9 if t > 0.3 else 0.0]))
-        ref_pub.publish(Float64MultiArray(data=[min(0.01 * t, 0.03)]))
-        return t >= 2.0
-    assert spin_until(executor, step, timeout=90.0), f'sim reached {bridge.plant.t:.3f} s'
-    executor.remove_node(bridge)
+                            (loop.obs, loop.ctl, loop.driver))
+    assert spin_until(executor, lambda: loop.bridge.js_pub.get_subscription_count() >= 3, 5.0)
+    loop.start()                       # starts stepping once everything listens
+    loop.drive(2.0, lambda t: None if 1.2 < t < 1.5 else (2.9 if t > 0.3 else 0.0),
+               lambda t: min(0.01 * t, 0.03), timeout=90.0)
+    loop.stop()
     spin_until(executor, lambda: False, 0.3)
     rec.close()
     status = [cdr.decode_joint_state(d) for d in
@@ -551,8 +528,6 @@ def test_controller_stage_equals_the_live_closed_loop(context: object, executor:
     _offline_equals_live(tmp_path / 'live', tmp_path, ns,
                          {f'impedance_controller.{k}': v for k, v in ctl_params.items()},
                          (['controller'], ['observer', 'controller']))
-    for n in (bridge, obs, ctl, driver):
-        n.destroy_node()
 
 
 def test_controller_stage_follows_the_node_rules(context: object, executor: object,

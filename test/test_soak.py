@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from typing import Dict, List
+from typing import Any, Dict, List
 
 import numpy as np
 import pytest
@@ -130,29 +130,19 @@ class Plan:
         return 0 <= k < len(FORCES) and FORCES[k] != 'sine' and u - k * STEP >= STEP - 3.0
 
 
-def test_soak(context: object, executor: object) -> None:
+def test_soak(closed_loop: Any) -> None:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
-    from collab_joint_force import qos
     from collab_joint_force.core.impedance_status import PHASE_HOLD
-    from collab_joint_force.nodes.impedance_controller import ImpedanceControllerNode
-    from collab_joint_force.nodes.observer import ObserverNode
-    from collab_joint_force.nodes.sim_bridge import SimBridge
 
     total = MINUTES * 60.0
     plan = Plan(total)
     n_total = int(round(total / PERIOD))
     pos0, k0, _ = SURFACES[0]
-    bridge = SimBridge(context=context, parameter_overrides=_params(
-        mode='lockstep', surface_position=pos0, surface_stiffness=k0))
-    obs = ObserverNode(context=context, parameter_overrides=_params(use_sim_time=True))
-    ctl = ImpedanceControllerNode(context=context, parameter_overrides=_params(
-        use_sim_time=True, Kv=2000.0))
-    driver = Node('soak_driver', context=context)
-    fd_pub = driver.create_publisher(Float64MultiArray, 'desired_force', qos.CONTROL_PUB)
-    ref_pub = driver.create_publisher(Float64MultiArray, 'reference_position', qos.CONTROL_PUB)
-    for n in (bridge, obs, ctl, driver):
-        executor.add_node(n)
+    loop = closed_loop(bridge=dict(surface_position=pos0, surface_stiffness=k0),
+                       controller=dict(Kv=2000.0))
+    bridge, obs, ctl, executor = loop.bridge, loop.obs, loop.ctl, loop.executor
+    fd_pub, ref_pub = loop.fd_pub, loop.ref_pub
 
     # the test's own buffers: allocated and touched now, so they do not count as growth
     wall = np.ones(n_total + 1, dtype=np.float32)
