@@ -296,6 +296,26 @@ def test_a_stamp_jump_in_contact_is_integrated_as_dt_max():
     assert 0.0 < q_jump[0] - q_before < 0.1 * ctl.cfg.step_max, q_jump[0] - q_before
 
 
+def test_hold_while_moving_resumes_from_rest_at_the_held_command():
+    """A watchdog hold 20 ms after an Fd step (the command moving) keeps the command and
+    zeroes the admittance velocity: the first cycle after it starts from rest (23 % of
+    the step before the hold here; kept, the old velocity gives 115 %)."""
+    ctl = make(10000.0)
+    loop = Loop(10000.0, noise=0.0)
+    ctl.reset([loop.q])
+    t, f, q_cmd = run(ctl, loop, 1.52, lambda t: 1.0 if t < 1.5 else 2.0, approach())
+    moving = q_cmd[-1] - q_cmd[-2]
+    q_held = ctl.q_out.copy()
+    for _ in range(5):
+        q, st = ctl.hold('external_torque stale')
+        assert np.array_equal(q, q_held) and st.held.all()
+        assert st.rejected == ('external_torque stale',)
+    q_next, _ = ctl.step(DT, [loop.q], [loop.v], [loop.y], [loop.flag], [2.0],
+                         [approach()(1.53)])
+    resumed = q_next[0] - q_held[0]
+    assert moving > 1e-6 and abs(resumed) < 0.5 * moving, (moving, resumed)
+
+
 def test_check_params_rejects_unstable_with_the_limit_named():
     ok = ImpedanceConfig()
     assert check_params(ok, 0.002) == []
