@@ -113,6 +113,17 @@ class ControlCycle:
             q = np.clip(q, lo, hi)
         self.q_ref = q
 
+    def inputs_stale(self, reason: str) -> None:
+        """An input is stale by the caller's own check (the node's wall-time watchdog on
+        joint_states): cycles hold from now on, as after :meth:`hold` (which calls this),
+        and the gap that decides the resume runs from the newest estimate in both cases;
+        nothing is published here."""
+        if not self.stale:
+            self._gap_from_ns = self._et_last_ns
+        if reason != self.stale:
+            self._resume_ns = None
+        self.stale = reason
+
     # ---------------------------------------------------------------- the cycle
     def _cycle(self, key: int) -> None:
         t, q, qd = self._js.pop(key)
@@ -151,10 +162,7 @@ class ControlCycle:
         """Hold the last safe command because of ``reason`` and publish it."""
         if not self.stale:
             self.transition('warning', f'holding position: {reason}')
-            self._gap_from_ns = self._et_last_ns    # the gap runs from the last estimate
-        if reason != self.stale:
-            self._resume_ns = None
-        self.stale = reason
+        self.inputs_stale(reason)
         self.holds += 1
         q_cmd, status = self.core.hold(reason)
         self.publish(q_cmd, status, key)

@@ -60,10 +60,10 @@ def test_schema_algorithm_reproduces_rosbag2_fixtures(rosbag2: Callable) -> None
     """Fed the .msg/.srv texts a rosbag2 bag embeds, we rebuild its schema byte for byte."""
     from mcap.reader import make_reader
     names = ('cdr_test', 'only_topics', 'bag_with_topics_and_service_events')
-    root = rosbag2(*names)
+    bags = rosbag2(*names)
     checked = 0
     for name in names:
-        with open(_fixture_file(root, name), 'rb') as f:
+        with open(_fixture_file(bags, name), 'rb') as f:
             schemas = make_reader(f).get_summary().schemas.values()
         for s in schemas:
             root, deps = _sections(s.data.decode())
@@ -83,8 +83,8 @@ def test_schema_algorithm_reproduces_rosbag2_fixtures(rosbag2: Callable) -> None
 def test_schema_text_of_installed_types_matches_fixtures(rosbag2: Callable) -> None:
     """Same sections, same order; each section is the installed file (versions may differ)."""
     from mcap.reader import make_reader
-    root = rosbag2('only_topics', 'talker')
-    with open(_fixture_file(root, 'only_topics'), 'rb') as f:
+    bags = rosbag2('only_topics', 'talker')
+    with open(_fixture_file(bags, 'only_topics'), 'rb') as f:
         summary = make_reader(f).get_summary()
     by_name = {s.name: s for s in summary.schemas.values()}
     for type_name in ('rcl_interfaces/msg/ParameterEvent', 'rcl_interfaces/msg/Log'):
@@ -101,7 +101,7 @@ def test_schema_text_of_installed_types_matches_fixtures(rosbag2: Callable) -> N
         hashes = {c.topic: c.metadata['topic_type_hash'] for c in summary.channels.values()}
         topic = '/parameter_events' if 'Parameter' in type_name else '/rosout'
         assert msgdefs.type_hash(type_name) == hashes[topic]
-    with open(_fixture_file(root, 'talker'), 'rb') as f:
+    with open(_fixture_file(bags, 'talker'), 'rb') as f:
         talker = {s.name: s for s in make_reader(f).get_summary().schemas.values()}
     assert msgdefs.definition('std_msgs/msg/String') == ('ros2msg',
                                                          talker['std_msgs/msg/String'].data)

@@ -346,3 +346,27 @@ def test_runtime_parameter_changes_apply_at_use() -> None:
     rig.cyc.desired_force(np.array([3.0]))
     rig.pair(T0 + P)
     assert rig.core.steps()[-1][6][0] == 1.0
+
+
+def test_a_callers_own_staleness_counts_the_gap_from_the_last_estimate() -> None:
+    """The node's wall-time watchdog (no joint state for a while: a stalled machine, a
+    stalled bridge) marks the inputs stale itself; the resume rule is the same as after a
+    hold: estimates that never paused resume at once. (Set directly, the gap ran from
+    wherever an earlier hold had left it, from stamp -1 before any: 0.3 s of holding.)"""
+    rig = Rig()
+    for k in range(5):
+        rig.pair(T0 + k * P)
+    n_out = len(rig.out)
+    rig.cyc.inputs_stale('joint_states stale')
+    assert rig.cyc.stale == 'joint_states stale' and len(rig.out) == n_out
+    rig.pair(T0 + 5 * P)
+    assert rig.cyc.stale == '' and rig.status() == 'stepped'
+    assert rig.transitions == [('info', 'inputs back after: joint_states stale; resuming')]
+
+
+def test_stale_before_any_estimate_settles_first() -> None:
+    rig = Rig()
+    rig.js(T0)
+    rig.cyc.inputs_stale('joint_states stale')
+    rig.pair(T0 + P)
+    assert rig.cyc.stale == 'joint_states stale' and rig.status() == 'held'

@@ -118,10 +118,11 @@ def test_stamps_zero_repeated_backwards_and_jumps(context: object, executor: obj
     (20 ms): the command moves by about ten 2 ms cycles' worth, far below the rate limit
     (integrated over 5 s, the admittance would hit the limiter: step_max). The watchdog is
     0.5 s here: the test waits 0.2 s after each message, which the 10 ms default would take
-    for stale joint states."""
+    for stale joint states; and the desired force never times out (2 s of wall time by
+    default: a loaded machine takes that long to get to the jump)."""
     from std_msgs.msg import Bool, Float64MultiArray
     from collab_joint_force.core.impedance_status import PHASE_CONTACT
-    ctl, rig = _setup(context, executor, watchdog_timeout=0.5)
+    ctl, rig = _setup(context, executor, watchdog_timeout=0.5, desired_force_timeout=1000.0)
     rig.q = 0.1
     rig.run(executor, 10)
     # pressed: the observer flags contact and reads 1 Nm (tau_ext = -1 on side +1), Fd = 2 Nm

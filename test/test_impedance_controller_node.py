@@ -178,10 +178,11 @@ def test_parameters_runtime_and_envelope(context: object, executor: object) -> N
     the command's velocity continues, its step within half the cycle's before. The change
     alters the next acceleration (15-23 % of a step here: the rig's force does not follow
     the command, so the error terms are large); zeroing the admittance velocity on a change
-    takes 77-116 %. The envelope is read-only."""
+    takes 77-116 %. The envelope is read-only. (The desired force never times out here: a
+    loaded machine may take its 2 s default between two desired forces.)"""
     from rclpy.node import Node
     from rclpy.parameter_client import AsyncParameterClient
-    ctl, rig = _setup(context, executor)
+    ctl, rig = _setup(context, executor, desired_force_timeout=1000.0)
     client_node = Node('ctl_param_client', context=context)
     executor.add_node(client_node)
     client = AsyncParameterClient(client_node, 'impedance_controller')

@@ -170,7 +170,7 @@ class ImpedanceControllerNode(Node):
         if time.monotonic() - self._js_wall > self.params['watchdog_timeout'] * 2 + 0.05:
             if not self.cyc.stale:
                 self.get_logger().warning('joint_states stale: holding the last command')
-            self.cyc.stale = 'joint_states stale'
+            self.cyc.inputs_stale('joint_states stale')
 
     def _publish(self, q_cmd: np.ndarray, status: Any, t_stamp_ns: Optional[int]) -> None:
         self._cmd.data = q_cmd.tolist()
