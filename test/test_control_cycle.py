@@ -13,11 +13,15 @@ import numpy as np
 import pytest
 
 from collab_joint_force.control_cycle import ControlCycle
+from collab_joint_force.schemas.impedance_controller import SCHEMA
 
 T0 = 1_000 * 10 ** 9          # stamps [ns]
 P = 2_000_000                 # 2 ms
-PARAMS = {'watchdog_timeout': 0.01, 'desired_force_timeout': 2.0, 'fd_max': 20.0,
-          'q_min': -1.0, 'q_max': 1.0, 'restart_gap': 0.1, 'resume_settle': 0.3}
+#: the node's defaults (collision reactions included: with the small estimates here they
+#: never act), the rules' own stated; q limits narrowed to see the clipping
+PARAMS = dict({p.name: p.default for p in SCHEMA},
+              **{'watchdog_timeout': 0.01, 'desired_force_timeout': 2.0, 'fd_max': 20.0,
+                 'q_min': -1.0, 'q_max': 1.0, 'restart_gap': 0.1, 'resume_settle': 0.3})
 
 
 class FakeCore:

@@ -2,11 +2,19 @@
 
 Subscribes ``joint_states`` (sensor_msgs/JointState), ``external_torque`` (the observer's
 JointState, effort = estimated external torque), ``contact`` (std_msgs/Bool), ``desired_force``
-(std_msgs/Float64MultiArray, Nm per joint, the paper's Fd) and the optional
+(std_msgs/Float64MultiArray, Nm per joint, the paper's Fd), the optional
 ``reference_position`` (std_msgs/Float64MultiArray, the free-motion trajectory qd; without it qd
-holds the position at start). Publishes ``position_command`` (std_msgs/Float64MultiArray),
+holds the position at start) and ``collision`` (the observer's sensor_msgs/JointState named
+vector ``<joint>/active``, ``<joint>/residual``, ``<joint>/threshold``, ``<joint>/expected``;
+the graded reaction ``collision_reaction`` and the hard limits ``force_max``,
+``contact_speed_max``: :mod:`collab_joint_force.core.reactions`). Service ``~/reset``
+(std_srvs/Trigger): leave the ``collided`` state (any state) for free motion at the last
+command, without a jump. Publishes ``position_command`` (std_msgs/Float64MultiArray),
 ``~/status`` (sensor_msgs/JointState as a named vector: ``name`` = ``<joint>/<field>`` for
-:data:`STATUS_FIELDS`, ``position`` the values, stamp = the joint state's) and ``/diagnostics``.
+:data:`STATUS_FIELDS`, ``position`` the values, stamp = the joint state's), ``expected_torque``
+(sensor_msgs/JointState: stamp = the joint state's of the cycle, ``effort`` = the external
+torque the law expects the observer to report, :mod:`collab_joint_force.core.impedance_expect`;
+the observer's collision residual subtracts it) and ``/diagnostics``.
 
 It runs on the stamps of its inputs: one cycle per joint state, taken when the observer's
 estimate for that same stamp has arrived (an exact-time pair), so a lockstep simulation is
@@ -16,8 +24,9 @@ time, the command holds the last safe position and the status says why; it resum
 A ``desired_force`` older than ``desired_force_timeout`` is replaced by zero, which the law ramps
 out rather than steps.
 
-The law is :mod:`collab_joint_force.core.impedance`; this node only declares parameters,
-converts messages and publishes.
+The law is :mod:`collab_joint_force.core.impedance`, the parameters
+:mod:`collab_joint_force.schemas.impedance_controller`; this node only declares them, converts
+messages and publishes.
 """
 
 from __future__ import annotations
@@ -32,19 +41,21 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
+from std_srvs.srv import Trigger
 
 from collab_joint_force import qos
 from collab_joint_force.control_cycle import ControlCycle, status_table
-from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
-                                            decode_joint_state, estimate_array, float_array,
-                                            joint_state_arrays, stamp_key)
+from collab_joint_force.conversions import (
+    collision_arrays, DECODERS, decode_joint_state, estimate_array, float_array, JointMatcher,
+    joint_state_arrays, MessageError, stamp_key)
 from collab_joint_force.core.impedance import ImpedanceController
 from collab_joint_force.core.impedance_status import PHASE_HOLD, PHASE_NAMES
+from collab_joint_force.core.reactions import STATES
 from collab_joint_force.nodes.runtime import (diagnostic_array, LOG_WINDOW, Recurring, run,
                                               Throttle)
 from collab_joint_force.params import Config, NodeParameters
-from collab_joint_force.schemas.impedance_controller import (law_config, SCHEMA,
-                                                             STATUS_FIELDS, validate)
+from collab_joint_force.schemas.impedance_controller import (law_config, REACTION_PARAMS,
+                                                             SCHEMA, STATUS_FIELDS, validate)
 
 
 class ImpedanceControllerNode(Node):
@@ -79,6 +90,10 @@ class ImpedanceControllerNode(Node):
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'position_command',
                                              qos.CONTROL_PUB)
         self.status_pub = self.create_publisher(JointState, '~/status', qos.STATE)
+        self._expected = JointState()
+        self._expected.name = list(names)
+        self.expected_pub = self.create_publisher(JointState, 'expected_torque',
+                                                  qos.CONTROL_PUB)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
         # raw: the callbacks get the CDR bytes and decode them (conversions.DECODERS)
         raw = decode == 'cdr'
@@ -91,6 +106,9 @@ class ImpedanceControllerNode(Node):
                                  qos.CONTROL_SUB)
         self.create_subscription(Float64MultiArray, 'reference_position', self._on_reference,
                                  qos.CONTROL_SUB)
+        self.create_subscription(JointState, 'collision', self._on_collision, qos.STATE)
+        self._joints = names
+        self.create_service(Trigger, '~/reset', self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(max(cfg['watchdog_timeout'], 0.005), self._on_watchdog, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
@@ -103,6 +121,8 @@ class ImpedanceControllerNode(Node):
                                             cfg['surface_side'])
             return
         reasons = self.core.set_config(law)
+        if any(k in changed for k in REACTION_PARAMS):
+            reasons += self.cyc.configure()
         if reasons:  # validated before; a core refusal here is a bug worth shouting about
             self.get_logger().error('controller refused validated parameters: '
                                     + '; '.join(reasons))
@@ -151,6 +171,23 @@ class ImpedanceControllerNode(Node):
             return
         self.cyc.reference(q)
 
+    def _on_collision(self, msg: JointState) -> None:
+        """The observer's ``collision`` named vector: ``<joint>/active`` and
+        ``<joint>/residual`` of each controlled joint (others ignored)."""
+        try:
+            active, residual = collision_arrays(msg, self._joints)
+        except MessageError as exc:
+            self._reject(f'collision: {exc}')
+            return
+        self.cyc.collision(stamp_key(msg.header.stamp), active, residual)
+
+    def _on_reset(self, _request: Trigger.Request,
+                  response: Trigger.Response) -> Trigger.Response:
+        was = self.cyc.reset()
+        response.success = True
+        response.message = f'reset from {was}: free motion at the last command'
+        return response
+
     # ---------------------------------------------------------------- the cycle state
     @property
     def holds(self) -> int:
@@ -173,14 +210,22 @@ class ImpedanceControllerNode(Node):
             self.cyc.inputs_stale('joint_states stale')
 
     def _publish(self, q_cmd: np.ndarray, status: Any, t_stamp_ns: Optional[int]) -> None:
-        self._cmd.data = q_cmd.tolist()
-        self.cmd_pub.publish(self._cmd)
         st = self._status
         if t_stamp_ns is not None:
             st.header.stamp.sec, st.header.stamp.nanosec = divmod(t_stamp_ns, 1_000_000_000)
+            # before the command: in lockstep the command makes the next joint state, and
+            # the observer must hold this expectation when that one arrives
+            ex = self._expected
+            ex.header.stamp.sec, ex.header.stamp.nanosec = st.header.stamp.sec, \
+                st.header.stamp.nanosec
+            ex.effort = status.expected.tolist()
+            self.expected_pub.publish(ex)
+        self._cmd.data = q_cmd.tolist()
+        self.cmd_pub.publish(self._cmd)
         if not self.status_pub.get_subscription_count():
             return   # nobody listens (volatile: nobody could later): 1 us, not 20
-        st.position = status_table(status, bool(self.cyc.stale), self.n).tolist()
+        st.position = status_table(status, bool(self.cyc.stale), self.n,
+                                   self.cyc.reactions).tolist()
         self.status_pub.publish(st)
 
     def _reject(self, reason: str) -> None:
@@ -194,6 +239,9 @@ class ImpedanceControllerNode(Node):
         line by the diagnostics timer (an rclpy log call costs 0.3-1.6 ms, several cycles,
         when inputs flap; the diagnostics count every hold)."""
         now = time.monotonic()
+        if text.startswith(('collision', 'reset from', 'force_limit', 'speed_limit')):
+            self._log_reaction(level, text)   # rare, each told in full
+            return
         if level == 'info':   # one severity per call site: rclpy raises otherwise
             if self._hold_since is not None:
                 self._holds.length(now - self._hold_since)
@@ -206,6 +254,15 @@ class ImpedanceControllerNode(Node):
             self._hold_logged = self._holds.occur(now)
             if self._hold_logged:
                 self.get_logger().warning(text)
+
+    def _log_reaction(self, level: str, text: str) -> None:
+        log = self.get_logger()
+        if level == 'error':   # one severity per call site: rclpy raises otherwise
+            log.error(text)
+        elif level == 'warning':
+            log.warning(text)
+        else:
+            log.info(text)
 
     def _publish_diagnostics(self) -> None:
         folded = self._holds.summary(time.monotonic())
@@ -220,9 +277,14 @@ class ImpedanceControllerNode(Node):
                 'force oscillation: the stiffness estimate was low, raised to '
                 f'{[round(float(k)) for k in self.core.k_env]} N/m')
         gave = [n for n, p in zip(self.params['joint_names'], st.phase) if p == PHASE_HOLD]
-        level = 2 if self.cyc.stale or gave else (1 if self._bad.count else 0)
+        r = self.cyc.reactions
+        level = 2 if self.cyc.stale or gave or r.state else (1 if self._bad.count else 0)
+        collided = (f'collision: {STATES[r.state]} ({r.taken})' + (
+            ', call ~/reset to resume' if r.state == 2 else '')) if r.state else ''
         if self.cyc.stale:
-            message = f'holding: {self.cyc.stale}'
+            message = f'holding: {self.cyc.stale}' + (f'; {collided}' if collided else '')
+        elif collided:
+            message = collided
         elif gave:
             message = (f'gave up on {gave}: |Fd - F| above ef_max for ef_max_time; backed '
                        'off to F <= Fd and holding until restarted')
@@ -236,6 +298,9 @@ class ImpedanceControllerNode(Node):
                   'force_error': list(np.round(st.ef, 4)),
                   'stiffness_estimate_N_per_m': list(np.round(st.k_env, 1)),
                   'oscillations': [int(v) for v in osc],
+                  'collision_state': STATES[r.state], 'reaction_taken': r.taken,
+                  'collision_reaction': self.params['collision_reaction'],
+                  'collisions': r.events,
                   'last_rejected': self._last_reason}
         self.diag_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(), f'{self.get_name()}: impedance controller',

@@ -44,7 +44,8 @@ from collab_joint_force.scenarios.spec import Scenario
 #: what every run records (the bridge's ground truth and the controller's status included)
 TOPICS = ['/joint_states', '/external_torque', '/contact', '/position_command',
           '/desired_force', '/reference_position', '/sim_bridge/ground_truth',
-          '/impedance_controller/status', '/scenario', '/parameter_events']
+          '/impedance_controller/status', '/expected_torque', '/collision', '/scenario',
+          '/parameter_events']
 SCENARIO_TOPIC = '/scenario'
 PERIOD = 0.002
 Progress = Callable[[float, float], None]
@@ -281,7 +282,7 @@ def run_inprocess(sc: Scenario, variant: str, bag_dir: pathlib.Path,
         driver.preroll()
         wanted = {t for t in TOPICS if t != '/parameter_events'}
         if not sc.controller:
-            wanted -= {'/desired_force', '/impedance_controller/status'}
+            wanted -= {'/desired_force', '/impedance_controller/status', '/expected_torque'}
         if not spin_until(ex, lambda: wanted <= set(rec.subscriptions_by_topic), 10.0):
             missing = sorted(wanted - set(rec.subscriptions_by_topic))
             result.error = f'recorder did not subscribe to {missing} within 10 s'

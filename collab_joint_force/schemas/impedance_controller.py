@@ -15,13 +15,22 @@ import math
 from typing import List
 
 from collab_joint_force.core.impedance_config import check_params, ImpedanceConfig
+from collab_joint_force.core.reactions import check_reaction, ReactionConfig, REACTIONS
 from collab_joint_force.params import Config, Param
 
-#: the fields of ``~/status`` per joint (``name`` = ``<joint>/<field>``)
+#: the fields of ``~/status`` per joint (``name`` = ``<joint>/<field>``); ``collision``: the
+#: reactions' state, index in core.reactions.STATES (0 normal, 1 reacting, 2 collided);
+#: ``reaction``: the last one taken, index in core.reactions.TAKEN (0 none)
 STATUS_FIELDS = ('phase', 'ef', 'fd_eff', 'force', 'k_env', 'damping', 'phi', 'clamped',
-                 'held', 'stale', 'approach_speed')
+                 'held', 'stale', 'approach_speed', 'collision', 'reaction')
 _LAW_FIELDS = {f.name for f in dataclasses.fields(ImpedanceConfig)}
 _LAW = ImpedanceConfig()     # the shipped tuning: the defaults below
+_RX = ReactionConfig()       # the shipped reactions and hard limits
+#: node parameter -> ReactionConfig field
+REACTION_PARAMS = {'collision_reaction': 'reaction', 'soften_time': 'soften_time',
+                   'retract_distance': 'retract_distance', 'retract_speed': 'retract_speed',
+                   'stop_force': 'stop_force', 'force_max': 'force_max',
+                   'contact_speed_max': 'contact_speed_max'}
 
 SCHEMA = [
     Param('joint_names', ['joint1'], 'joints to control, matched by name', read_only=True),
@@ -55,6 +64,23 @@ SCHEMA = [
     Param('k_env_max', _LAW.k_env_max, 'stiffest surface this configuration is meant for: '
           'fixed-gain laws (constant) are only stable below about 1.1e4 N/m with B = 45', 'N/m',
           10.0, 1e7),
+    # collisions (core/reactions.py; README "Collisions"): what a collision does, at run time
+    Param('collision_reaction', _RX.reaction, 'what an unexpected collision does: ignore (log '
+          'only), hold (freeze the command), soften (ramp the tracked force to zero over '
+          'soften_time, keeping contact), retract (back away from the surface by '
+          'retract_distance), stop_and_resume (paper 5.1: hold with stop_force, resume when '
+          'the obstacle leaves); all but ignore and stop_and_resume stay collided until '
+          '~/reset', choices=REACTIONS),
+    Param('soften_time', _RX.soften_time, 'soften: the tracked force ramps to zero over this',
+          's', 0.01, 10.0),
+    Param('retract_distance', _RX.retract_distance, 'retract: back away from the surface this '
+          'far from the command at the collision (0.02 rad = 5 mm at 0.25 m); also how far '
+          'stop_and_resume yields to a push', 'rad', 1e-4, 0.5),
+    Param('retract_speed', _RX.retract_speed, 'retract: at this speed (0.1 rad/s = 25 mm/s at '
+          '0.25 m; at most contact_speed_max); also the back-off of a force_max stop', 'rad/s',
+          1e-3, 1.0),
+    Param('stop_force', _RX.stop_force, 'stop_and_resume: the small force held against the '
+          'obstacle', 'Nm', 0.0, 10.0),
     # the safety envelope: fixed at startup, never widened from the open graph
     Param('q_min', _LAW.q_min, 'lowest position command', 'rad', -2 * math.pi, 2 * math.pi,
           read_only=True),
@@ -74,6 +100,13 @@ SCHEMA = [
           1.0, read_only=True),
     Param('release_travel', _LAW.release_travel, 'extra travel allowed after contact is lost',
           'rad', 0.0, 1.0, read_only=True),
+    Param('force_max', _RX.force_max, 'hard limit: a measured external torque above this '
+          'stops whatever collision_reaction says (backing off while above), collided until '
+          '~/reset (25 Nm = 100 N at 0.25 m: README "Collisions", ISO/TS 15066)', 'Nm', 0.1,
+          1e3, read_only=True),
+    Param('contact_speed_max', _RX.contact_speed_max, 'hard limit: a link speed above this in '
+          'contact stops whatever collision_reaction says, collided until ~/reset (0.4 rad/s '
+          '= 0.1 m/s at 0.25 m)', 'rad/s', 1e-3, 100.0, read_only=True),
     Param('watchdog_timeout', 0.01, 'inputs older than this hold the joint', 's', 1e-3,
           10.0, read_only=True),
     Param('resume_settle', 0.3, 'after a stale input returns from a gap longer than '
@@ -96,8 +129,14 @@ def law_config(cfg: Config) -> ImpedanceConfig:
     return ImpedanceConfig(**kw)
 
 
+def reaction_config(cfg: Config) -> ReactionConfig:
+    """The reactions' configuration (core.reactions) from a node configuration."""
+    return ReactionConfig(**{f: cfg[k] for k, f in REACTION_PARAMS.items()})
+
+
 def validate(cfg: Config) -> List[str]:
-    """Whole-configuration check: the law's stability condition and the envelope."""
+    """Whole-configuration check: the law's stability condition, the envelope and the
+    reactions (``force_max`` above ``fd_max``: every accepted desired force is trackable)."""
     reasons = []
     if cfg['q_min'] >= cfg['q_max']:
         reasons.append(f"q_min {cfg['q_min']:g} must be below q_max {cfg['q_max']:g} rad")
@@ -105,4 +144,9 @@ def validate(cfg: Config) -> List[str]:
         reasons.append('surface_side must be +1 or -1, got 0')
     if not cfg['joint_names']:
         reasons.append('joint_names must name at least one joint')
+    if cfg['force_max'] <= cfg['fd_max']:
+        reasons.append(f"force_max {cfg['force_max']:g} Nm must be above fd_max "
+                       f"{cfg['fd_max']:g} Nm: every accepted desired force must be trackable")
+    reasons += [r.replace('reaction =', 'collision_reaction =')
+                for r in check_reaction(reaction_config(cfg))]
     return reasons + check_params(law_config(cfg), cfg['expected_period'], cfg['link_length'])

@@ -40,8 +40,9 @@ SCHEMA = [
     Param('Ka', _OBS.Ka, 'second-order gain: wn = sqrt(Ka)', '1/s^2', 1e-3, 1e7),
     Param('Kb', _OBS.Kb, 'second-order damping gain: zeta = Kb sqrt(Ka) / 2', 's', 1e-6, 10.0),
     Param('K1', _OBS.K1, 'first-order gain (bandwidth)', '1/s', 1e-3, 1e4),
-    Param('collision_threshold', _CONTACT.threshold, 'contact when |estimate| exceeds this',
-          'Nm', 1e-4, 1e3),
+    Param('collision_threshold', _CONTACT.threshold, 'contact when |estimate| exceeds this, '
+          'collision when |estimate - expected_torque| does (one-sided in contact)', 'Nm',
+          1e-4, 1e3),
     Param('release_ratio', _CONTACT.release_ratio, 'contact released below this fraction of '
           'the threshold', '', 0.01, 1.0),
     Param('min_duration', _CONTACT.min_duration, 'time above threshold before contact is '
@@ -79,8 +80,14 @@ SCHEMA = [
           'checks', 's', 1e-5, 1.0, read_only=True),
     Param('max_gap', _OBS.max_gap, 'a longer gap between stamps resets the observer', 's',
           1e-4, 10.0),
-    Param('contact_rate', 10.0, 'steady publishing rate of the contact flag', 'Hz', 0.1, 1000.0,
-          read_only=True),
+    Param('contact_rate', 10.0, 'steady publishing rate of the contact flag (and of the '
+          'collision state while one is active)', 'Hz', 0.1, 1000.0, read_only=True),
+    Param('expected_timeout', 0.02, 'an expected_torque this far (stamp time) behind the joint '
+          'state is stale: the collision residual falls back to the estimate itself', 's',
+          1e-4, 10.0),
+    Param('collision_drift_rate', 4.0, 'along an intended contact, a residual building up '
+          'slower than this is followed as the surface (moving, stiffening), faster is a '
+          'collision (0 = off)', 'Nm/s', 0.0, 1e4),
 ]
 
 
