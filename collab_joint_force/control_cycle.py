@@ -64,6 +64,7 @@ class ControlCycle:
         self._et_last_ns = -1
         self._t_prev: Optional[float] = None
         self.q_ref: Optional[np.ndarray] = None
+        self.started = False    # the first joint state has reset the core
         self.fd = np.zeros(self.n)
         self._fd_time = -math.inf
         self.contact_flags = np.zeros(self.n, dtype=bool)   # per joint: the core's shape
@@ -82,9 +83,12 @@ class ControlCycle:
     # ---------------------------------------------------------------- inputs
     def joint_state(self, key: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
         """A valid joint state stamped ``key`` [ns] (``t`` [s])."""
-        if self.q_ref is None:
-            self.q_ref = q.copy()
+        if not self.started:
+            # the core starts where the joint is, even when a reference came first
+            self.started = True
             self.core.reset(q)
+            if self.q_ref is None:
+                self.q_ref = q.copy()
         self._js[key] = (t, q, qd)
         if len(self._js) > 8:
             del self._js[next(iter(self._js))]
@@ -147,6 +151,17 @@ class ControlCycle:
             q = np.clip(q, lo, hi)
         self.q_ref = q
 
+    def inputs_stale(self, reason: str) -> None:
+        """An input is stale by the caller's own check (the node's wall-time watchdog on
+        joint_states): cycles hold from now on, as after :meth:`hold` (which calls this),
+        and the gap that decides the resume runs from the newest estimate in both cases;
+        nothing is published here."""
+        if not self.stale:
+            self._gap_from_ns = self._et_last_ns
+        if reason != self.stale:
+            self._resume_ns = None
+        self.stale = reason
+
     # ---------------------------------------------------------------- the cycle
     def _cycle(self, key: int) -> None:
         t, q, qd = self._js.pop(key)
@@ -207,10 +222,7 @@ class ControlCycle:
         """Hold the last safe command because of ``reason`` and publish it."""
         if not self.stale:
             self.transition('warning', f'holding position: {reason}')
-            self._gap_from_ns = self._et_last_ns    # the gap runs from the last estimate
-        if reason != self.stale:
-            self._resume_ns = None
-        self.stale = reason
+        self.inputs_stale(reason)
         self.holds += 1
         q_cmd, status = self.core.hold(reason)
         self.publish(q_cmd, status, key)

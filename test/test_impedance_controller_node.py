@@ -47,6 +47,17 @@ class _Rig:
             self.et.publish(fill_joint_state(JointState(), self.t, ['joint1'], [], [],
                                              [tau_ext]))
 
+    def stale(self, executor: object) -> bool:
+        """The ``stale`` field of the controller's ~/status for the last joint state sent."""
+        from collab_joint_force.conversions import stamp_to_sec
+
+        def arrived() -> bool:
+            return bool(self.status) and abs(stamp_to_sec(self.status[-1].header.stamp)
+                                             - self.t) < 1e-6
+        assert spin_until(executor, arrived, timeout=5.0), 'no status for the last cycle'
+        st = self.status[-1]
+        return st.position[st.name.index('joint1/stale')] == 1.0
+
     def run(self, executor: object, n: int, tau_ext: float = 0.0,
             with_estimate: bool = True) -> None:
         start = len(self.cmds)
@@ -89,9 +100,8 @@ def test_free_motion_holds_start_and_watchdog_holds(context: object, executor: o
     n0 = len(rig.cmds)
     rig.run(executor, 10, with_estimate=False)
     assert len(rig.cmds) > n0, 'no command while the estimate is stale'
-    assert ctl.holds >= 1 and ctl._stale == 'external_torque stale'
+    assert ctl.holds >= 1 and rig.stale(executor)
     stale_idx = rig.status[-1].name.index('joint1/stale')
-    assert spin_until(executor, lambda: rig.status[-1].position[stale_idx] == 1.0, timeout=2.0)
     # the hold came within 3 cycles of the estimate going stale (10 ms watchdog)
     from collab_joint_force.conversions import stamp_to_sec
     first = next(st for st in rig.status if st.position[stale_idx] == 1.0)
@@ -102,17 +112,18 @@ def test_free_motion_holds_start_and_watchdog_holds(context: object, executor: o
     # observer): it resumes at once
     cycles = ctl.cycles
     rig.run(executor, 5)
-    assert ctl._stale == '' and ctl.cycles >= cycles + 3, 'a short gap did not resume at once'
+    assert not rig.stale(executor) and ctl.cycles >= cycles + 3, \
+        'a short gap did not resume at once'
     # silent for 0.2 s (an observer restart): back, it keeps holding for resume_settle
     # (0.3 s) so the restarted observer settles
     rig.run(executor, 100, with_estimate=False)
-    assert ctl._stale == 'external_torque stale'
+    assert rig.stale(executor)
     t_back = rig.t + 0.002
     for _ in range(400):
         rig.run(executor, 1)
-        if not ctl._stale:
+        if not rig.stale(executor):
             break
-    assert ctl._stale == '', 'never resumed'
+    assert not rig.stale(executor), 'never resumed'
     assert rig.t - t_back >= 0.3 - 1e-9, f'resumed {rig.t - t_back:.3f} s after the return'
     assert abs(rig.cmds[-1][0] - 0.1) < 1e-6, 'no jump on resume'
 
@@ -125,37 +136,80 @@ def test_bad_desired_force_rejected_and_never_nan(context: object, executor: obj
         rig.fd.publish(Float64MultiArray(data=bad))
         rig.run(executor, 2)
     assert ctl._bad.count >= 4
-    assert float(ctl._fd[0]) == 0.0
+    assert float(ctl.cyc.fd[0]) == 0.0
     rig.fd.publish(Float64MultiArray(data=[1e6]))
     rig.run(executor, 2)
-    assert float(ctl._fd[0]) == ctl.params['fd_max'], 'beyond fd_max is clamped'
+    assert float(ctl.cyc.fd[0]) == ctl.params['fd_max'], 'beyond fd_max is clamped'
     assert all(math.isfinite(v) for c in rig.cmds for v in c)
 
 
+def _press(executor: object, ctl: object, rig: _Rig, fd: float = 1.0) -> None:
+    """Into contact: the observer flags it and reads 1 Nm (tau_ext = -1 on side +1)."""
+    from std_msgs.msg import Bool
+    from collab_joint_force.core.impedance_status import PHASE_CONTACT
+    rig.contact.publish(Bool(data=True))
+    _set_fd(executor, ctl, rig, fd)
+    phase = rig.status[-1].name.index('joint1/phase')
+
+    def pressed() -> bool:
+        rig.run(executor, 1, tau_ext=-1.0)
+        return rig.status[-1].position[phase] == PHASE_CONTACT
+    assert spin_until(executor, pressed, timeout=10.0), 'never in contact'
+
+
+def _set_fd(executor: object, ctl: object, rig: _Rig, fd: float) -> None:
+    """Publish a desired force and spin until the controller has taken it."""
+    from std_msgs.msg import Float64MultiArray
+    rig.fd.publish(Float64MultiArray(data=[fd]))
+    assert spin_until(executor, lambda: float(ctl.cyc.fd[0]) == fd, timeout=5.0)
+
+
+def _velocity_kept(executor: object, rig: _Rig, change: object) -> tuple:
+    """The command's step in the cycle before ``change()`` and in the one after it."""
+    rig.run(executor, 1, tau_ext=-1.0)
+    before = rig.cmds[-1][0] - rig.cmds[-2][0]
+    change()
+    rig.run(executor, 1, tau_ext=-1.0)
+    return before, rig.cmds[-1][0] - rig.cmds[-2][0]
+
+
 def test_parameters_runtime_and_envelope(context: object, executor: object) -> None:
+    """Gains and the law changed in contact 20 ms after an Fd step (the command moving):
+    the command's velocity continues, its step within half the cycle's before. The change
+    alters the next acceleration (15-23 % of a step here: the rig's force does not follow
+    the command, so the error terms are large); zeroing the admittance velocity on a change
+    takes 77-116 %. The envelope is read-only. (The desired force never times out here: a
+    loaded machine may take its 2 s default between two desired forces.)"""
     from rclpy.node import Node
     from rclpy.parameter_client import AsyncParameterClient
-    ctl, rig = _setup(context, executor)
+    ctl, rig = _setup(context, executor, desired_force_timeout=1000.0)
     client_node = Node('ctl_param_client', context=context)
     executor.add_node(client_node)
     client = AsyncParameterClient(client_node, 'impedance_controller')
     assert spin_until(executor, client.services_are_ready, timeout=10.0)
     rig.q = 0.05
     rig.run(executor, 10)
-    before = rig.cmds[-1][0]
-    res = spin_future(executor, client.set_parameters(_params(B=60.0, sigma=0.02)))
-    assert all(r.successful for r in res.results), res
-    rig.run(executor, 3)
-    assert abs(rig.cmds[-1][0] - before) < 1e-6, 'gain change bumped the command'
+    _press(executor, ctl, rig)
+    rig.run(executor, 100, tau_ext=-1.0)
+
+    def set_ok(**kw: object) -> None:
+        res = spin_future(executor, client.set_parameters_atomically(_params(**kw)))
+        assert res.result.successful, res.result.reason
+    _set_fd(executor, ctl, rig, 2.0)
+    rig.run(executor, 9, tau_ext=-1.0)
+    before, after = _velocity_kept(executor, rig, lambda: set_ok(M=2.4, B=90.0, sigma=0.02))
+    assert abs(before) > 1e-6 and abs(after - before) < 0.5 * abs(before), (before, after)
     # the fixed-gain baseline is refused for the default 1e5 N/m range, with the limit named,
     # and accepted (bumplessly) once the range is declared within its stability limit
     res = spin_future(executor, client.set_parameters(_params(law='constant')))
     assert not res.results[0].successful and 'k_env_max' in res.results[0].reason, res
-    res = spin_future(executor, client.set_parameters_atomically(
-        _params(law='constant', k_env_max=1.0e4, lag_comp='none')))
-    assert res.result.successful, res.result.reason
-    rig.run(executor, 3)
-    assert ctl.core.cfg.law == 'constant' and abs(rig.cmds[-1][0] - before) < 1e-6
+    rig.run(executor, 100, tau_ext=-1.0)
+    _set_fd(executor, ctl, rig, 1.0)
+    rig.run(executor, 9, tau_ext=-1.0)
+    before, after = _velocity_kept(executor, rig, lambda: set_ok(
+        law='constant', k_env_max=1.0e4, lag_comp='none'))
+    assert abs(before) > 1e-6 and abs(after - before) < 0.5 * abs(before), (before, after)
+    assert ctl.core.cfg.law == 'constant'
     # a runtime attempt to widen the safety envelope is refused; gains stay tunable
     res = spin_future(executor, client.set_parameters(_params(v_max=50.0)))
     assert not res.results[0].successful and 'read-only' in res.results[0].reason
@@ -173,37 +227,14 @@ def test_refuses_unstable_startup(context: object) -> None:
         _controller(context, B=1000.0)
 
 
-def test_closed_loop_tracks_force_on_sim_joint(context: object, executor: object) -> None:
+def test_closed_loop_tracks_force_on_sim_joint(closed_loop: object) -> None:
     """Bridge (lockstep) + observer + controller: 2.9 Nm on a 10000 N/m surface, Kv x5 off."""
-    from std_msgs.msg import Float64MultiArray
-    from collab_joint_force.nodes.impedance_controller import ImpedanceControllerNode
-    from collab_joint_force.nodes.observer import ObserverNode
-    from collab_joint_force.nodes.sim_bridge import SimBridge
-    from collab_joint_force import qos
-    from rclpy.node import Node
-    bridge = SimBridge(context=context, parameter_overrides=_params(
-        mode='lockstep', surface_position=0.02, surface_stiffness=10000.0))
-    obs = ObserverNode(context=context, parameter_overrides=_params(use_sim_time=True))
-    ctl = ImpedanceControllerNode(context=context, parameter_overrides=_params(
-        use_sim_time=True, Kv=2000.0))
-    driver = Node('fd_driver', context=context)
-    fd_pub = driver.create_publisher(Float64MultiArray, 'desired_force', qos.CONTROL_PUB)
-    ref_pub = driver.create_publisher(Float64MultiArray, 'reference_position', qos.CONTROL_PUB)
-    for n in (bridge, obs, ctl, driver):
-        executor.add_node(n)
+    loop = closed_loop(controller=dict(Kv=2000.0))
     forces = []
-    last = [-1]
 
-    def step() -> bool:
-        t = bridge.plant.t
-        if bridge.steps == last[0]:
-            return False
-        last[0] = bridge.steps
-        fd_pub.publish(Float64MultiArray(data=[2.9 if t > 0.3 else 0.0]))
-        ref_pub.publish(Float64MultiArray(data=[min(0.01 * t, 0.03)]))
+    def record(t: float) -> None:
         if t > 2.5:
-            forces.append(bridge.plant.truth().contact_force)
-        return t >= 3.0
-    assert spin_until(executor, step, timeout=60.0), f'sim reached {bridge.plant.t:.3f} s'
+            forces.append(loop.bridge.plant.truth().contact_force)
+    loop.drive(3.0, lambda t: 2.9 if t > 0.3 else 0.0, lambda t: min(0.01 * t, 0.03), record)
     mean_err = sum(abs(2.9 - f) for f in forces) / len(forces)
     assert mean_err < 0.05, f'mean |ef| {mean_err:.4f} Nm over the last 0.5 s'
