@@ -107,7 +107,7 @@ def test_intended_contact_is_no_collision_a_push_on_top_is(context: object,
                                     'joint1/expected']
         assert v['joint1/threshold'] == 0.3
         # the controller's -2.9 plus the drift followed while the estimate rose past it,
-        # before the collision was pending (at most 4 Nm/s)
+        # before the collision was pending (at most collision_drift_rate)
         assert -3.0 < v['joint1/expected'] <= -2.9
         assert -1.0 < v['joint1/residual'] < -0.3, v     # estimate - expected, just over
         stamp = first.header.stamp.sec + first.header.stamp.nanosec * 1e-9

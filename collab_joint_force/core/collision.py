@@ -26,7 +26,7 @@ its hysteresis and minimum duration), reused, not copied: ``active`` once ``z > 
 held ``min_duration``, released once ``z < release_ratio threshold`` has held
 ``release_duration``.
 
-Drift (``drift_rate``, default 4 Nm/s): along an intended contact the law's force is not all
+Drift (``drift_rate``, default 6 Nm/s): along an intended contact the law's force is not all
 predictable: a surface moving in or stiffening under the contact, or the estimate's own model
 error (friction of a motor-current torque), raises it above the expectation, slowly. A
 collision (a hand, an obstacle) raises it as fast as the observer shows a step (~20 Nm/s at
@@ -36,9 +36,13 @@ nor active (a collision is not absorbed while it lasts: the flag stays up until 
 where ``e_i = 0``; the expectation used is ``e_i + d_i b_i``. Measured on the offline plant
 (``collision_threshold`` 0.08 Nm): the shipped demo scenarios lose their false collisions
 (a surface moving 2 deg at 0.5 Hz: residual peak 0.45 -> 0.02 Nm; the motor-current torque:
-0.20 -> 0.06 Nm) while a 1 Nm push on 2.9 Nm is detected in 18 ms instead of 16. What it
-costs: along a contact, a collision building up slower than ``drift_rate`` is taken for the
-surface (the 5 Nm/s ramp of paper eq. 15 still shows, 1 Nm/s of it); 0 turns it off.
+0.20 -> 0.06 Nm). The rate is a trade, measured offline (the 1 Nm push on 2.9 Nm of
+``collision_push_detect``; the sweep's 68 stable cells of 126): 4 Nm/s detects in 18 ms and
+leaves 5 stable cells with one false collision each (Fd falling while a surface presses in; a
+surface stiffening 3000 -> 30000 N/m under 2.9 Nm), 6 Nm/s detects in 22 ms and leaves the two
+stiffening cells, 7 Nm/s 22 ms and one, 8 Nm/s none but detects in 68 ms (the push's own rise
+is then mostly followed). What it costs: along a contact, a collision building up slower than
+``drift_rate`` is taken for the surface; 0 turns it off.
 
 The expectation arrives one cycle late (the controller's answer to the observer's previous
 estimate: over DDS and in the offline loops alike). Stale (no expectation yet, or its stamp more
@@ -59,7 +63,7 @@ from collab_joint_force.core.contact import ContactDetector, ContactParams
 #: an expectation older than this behind the estimate is stale by default [s stamp time]
 DEFAULT_TIMEOUT = 0.02
 #: the drift along a contact the detector follows by default [Nm/s]
-DEFAULT_DRIFT = 4.0
+DEFAULT_DRIFT = 6.0
 #: the longest step the drift integrates over [s] (a gap in the samples is not drift)
 _DRIFT_DT_MAX = 0.02
 
