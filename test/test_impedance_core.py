@@ -277,6 +277,45 @@ def test_bad_dt_holds_output(dt):
     assert np.isfinite(q2[0]) and abs(q2[0] - q0[0]) < 1e-3 and not st.held.any()
 
 
+def test_a_stamp_jump_in_contact_is_integrated_as_dt_max():
+    """Seconds between two cycles (a stamp jump), taken in contact 20 ms after an Fd step
+    (force error, command moving): exactly the cycle of dt_max, far below the rate limit."""
+    import copy
+    ctl = make(10000.0)
+    loop = Loop(10000.0, noise=0.0)
+    ctl.reset([loop.q])
+    run(ctl, loop, 1.52, lambda t: 1.0 if t < 1.5 else 2.0, approach())
+    args = ([loop.q], [loop.v], [loop.y], [loop.flag], [2.0], [approach()(1.52)])
+    q_before = float(ctl.q_out[0])
+    twin = copy.deepcopy(ctl)
+    q_jump, st = ctl.step(5.0, *args)
+    q_max, _ = twin.step(ctl.cfg.dt_max, *args)
+    assert st.phase[0] == PHASE_CONTACT and st.ef[0] > 0.3, (st.phase, st.ef)
+    assert q_jump[0] == q_max[0], (q_jump, q_max)
+    # toward the surface (Fd above the force), well inside the rate limit
+    assert 0.0 < q_jump[0] - q_before < 0.1 * ctl.cfg.step_max, q_jump[0] - q_before
+
+
+def test_hold_while_moving_resumes_from_rest_at_the_held_command():
+    """A watchdog hold 20 ms after an Fd step (the command moving) keeps the command and
+    zeroes the admittance velocity: the first cycle after it starts from rest (23 % of
+    the step before the hold here; kept, the old velocity gives 115 %)."""
+    ctl = make(10000.0)
+    loop = Loop(10000.0, noise=0.0)
+    ctl.reset([loop.q])
+    t, f, q_cmd = run(ctl, loop, 1.52, lambda t: 1.0 if t < 1.5 else 2.0, approach())
+    moving = q_cmd[-1] - q_cmd[-2]
+    q_held = ctl.q_out.copy()
+    for _ in range(5):
+        q, st = ctl.hold('external_torque stale')
+        assert np.array_equal(q, q_held) and st.held.all()
+        assert st.rejected == ('external_torque stale',)
+    q_next, _ = ctl.step(DT, [loop.q], [loop.v], [loop.y], [loop.flag], [2.0],
+                         [approach()(1.53)])
+    resumed = q_next[0] - q_held[0]
+    assert moving > 1e-6 and abs(resumed) < 0.5 * moving, (moving, resumed)
+
+
 def test_check_params_rejects_unstable_with_the_limit_named():
     ok = ImpedanceConfig()
     assert check_params(ok, 0.002) == []
@@ -298,26 +337,43 @@ def test_check_params_rejects_unstable_with_the_limit_named():
 
 
 def test_bumpless_parameter_changes_in_contact():
+    """Parameters changed in contact 20 ms after an Fd step (the command moving): the state
+    (qc, qc', Phi) is kept, so only the next acceleration changes. The step of the cycle
+    after the change is the unchanged twin's (a deep copy) within 20 %: M, B, sigma, Kv or
+    the law change it by 0-10 % here; a change that zeroed the admittance velocity makes it
+    40-120 % off. The force settles on each Fd before the next step."""
+    import copy
     ctl = make(10000.0)
     loop = Loop(10000.0, noise=0.0)
     ctl.reset([loop.q])
     changes = {1.2: dict(M=2.4, B=90.0), 1.5: dict(sigma=0.03), 1.8: dict(Kv=50000.0),
                2.1: dict(law='constant', lag_comp='none', k_env_max=1.0e4),
                2.4: dict(law='adaptive', lag_comp='predict', k_env_max=1.0e5)}
-    jumps = []
+    fd_steps = [tc - 0.02 for tc in changes]     # Fd 1.0 -> 1.5 -> 1.0 ... 20 ms before each
+
+    def fd(t: float) -> float:
+        return 1.0 + 0.5 * (sum(t >= ts - 1e-9 for ts in fd_steps) % 2)
+    q_ref = approach()
+    seen = []
 
     def change(i, t, c, lp):
         for tc, kw in changes.items():
             if abs(t - tc) < DT / 2:
-                before = c.q_out[0]
+                twin = copy.deepcopy(c)
+                q_twin, _ = twin.step(DT, [lp.q], [lp.v], [lp.y], [lp.flag], [fd(t)],
+                                      [q_ref(t)])
+                before = float(c.q_out[0])
                 assert c.set_config(c.cfg.replace(**kw)) == []
-                jumps.append((before, i))
-    t, f, q_cmd = run(ctl, loop, 3.0, lambda t: 1.0, approach(), change)
-    steps = np.abs(np.diff(q_cmd[t > 1.0]))
-    for before, i in jumps:
-        assert abs(q_cmd[i] - before) < 2e-5             # no jump at the change (20 urad)
-    assert np.max(steps) < 2e-5
-    assert np.max(np.abs(1.0 - f[t > 1.1])) < 0.1        # force stays within 0.1 Nm
+                seen.append((kw, i, before, float(q_twin[0]) - before))
+    t, f, q_cmd = run(ctl, loop, 3.0, fd, q_ref, change)
+    assert len(seen) == len(changes)
+    for kw, i, before, step_twin in seen:
+        assert abs(step_twin) > 4e-7, f'{kw}: not moving ({step_twin:.1e} rad a cycle)'
+        step = q_cmd[i] - before
+        assert abs(step - step_twin) < 0.2 * abs(step_twin), (kw, step, step_twin)
+    for end in fd_steps[1:] + [3.0]:
+        last = (t > end - 0.02) & (t < end - 1e-9)
+        assert np.max(np.abs(f[last] - fd(end - 0.01))) < 0.15, end
 
 
 def test_vectorized_n3_matches_three_single_joint_controllers():

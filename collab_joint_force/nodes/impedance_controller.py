@@ -191,10 +191,6 @@ class ImpedanceControllerNode(Node):
 
     # ---------------------------------------------------------------- the cycle state
     @property
-    def _stale(self) -> str:
-        return self.cyc.stale
-
-    @property
     def holds(self) -> int:
         return self.cyc.holds
 
@@ -202,21 +198,17 @@ class ImpedanceControllerNode(Node):
     def cycles(self) -> int:
         return self.cyc.cycles
 
-    @property
-    def _fd(self) -> np.ndarray:
-        return self.cyc.fd
-
     def _on_watchdog(self) -> None:
         """Wall-time check of joint_states: report only. Without joint states there is
         nothing to command from (the drive's servo keeps holding the last command), and a
         command sent on a wall timer would advance a lockstep simulation out of turn. Off on
         simulated time, where a slow wall clock says nothing about the inputs."""
-        if self.cyc.q_ref is None or self.get_parameter('use_sim_time').value:
+        if not self.cyc.started or self.get_parameter('use_sim_time').value:
             return  # on simulated time staleness is judged on stamps only
         if time.monotonic() - self._js_wall > self.params['watchdog_timeout'] * 2 + 0.05:
             if not self.cyc.stale:
                 self.get_logger().warning('joint_states stale: holding the last command')
-            self.cyc.stale = 'joint_states stale'
+            self.cyc.inputs_stale('joint_states stale')
 
     def _publish(self, q_cmd: np.ndarray, status: Any, t_stamp_ns: Optional[int]) -> None:
         st = self._status
@@ -276,7 +268,7 @@ class ImpedanceControllerNode(Node):
     def _publish_diagnostics(self) -> None:
         folded = self._holds.summary(time.monotonic())
         if folded:
-            state = f'holding position: {self._stale}' if self._stale else 'running'
+            state = f'holding position: {self.cyc.stale}' if self.cyc.stale else 'running'
             self.get_logger().warning(f'holds: {folded}; now {state}')
         st = self.core.last_status
         osc = self.core.osc_events
@@ -287,11 +279,11 @@ class ImpedanceControllerNode(Node):
                 f'{[round(float(k)) for k in self.core.k_env]} N/m')
         gave = [n for n, p in zip(self.params['joint_names'], st.phase) if p == PHASE_HOLD]
         r = self.cyc.reactions
-        level = 2 if self._stale or gave or r.state else (1 if self._bad.count else 0)
+        level = 2 if self.cyc.stale or gave or r.state else (1 if self._bad.count else 0)
         collided = (f'collision: {STATES[r.state]} ({r.taken})' + (
             ', call ~/reset to resume' if r.state == 2 else '')) if r.state else ''
-        if self._stale:
-            message = f'holding: {self._stale}' + (f'; {collided}' if collided else '')
+        if self.cyc.stale:
+            message = f'holding: {self.cyc.stale}' + (f'; {collided}' if collided else '')
         elif collided:
             message = collided
         elif gave:
