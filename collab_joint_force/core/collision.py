@@ -101,14 +101,9 @@ class CollisionDetector:
         self.detector = ContactDetector(self.n, params)
         self.timeout = float(timeout)
         self.drift_rate = float(drift_rate)
-        self._b = np.zeros(self.n)
-        self._t_prev = math.nan
-        self._e = np.zeros(self.n)
-        self._e_stamp = -math.inf
-        self._active = np.zeros(self.n, dtype=bool)
-        self.stale = True
         self.expectations = 0
         self.events = 0
+        self.reset()
 
     def set_params(self, params: ContactParams, timeout: Optional[float] = None,
                    drift_rate: Optional[float] = None) -> None:

@@ -108,6 +108,13 @@ from collab_joint_force.core.impedance_stages import (
 __all__ = ['ImpedanceController']
 
 
+#: the law's named stages in the order one cycle runs them, each ``stage(p, st, cy, dt)`` on
+#: the constants, the state and the cycle's scratch (their equations are in their docstrings)
+STAGES = (fd_ramp, phases, guarded_approach, lag_model, stiffness_schedule, surface_velocity,
+          force_errors, oscillation_guard, gains_and_reference, adaptive_damping, integrate,
+          release_travel_bound, clamps_and_backoff, give_up, expected_torque, commit)
+
+
 class ImpedanceController(ImpedanceBase):
     """Per-joint admittance force controller, vectorized over ``n`` joints.
 
@@ -153,22 +160,8 @@ class ImpedanceController(ImpedanceBase):
         p, st = self.consts, self.state
         dt = min(dt, p.cfg.dt_max)
         cy = read_inputs(p, st, q_meas, qd_meas, tau_ext_hat, contact_flag, Fd, q_ref)
-        fd_ramp(p, st, cy, dt)
-        phases(p, st, cy, dt)
-        guarded_approach(p, st, cy, dt)
-        lag_model(p, st, cy, dt)
-        stiffness_schedule(p, st, cy, dt)
-        surface_velocity(p, st, cy, dt)
-        force_errors(p, st, cy, dt)
-        oscillation_guard(p, st, cy, dt)
-        gains_and_reference(p, st, cy, dt)
-        adaptive_damping(p, st, cy)
-        integrate(p, st, cy, dt)
-        release_travel_bound(p, st, cy, dt)
-        clamps_and_backoff(p, st, cy, dt)
-        give_up(p, st, cy, dt)
-        expected_torque(p, st, cy, dt)
-        commit(p, st, cy)
+        for stage in STAGES:
+            stage(p, st, cy, dt)
         self.last_status = self._status(cy.ef, cy.ef_c, cy.fd_eff, cy.F, cy.flags, cy.hold,
                                         cy.rejected)
         return cy.q_out.copy(), self.last_status

@@ -55,9 +55,10 @@ def gains_and_reference(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: floa
     cy.ar = (vr - vr_prev) / dt
 
 
-def adaptive_damping(p: LawConstants, st: ImpedanceState, cy: Cycle) -> None:
+def adaptive_damping(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float = 0.0) -> None:
     """Adaptive damping Phi (Duan et al. 2018; Jung, Hsia, Bonitz 2004, paper ref. [15]),
-    integrated conditionally:
+    integrated conditionally (``dt`` unused: the stage signature of
+    :data:`collab_joint_force.core.impedance.STAGES`):
 
         Phi(k) = clip(Phi(k-1) + grow sigma ef_c(k-1) / B_s, +-phi_max)
 
@@ -201,9 +202,9 @@ def give_up(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
             cy.rejected = cy.rejected + ('ef_max',)
 
 
-def commit(p: LawConstants, st: ImpedanceState, cy: Cycle) -> None:
+def commit(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float = 0.0) -> None:
     """Store the cycle's command, Phi and inputs as the state the next cycle starts from;
-    the Fd ramp is dropped on joints no longer tracking."""
+    the Fd ramp is dropped on joints no longer tracking (``dt`` unused: the stage signature)."""
     st.q_out, st.vc, st.phi = cy.q_out, cy.v_out, cy.phi
     delta = cy.delta
     if cy.changed is not None or cy.n_free or cy.n_rel:

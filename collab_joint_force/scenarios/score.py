@@ -89,6 +89,17 @@ def _stamp(msg: Any) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
+#: stamped first-joint columns: topic -> (message field, time column, value column)
+_FIRST_JOINT = {'/joint_states': ('position', 'js_t', 'js_q'),
+                '/external_torque': ('effort', 'et_t', 'et'),
+                '/expected_torque': ('effort', 'ex_t', 'ex'),
+                '/collision': ('position', 'col_t', 'col')}   # <joint>/active of the first
+#: named vectors, whole rows: topic -> (names key, time column, value column)
+_NAMED = {TRUTH: ('truth', 'truth_t', 'truth'), STATUS: ('status', 'st_t', 'st')}
+#: unstamped first values on the log time: topic -> column
+_LOGGED = {'/desired_force': 'fd', '/reference_position': 'ref', '/position_command': 'cmd'}
+
+
 def read(path: str) -> Tuple[Dict[str, Any], Dict[str, Any]]:
     """Raw columns of a bag and its ``/scenario`` document (``{}`` when absent)."""
     cols: Dict[str, Any] = {k: [] for k in ('truth_t', 'truth', 'js_t', 'js_q', 'et_t', 'et',
@@ -97,38 +108,22 @@ def read(path: str) -> Tuple[Dict[str, Any], Dict[str, Any]]:
     names: Dict[str, List[str]] = {}
     scens: List[str] = []
     for topic, log_ns, m in messages(path, READ_TOPICS):
-        lt = log_ns * 1e-9
-        if topic == TRUTH:
-            names.setdefault('truth', list(m.name))
-            cols['truth_t'].append(_stamp(m))
-            cols['truth'].append(list(m.position))
-        elif topic == '/joint_states':
-            if m.position:
-                cols['js_t'].append(_stamp(m))
-                cols['js_q'].append(m.position[0])
-        elif topic == '/external_torque':
-            if m.effort:
-                cols['et_t'].append(_stamp(m))
-                cols['et'].append(m.effort[0])
-        elif topic == STATUS:
-            names.setdefault('status', list(m.name))
-            cols['st_t'].append(_stamp(m))
-            cols['st'].append(list(m.position))
-        elif topic == '/expected_torque':
-            if m.effort:
-                cols['ex_t'].append(_stamp(m))
-                cols['ex'].append(m.effort[0])
-        elif topic == '/collision':
-            if m.position:   # the first joint's <joint>/active
-                cols['col_t'].append(_stamp(m))
-                cols['col'].append(m.position[0])
+        if topic in _FIRST_JOINT:
+            field, t_col, v_col = _FIRST_JOINT[topic]
+            values = getattr(m, field)
+            if values:
+                cols[t_col].append(_stamp(m))
+                cols[v_col].append(values[0])
+        elif topic in _NAMED:
+            key, t_col, v_col = _NAMED[topic]
+            names.setdefault(key, list(m.name))
+            cols[t_col].append(_stamp(m))
+            cols[v_col].append(list(m.position))
         elif topic == '/contact':
-            cols['contact'].append((lt, float(m.data)))
-        elif topic in ('/desired_force', '/reference_position', '/position_command'):
-            key = {'/desired_force': 'fd', '/reference_position': 'ref',
-                   '/position_command': 'cmd'}[topic]
+            cols['contact'].append((log_ns * 1e-9, float(m.data)))
+        elif topic in _LOGGED:
             if m.data:
-                cols[key].append((lt, m.data[0]))
+                cols[_LOGGED[topic]].append((log_ns * 1e-9, m.data[0]))
         elif topic == '/scenario':
             scens.append(m.data)
     cols['names'] = names
