@@ -12,7 +12,8 @@ from typing import Sequence
 
 import numpy as np
 
-from collab_joint_force.core.impedance_config import check_params, ImpedanceConfig
+from collab_joint_force.core.impedance_config import (check_params, ImpedanceConfig,
+                                                      LINK_LENGTH, SURFACE_SIDE)
 from collab_joint_force.core.impedance_estimator import StiffnessEstimator
 from collab_joint_force.core.impedance_output import clamp_output
 from collab_joint_force.core.impedance_state import (
@@ -45,8 +46,8 @@ class ImpedanceBase:
     osc = _state_view('osc', 'The oscillation detector.')
     delta = _state_view('delta', 'Part of an Fd step still ramped in [Nm].')
 
-    def __init__(self, cfg: ImpedanceConfig, n: int, link_length: float = 0.25,
-                 side: float | Sequence[float] = 1.0) -> None:
+    def __init__(self, cfg: ImpedanceConfig, n: int, link_length: float = LINK_LENGTH,
+                 side: float | Sequence[float] = SURFACE_SIDE) -> None:
         self.n = int(n)
         self.link_length = float(link_length)
         self.L2 = self.link_length ** 2

@@ -104,7 +104,13 @@ def _pos(cfg: Any, names: tuple, out: list[str], strict: bool = True) -> None:
             out.append(f'{name} = {v!r} must be finite and {">" if strict else ">="} 0')
 
 
-def check_params(cfg: Any, dt_nominal: float, link_length: float = 0.25) -> list[str]:
+#: the paper's link: 250 mm from the axis to the contact (converts N/m to Nm/rad) [m]
+LINK_LENGTH = 0.25
+#: the side the environment lies on by default: toward +q
+SURFACE_SIDE = 1
+
+
+def check_params(cfg: Any, dt_nominal: float, link_length: float = LINK_LENGTH) -> list[str]:
     """Return the reasons ``cfg`` (an ``ImpedanceConfig``) is rejected at period ``dt_nominal``.
 
     An empty list means accepted.  Each reason names the limit it violates (module docstring:

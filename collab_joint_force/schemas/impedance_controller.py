@@ -14,7 +14,8 @@ import dataclasses
 import math
 from typing import List
 
-from collab_joint_force.core.impedance_config import check_params, ImpedanceConfig
+from collab_joint_force.core.impedance_config import (check_params, ImpedanceConfig,
+                                                      LINK_LENGTH, SURFACE_SIDE)
 from collab_joint_force.core.reactions import check_reaction, ReactionConfig, REACTIONS
 from collab_joint_force.params import Config, Param
 
@@ -34,10 +35,10 @@ REACTION_PARAMS = {'collision_reaction': 'reaction', 'soften_time': 'soften_time
 
 SCHEMA = [
     Param('joint_names', ['joint1'], 'joints to control, matched by name', read_only=True),
-    Param('link_length', 0.25, 'link length, converts N/m at the link end to Nm/rad', 'm',
+    Param('link_length', LINK_LENGTH, 'link length, converts N/m at the link end to Nm/rad', 'm',
           0.01, 5.0, read_only=True),
-    Param('surface_side', 1, '+1: the environment lies toward +q, -1: toward -q', '', -1, 1,
-          read_only=True),
+    Param('surface_side', SURFACE_SIDE, '+1: the environment lies toward +q, -1: toward -q', '',
+          -1, 1, read_only=True),
     Param('law', _LAW.law, 'force law: adaptive = variable impedance (ours), constant = '
           'the constant-impedance baseline', choices=('adaptive', 'constant')),
     Param('M', _LAW.M, 'admittance inertia (paper Table 1)', 'Nm s^2/rad', 1e-3, 1e3),
