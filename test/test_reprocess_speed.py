@@ -99,8 +99,8 @@ def _check_run(make: Callable[[], MomentumObserver], inputs: tuple,
     assert (la.status, la.note, la.dt) == (lb.status, lb.note, lb.dt)
     assert _same(la.r, lb.r) and _same(la.contact, lb.contact) and _same(la.onset, lb.onset)
     da, db = a.detector, b.detector
-    assert _same(da._first_above, db._first_above) and _same(da._first_below, db._first_below)
-    assert _same(da.contact, db.contact) and da._idle == db._idle
+    assert all(_same(x, y) for x, y in zip(da.events(), db.events()))
+    assert _same(da.busy, db.busy)
     # and both go on identically with step
     more = [x[-5:] for x in inputs]
     for x in zip(*more):
