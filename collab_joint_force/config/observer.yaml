@@ -61,6 +61,6 @@ observer:
     # steady publishing rate of the contact flag (and of the collision state while one is active) [Hz] [0.1, 1000], read-only at run time
     contact_rate: 10.0
     # an expected_torque this far (stamp time) behind the joint state is stale: the collision residual falls back to the estimate itself [s] [0.0001, 10]
-    expected_timeout: 0.02
+    expected_timeout: 0.25
     # along an intended contact, a residual building up slower than this is followed as the surface (moving, stiffening), faster is a collision (0 = off) [Nm/s] [0, 10000]
     collision_drift_rate: 6.0

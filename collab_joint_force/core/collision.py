@@ -60,8 +60,12 @@ import numpy as np
 
 from collab_joint_force.core.contact import ContactDetector, ContactParams
 
-#: an expectation older than this behind the estimate is stale by default [s stamp time]
-DEFAULT_TIMEOUT = 0.02
+#: an expectation older than this behind the estimate is stale by default [s stamp time]: the
+#: controller is gone, not late. 20 ms was a scheduling stall of the controller's process on a
+#: loaded 2-core machine (the CAN closed loop of test_drive_loop: 3 latched false collisions in
+#: 4 runs beside two busy loops, 1 in 4 at 0.25 s, that one after an observer reset on a 76 ms
+#: sample gap); the reactions live in the controller, so while it is gone nothing reacts anyway
+DEFAULT_TIMEOUT = 0.25
 #: the drift along a contact the detector follows by default [Nm/s]
 DEFAULT_DRIFT = 6.0
 #: the longest step the drift integrates over [s] (a gap in the samples is not drift)
