@@ -48,7 +48,7 @@ setup(
             'recorder = collab_joint_force.nodes.recorder:main',
             'player = collab_joint_force.nodes.player:main',
             'drive_bridge = collab_joint_force.nodes.drive_bridge:main',
-            'drive_sim = collab_joint_force.drive.sim:main',
+            'drive_sim = collab_joint_force.drive.sim_drive:main',
             'bag = collab_joint_force.bag_command:main',
             'demo = collab_joint_force.demo:main',
             'stack = collab_joint_force.nodes.stack:main',

@@ -5,8 +5,9 @@
 * ``params.py``: the declarative parameter machinery (``Param``, ``NodeParameters``)
 * ``qos.py``: the named QoS profiles
 * ``conversions.py``: messages <-> numpy, joint-name matching, input checks
-* ``control_cycle.py``: the controller's input rules (shared by node, replay and sweep)
-* ``bag/``: MCAP bags the rosbag2 way, and the offline replay
+* ``cdr.py``: exact CDR of the types read and written raw, the one JointState decoder
+* ``bag/``: MCAP bags the rosbag2 way (storage)
+* ``replay/``: the offline replay of a bag through the nodes' message paths
 * ``drive/``: CiA 402 drives over CANopen
 * ``nodes/``: the ROS 2 nodes
 * ``scenarios/``: the demo's scenarios, runner, scoring and report

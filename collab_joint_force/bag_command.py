@@ -1,6 +1,6 @@
 """``bag``: the package's ``ros2 bag`` (console script ``ros2 run collab_joint_force bag``).
 
-``info``, ``recover`` and ``reprocess`` are :mod:`collab_joint_force.bag.tool`'s; ``score`` (the
+``info``, ``recover`` and ``reprocess`` are :mod:`collab_joint_force.replay.tool`'s; ``score`` (the
 metrics of a recorded run) is :mod:`collab_joint_force.scenarios.score`'s. The two are joined
 here, above both, so that the bag layer never imports the scenarios that read it.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 from typing import List, Optional
 
-from collab_joint_force.bag import tool
+from collab_joint_force.replay import tool
 
 
 def _score(args: List[str]) -> int:

@@ -1,6 +1,6 @@
 """The force law's tuning harness: plant + observer + controller in closed loop, no ROS.
 
-The shipped defaults of :class:`~collab_joint_force.core.impedance.ImpedanceConfig` were
+The shipped defaults of :class:`~collab_joint_force.core.law.controller.ImpedanceConfig` were
 chosen with it (the ``adaptive`` law against the paper's law read literally and the constant
 baseline, one set of gains on every surface). Run:
 ``python -m collab_joint_force.tuning [--json] [--model simple]``.
@@ -40,9 +40,9 @@ from typing import Any, Optional
 
 import numpy as np
 
-from collab_joint_force.core.environment import Surface
-from collab_joint_force.core.impedance import ImpedanceController
-from collab_joint_force.core.impedance_config import ImpedanceConfig
+from collab_joint_force.core.sim.environment import Surface
+from collab_joint_force.core.law.controller import ImpedanceController
+from collab_joint_force.core.law.config import ImpedanceConfig
 
 DT = 0.002
 L = 0.25
@@ -112,9 +112,9 @@ class PlantModel:
 
     def __init__(self, surface: Surface, q0: float, seed: int = 0,
                  threshold: float = 0.08) -> None:
-        from collab_joint_force.core.observer import (ContactParams, MomentumObserver,
-                                                      ObserverParams)
-        from collab_joint_force.core.plant import FlexibleJointPlant, PlantConfig
+        from collab_joint_force.core.observer.momentum import (ContactParams, MomentumObserver,
+                                                               ObserverParams)
+        from collab_joint_force.core.sim.plant import FlexibleJointPlant, PlantConfig
         pc = PlantConfig()
         self.plant = FlexibleJointPlant(pc, surface, seed=seed)
         self.plant.reset(q0)
@@ -163,7 +163,7 @@ def run(sc: dict, law: str, model: str = 'plant', kv_factor: float = 5.0, seed: 
     kv_nom = sc.get('kv0', sc['kv'] if isinstance(sc['kv'], float) else 10000.0) * kv_factor
     ctl = ImpedanceController(controller_config(law, kv_nom, **over), 1, link_length=L, side=1)
     ctl.reset([q0])
-    from collab_joint_force.core.profiles import Profile
+    from collab_joint_force.core.sim.profiles import Profile
     fd_p = Profile.from_spec(sc['fd'])
     n = int(round(sc['T'] / DT))
     t = np.arange(1, n + 1) * DT

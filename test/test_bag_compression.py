@@ -8,10 +8,10 @@ from typing import List, Tuple
 
 import pytest
 
-from collab_joint_force.bag import cdr
+from collab_joint_force import cdr
 from collab_joint_force.bag.mcap_io import PRESETS, read_summary, scan, ScanResult
 from collab_joint_force.bag.storage import Bag, BagWriter
-from collab_joint_force.bag.tool import info_text
+from collab_joint_force.replay.tool import info_text
 
 T0 = 1_700_000_000_000_000_000
 

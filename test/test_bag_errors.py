@@ -29,7 +29,7 @@ def _bag(uri: pathlib.Path, n: int = 400) -> None:
 
 def test_binary_metadata_names_the_file(tmp_path: pathlib.Path,
                                         capsys: pytest.CaptureFixture) -> None:
-    from collab_joint_force.bag.tool import main as bag_main
+    from collab_joint_force.replay.tool import main as bag_main
     from collab_joint_force.nodes.player import main as player_main
     _bag(tmp_path / 'b')
     meta = tmp_path / 'b' / 'metadata.yaml'
@@ -48,7 +48,7 @@ def test_player_warns_about_a_truncated_file_as_bag_info_does(tmp_path: pathlib.
     shutil.copy(tmp_path / 'b' / 'b_0.mcap', cut)
     with open(cut, 'r+b') as f:
         f.truncate(cut.stat().st_size // 2)
-    info = _run('collab_joint_force.bag.tool', 'info', str(cut))
+    info = _run('collab_joint_force.replay.tool', 'info', str(cut))
     assert info.returncode == 0 and 'truncated?' in info.stdout, info.stdout + info.stderr
     played = _run('collab_joint_force.nodes.player', str(cut), '--ros-args', '-p',
                   'wait_for_subscribers:=0.0')

@@ -15,14 +15,15 @@ import numpy as np
 import pytest
 import yaml
 
-from collab_joint_force.bag import cdr, msgdefs
+from collab_joint_force.bag import msgdefs
+from collab_joint_force import cdr
 from collab_joint_force.bag.mcap_io import McapFileWriter, read_summary, scan, ScanResult
 from collab_joint_force.bag.metadata import (adapt_offer_to_recorded_offers,
                                              adapt_request_to_offers, check_v9, INT64_MAX,
                                              parse_metadata, parse_qos, qos_dict, qos_yaml)
 from collab_joint_force.bag.storage import Bag, BagError, BagWriter
-from collab_joint_force.bag.tool import main as tool_main
-from collab_joint_force.conversions import decode_joint_state
+from collab_joint_force.replay.tool import main as tool_main
+from collab_joint_force.cdr import decode_joint_state
 
 T0 = 1_797_285_062_589_468_135
 FIXTURES = ('bag_with_topics_and_service_events', 'cdr_test', 'only_topics', 'talker')
@@ -397,7 +398,7 @@ def test_reprocess_equals_the_core_and_respects_parameters(tmp_path: pathlib.Pat
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
     from collab_joint_force.conversions import joint_state_arrays, JointMatcher
-    from collab_joint_force.core.observer import MomentumObserver
+    from collab_joint_force.core.observer.momentum import MomentumObserver
     from collab_joint_force.schemas import observer as node
     from collab_joint_force.params import defaults
     from rosbags.highlevel import AnyReader

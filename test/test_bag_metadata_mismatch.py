@@ -18,11 +18,11 @@ import yaml
 
 from conftest import spin_until
 
-from collab_joint_force.bag import cdr
+from collab_joint_force import cdr
 from collab_joint_force.bag.mcap_io import read_summary, scan, ScanResult
 from collab_joint_force.bag.metadata import qos_dict
 from collab_joint_force.bag.storage import Bag, BagError, BagWriter
-from collab_joint_force.bag.tool import main as tool_main
+from collab_joint_force.replay.tool import main as tool_main
 
 T0 = 1_797_285_062_589_468_135
 FIXTURES = ('bag_with_topics_and_service_events', 'cdr_test', 'only_topics', 'talker')

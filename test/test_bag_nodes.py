@@ -171,7 +171,7 @@ def test_reprocess_gives_the_live_estimate(context: object, executor: object,
     from sensor_msgs.msg import JointState
     from collab_joint_force import qos
     from collab_joint_force.bag import Bag
-    from collab_joint_force.bag.reprocess import reprocess
+    from collab_joint_force.replay.reprocess import reprocess
     from collab_joint_force.conversions import fill_joint_state
     from collab_joint_force.core.dynamics import SingleJoint
     from collab_joint_force.nodes.observer import ObserverNode
@@ -322,7 +322,7 @@ def test_sigkill_then_recover_loses_at_most_the_window(context: object, executor
                                                        capsys: pytest.CaptureFixture) -> None:
     from rclpy.node import Node
     from std_msgs.msg import String
-    from collab_joint_force.bag.tool import main as tool_main
+    from collab_joint_force.replay.tool import main as tool_main
     topic = f'{_ns()}/chatter'
     uri = tmp_path / 'kill'
     proc = _spawn_recorder(uri, topic)
@@ -374,7 +374,6 @@ def test_player_plays_what_is_whole_of_a_truncated_file(context: object, executo
                                                         tmp_path: pathlib.Path) -> None:
     import shutil
     from std_msgs.msg import String
-    from collab_joint_force.bag import cdr  # noqa: F401  (exact CDR, see test_bag_io)
     from collab_joint_force.bag.mcap_io import scan
     from collab_joint_force.bag.storage import BagWriter
     from collab_joint_force.nodes.player import PlayerNode

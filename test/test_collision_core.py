@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from collab_joint_force.core.collision import CollisionDetector, surprise
-from collab_joint_force.core.contact import ContactParams
+from collab_joint_force.core.observer.collision import CollisionDetector, surprise
+from collab_joint_force.core.observer.contact import ContactParams
 
 DT = 0.002
 PARAMS = ContactParams(threshold=0.3, min_duration=0.004)
@@ -123,8 +123,8 @@ def test_bad_expectations_are_ignored() -> None:
 
 
 def _controller(side: float = 1.0):
-    from collab_joint_force.core.impedance import ImpedanceController
-    from collab_joint_force.core.impedance_config import ImpedanceConfig
+    from collab_joint_force.core.law.controller import ImpedanceController
+    from collab_joint_force.core.law.config import ImpedanceConfig
     c = ImpedanceController(ImpedanceConfig(), 1, 0.25, side)
     c.reset([0.29 * side])
     return c

@@ -1,4 +1,4 @@
-"""ControlCycle (collab_joint_force/control_cycle.py): the controller's input rules, shared by
+"""ControlCycle (collab_joint_force/core/law/cycle.py): the controller's input rules, shared by
 the node and the offline replay, checked directly on a fake core (no rclpy, no law).
 
 The fake core records what the cycle asks of it (reset, step with its arguments, hold) and
@@ -12,7 +12,7 @@ from typing import Any, Dict, List, Optional, Tuple
 import numpy as np
 import pytest
 
-from collab_joint_force.control_cycle import ControlCycle
+from collab_joint_force.core.law.cycle import ControlCycle
 from collab_joint_force.schemas.impedance_controller import SCHEMA
 
 T0 = 1_000 * 10 ** 9          # stamps [ns]

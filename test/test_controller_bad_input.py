@@ -121,7 +121,7 @@ def test_stamps_zero_repeated_backwards_and_jumps(context: object, executor: obj
     for stale joint states; and the desired force never times out (2 s of wall time by
     default: a loaded machine takes that long to get to the jump)."""
     from std_msgs.msg import Bool, Float64MultiArray
-    from collab_joint_force.core.impedance_status import PHASE_CONTACT
+    from collab_joint_force.core.law.status import PHASE_CONTACT
     ctl, rig = _setup(context, executor, watchdog_timeout=0.5, desired_force_timeout=1000.0)
     rig.q = 0.1
     rig.run(executor, 10)

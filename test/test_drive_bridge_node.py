@@ -24,7 +24,7 @@ NODE = 7
 def bus() -> Iterator[Any]:
     """(channel, DriveSim) on a fresh virtual bus."""
     import canopen
-    from collab_joint_force.drive.sim import DriveSim, make_plant
+    from collab_joint_force.drive.sim_drive import DriveSim, make_plant
     channel = f'h14n-{uuid.uuid4().hex[:8]}'
     net = canopen.Network()
     net.NOTIFIER_CYCLE = 0.1
@@ -109,7 +109,7 @@ def test_joint_states_follow_commands(rig: Any, executor: Any) -> None:
 
 
 def test_disable_enable_and_fault_recover_services(rig: Any, executor: Any) -> None:
-    from collab_joint_force.core import cia402
+    from collab_joint_force.drive import cia402
     bridge, probe, sim = rig
     axis = bridge.master.joints[0].axis
     assert spin_until(executor, lambda: axis.enabled, 5.0)
@@ -217,7 +217,7 @@ def test_sigint_of_the_process_stops_the_drive_within_100_ms() -> None:
     import time
     group = f'239.74.{random.randint(1, 254)}.{random.randint(1, 254)}'
     env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED='1')
-    sim = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.drive.sim',
+    sim = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.drive.sim_drive',
                             '--interface', 'udp_multicast', '--channel', group],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     bridge = None
@@ -260,7 +260,7 @@ def test_drive_refusing_bad_input_one_line_exit_2(sim_args: list, expected: str)
     import signal
     group = f'239.74.{random.randint(1, 254)}.{random.randint(1, 254)}'
     env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED='1')
-    sim = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.drive.sim',
+    sim = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.drive.sim_drive',
                             '--interface', 'udp_multicast', '--channel', group, *sim_args],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     try:

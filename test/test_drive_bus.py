@@ -13,10 +13,10 @@ import uuid
 
 import pytest
 
-from collab_joint_force.core import cia402
-from collab_joint_force.core.cia402 import Envelope
+from collab_joint_force.drive import cia402
+from collab_joint_force.drive.cia402 import Envelope
 from collab_joint_force.drive.master import DriveError, DriveMaster, MasterConfig
-from collab_joint_force.drive.sim import DriveSim, EDS, make_plant, SimFaults
+from collab_joint_force.drive.sim_drive import DriveSim, EDS, make_plant, SimFaults
 
 NODE = 5
 

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from collab_joint_force.core import cia402
-from collab_joint_force.core.cia402 import Axis, Envelope, Sample, Scaling
+from collab_joint_force.drive import cia402
+from collab_joint_force.drive.cia402 import Axis, Envelope, Sample, Scaling
 
 STATES = (cia402.NOT_READY, cia402.SWITCH_ON_DISABLED, cia402.READY_TO_SWITCH_ON,
           cia402.SWITCHED_ON, cia402.OPERATION_ENABLED, cia402.QUICK_STOP_ACTIVE,

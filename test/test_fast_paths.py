@@ -9,8 +9,8 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-from collab_joint_force.conversions import (JointMatcher, MessageError, _field,
-                                            decode_joint_state, joint_state_arrays)
+from collab_joint_force.conversions import JointMatcher, MessageError, _field, joint_state_arrays
+from collab_joint_force.cdr import decode_joint_state
 
 
 def _js(names, pos=(), vel=(), eff=(), sec=12, nsec=345, frame=''):

@@ -9,7 +9,7 @@ import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
-from collab_joint_force import conversions as cv
+from collab_joint_force import cdr, conversions as cv
 
 FIELDS = ('position', 'velocity', 'effort')
 
@@ -47,7 +47,7 @@ def test_decoder_layout_cache_matches_rclpy_across_interleaved_layouts() -> None
             ref = _msg(rng, names, counts, frame)
             data = serialize_message(ref)
             sizes.setdefault(len(data), set()).add((frame, tuple(names), counts))
-            assert _same(cv.decode_joint_state(data), ref), (frame, names, counts)
+            assert _same(cdr.decode_joint_state(data), ref), (frame, names, counts)
     assert any(len(v) > 1 for v in sizes.values()), 'no two layouts of one size were tried'
 
 
@@ -55,8 +55,8 @@ def test_decoder_after_caching_a_layout_sees_other_names_and_truncation() -> Non
     rng = np.random.default_rng(4)
     ref = _msg(rng, ['joint1'], (1, 1, 1))
     data = serialize_message(ref)
-    cv.decode_joint_state(data)
+    cdr.decode_joint_state(data)
     ref.name = ['joint2']            # same size, other name: not the cached layout
-    assert _same(cv.decode_joint_state(serialize_message(ref)), ref)
+    assert _same(cdr.decode_joint_state(serialize_message(ref)), ref)
     with pytest.raises(cv.MessageError):
-        cv.decode_joint_state(data[:30])
+        cdr.decode_joint_state(data[:30])

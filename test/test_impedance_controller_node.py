@@ -146,7 +146,7 @@ def test_bad_desired_force_rejected_and_never_nan(context: object, executor: obj
 def _press(executor: object, ctl: object, rig: _Rig, fd: float = 1.0) -> None:
     """Into contact: the observer flags it and reads 1 Nm (tau_ext = -1 on side +1)."""
     from std_msgs.msg import Bool
-    from collab_joint_force.core.impedance_status import PHASE_CONTACT
+    from collab_joint_force.core.law.status import PHASE_CONTACT
     rig.contact.publish(Bool(data=True))
     _set_fd(executor, ctl, rig, fd)
     phase = rig.status[-1].name.index('joint1/phase')

@@ -1,4 +1,4 @@
-"""Impedance force controller (core/impedance.py): closed loop on a simple model, no ROS.
+"""Impedance force controller (core/law/controller.py): closed loop on a simple model, no ROS.
 
 The model (``Loop``): second-order 30 Hz position servo on the command, a spring surface, and
 the observer replaced by the true contact torque through a second-order 44.7 rad/s filter plus
@@ -11,11 +11,10 @@ import math
 import numpy as np
 import pytest
 
-from collab_joint_force.core.impedance import ImpedanceController
-from collab_joint_force.core.impedance_config import check_params, ImpedanceConfig
-from collab_joint_force.core.impedance_status import (CLAMP_POS, CLAMP_STEP, CLAMP_VEL,
-                                                      PHASE_CONTACT, PHASE_FREE,
-                                                      PHASE_RELEASE)
+from collab_joint_force.core.law.controller import ImpedanceController
+from collab_joint_force.core.law.config import check_params, ImpedanceConfig
+from collab_joint_force.core.law.status import (CLAMP_POS, CLAMP_STEP, CLAMP_VEL, PHASE_CONTACT,
+                                                PHASE_FREE, PHASE_RELEASE)
 
 DT = 0.002
 L = 0.25
@@ -420,7 +419,7 @@ def test_step_cost_is_small():
 
 def test_lag_model_stable_for_missed_cycles() -> None:
     """Periods up to dt_max (20 ms, missed cycles) must not make the lag model diverge."""
-    from collab_joint_force.core.impedance_estimator import Lag2
+    from collab_joint_force.core.law.estimator import Lag2
     lag = Lag2((2, 1), np.array([[44.7], [4 * 44.7]]), 1.0)
     u = np.array([[1.0], [1.0]])
     for _ in range(200):

@@ -16,8 +16,8 @@ import math
 import numpy as np
 import pytest
 
-from collab_joint_force.core.impedance_estimator import OscillationDetector
-from collab_joint_force.core.impedance_status import PHASE_HOLD
+from collab_joint_force.core.law.estimator import OscillationDetector
+from collab_joint_force.core.law.status import PHASE_HOLD
 from test_impedance_core import DT, Loop, approach, make, run
 
 
@@ -108,7 +108,7 @@ CASES = {   # five spring increments (dx, dF), then a bad one
 
 
 def _feed(increments: list) -> float:
-    from collab_joint_force.core.impedance_estimator import StiffnessEstimator
+    from collab_joint_force.core.law.estimator import StiffnessEstimator
     est = StiffnessEstimator((1,), K_SPRING, 10.0, 1e5, 0.7, 0.03, 2e-5, 10.0)
     on = np.array([True])
     x, f = 0.0, 1.0

@@ -27,11 +27,12 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent / PACKAGE
 RUNS_NODES = {
     'scenarios.runner': 'runs the nodes of a scenario in one process',
     'scenarios.processes': 'runs the nodes as processes (with the node runtime executor)',
-    'scenarios.driver': 'starts the recorder node of a run',
+    'scenarios.harness': 'starts the recorder node of a run',
     'bench.node_cost': 'times the callbacks of the nodes',
     'bench.loop.probe': 'starts the nodes it times',
     'bench.loop.ros_floor': 'runs the rclpy floor on the node runtime',
     'bench.loop.floor': 'tunes its process as the node runtime does',
+    'bench.can_loop': 'runs the CAN closed loop with the node runtime executor',
 }
 NO_NODES = ('bag', 'scenarios', 'sweep', 'bench')
 #: and the offline path does not import what runs or scores scenarios
@@ -169,12 +170,12 @@ def _show(graph: Dict[str, Dict[str, int]], cycle: List[str]) -> str:
 def test_the_walk_sees_the_package() -> None:
     """The walk finds the modules and the kinds of import the other tests rely on."""
     graph = _graph()
-    assert {'core.observer', 'core.observer_batch', 'bag.reprocess', 'nodes.observer'} <= \
-        set(graph)
-    assert 'core.observer_batch' in graph['core.observer']          # module level, relative
-    assert 'conversions' in graph['bag.observer_stage']              # absolute
-    assert 'core.observer' in graph['bag.observer_stage']            # inside a function
-    assert 'bag.cdr' in graph['bag.observer_stage']                  # ``from . import cdr``
+    assert {'core.observer.momentum', 'core.observer.batch', 'replay.reprocess',
+            'nodes.observer'} <= set(graph)
+    assert 'core.observer.batch' in graph['core.observer.momentum']   # module level, relative
+    assert 'cdr' in graph['replay.observer_stage']                    # absolute
+    assert 'core.observer.momentum' in graph['replay.observer_stage']  # inside a function
+    assert 'replay.batch' in graph['replay.observer_stage']            # ``from .batch import``
     assert _cycles({'a': {'b': 1}, 'b': {'c': 2}, 'c': {'a': 3}, 'd': {'a': 4}}) == \
         [['a', 'b', 'c', 'a']]
 

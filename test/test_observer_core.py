@@ -1,4 +1,4 @@
-"""Momentum observers and contact detection (core/observer.py, core/contact.py).
+"""Momentum observers and contact detection (core/observer/momentum.py, core/observer/contact.py).
 
 The link is simulated here (RK4, substeps <= 0.2 ms, torque evaluated continuously like a
 sensor; external / PD torques held per substep) and sampled at 2 ms unless stated.
@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from collab_joint_force.core.contact import ContactDetector, ContactParams
+from collab_joint_force.core.observer.contact import ContactDetector, ContactParams
 from collab_joint_force.core.dynamics import SingleJoint, TwoLinkPlanar
-from collab_joint_force.core.observer import (MomentumObserver, ObserverParams, check_gains,
-                                              second_order_transition)
+from collab_joint_force.core.observer.momentum import (MomentumObserver, ObserverParams,
+                                                       check_gains, second_order_transition)
 
 DT = 0.002
 FREE = SingleJoint(gravity_on=False)
@@ -452,7 +452,7 @@ def test_bias_rezeroes_only_without_contact():
 
 
 def test_scalar_and_vector_transition_agree():
-    from collab_joint_force.core.observer import second_order_transition_scalar
+    from collab_joint_force.core.observer.momentum import second_order_transition_scalar
     ka = np.array([2000.0, 2000.0, 1e6, 50.0, 2000.0])
     kb = np.array([0.045, 0.025, 2e-3, 1.0, 2 / math.sqrt(2000)])
     for dt in (1e-6, 1e-3, 2e-3, 0.05):

@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 
 from collab_joint_force.core import metrics as cm
-from collab_joint_force.core.contact import ContactParams
+from collab_joint_force.core.observer.contact import ContactParams
 from collab_joint_force.core.dynamics import SingleJoint
-from collab_joint_force.core.environment import Surface
-from collab_joint_force.core.observer import MomentumObserver, ObserverParams
-from collab_joint_force.core.payload import PayloadIdentifier
-from collab_joint_force.core.plant import FlexibleJointPlant, PlantConfig
+from collab_joint_force.core.sim.environment import Surface
+from collab_joint_force.core.observer.momentum import MomentumObserver, ObserverParams
+from collab_joint_force.core.observer.payload import PayloadIdentifier
+from collab_joint_force.core.sim.plant import FlexibleJointPlant, PlantConfig
 
 DT = 0.002
 KA, KB = 8000.0, 2.0 / math.sqrt(8000.0)   # the demo's paper_4_1 gains (zeta = 1)
@@ -200,8 +200,8 @@ def test_model_error_fit_of_a_held_flag() -> None:
 
 
 def test_sixteen_bit_encoder_needs_the_proposed_threshold() -> None:
-    from collab_joint_force.core.observer_limits import proposed_threshold, resolution_reasons
-    from collab_joint_force.core.plant_config import torque_resolution
+    from collab_joint_force.core.observer.limits import proposed_threshold, resolution_reasons
+    from collab_joint_force.core.sim.plant_config import torque_resolution
     cfg = PlantConfig(link_encoder_bits=16)
     res = torque_resolution(cfg)
     assert res == pytest.approx(1e4 * 2 * math.pi / 2 ** 16)
@@ -302,7 +302,7 @@ def test_smallest_accepted_bias_time_constant_delays_a_contact_by_at_most_the_li
     controller scenarios' 0.08 Nm: the smallest bias_time_constant the check accepts for
     5 Nm/s delays the flag by at most bias_max_delay (15 ms) against no re-zero; the 0.01 s
     the issue measured never flags it."""
-    from collab_joint_force.core.observer_limits import bias_reasons, bias_time_constant_min
+    from collab_joint_force.core.observer.limits import bias_reasons, bias_time_constant_min
     thr = 0.08
     tb_min = bias_time_constant_min(thr, 5.0, 0.015)
     assert bias_reasons(0.01, thr, 5.0, 0.015) and not bias_reasons(tb_min, thr, 5.0, 0.015)
@@ -329,7 +329,7 @@ def test_smallest_accepted_bias_time_constant_delays_a_contact_by_at_most_the_li
 
 
 def test_single_joint_fast_regressor_equals_the_generic_one() -> None:
-    from collab_joint_force.core.identification import Regressor
+    from collab_joint_force.core.observer.identification import Regressor
     model = SingleJoint(mass=1.7, inertia_extra=0.01)
     fast, generic = Regressor(model), Regressor(model)
     generic._single = None
@@ -342,7 +342,7 @@ def test_single_joint_fast_regressor_equals_the_generic_one() -> None:
 
 @pytest.mark.parametrize('rows', [1, 2])
 def test_rls_equals_least_squares_and_forgets(rows: int) -> None:
-    from collab_joint_force.core.identification import RecursiveLeastSquares
+    from collab_joint_force.core.observer.identification import RecursiveLeastSquares
     rng = np.random.default_rng(rows)
     theta = np.array([1.5, 0.05, 0.02])
     phi = rng.standard_normal((400, rows, 3))

@@ -15,10 +15,10 @@ import math
 import numpy as np
 import pytest
 
-from collab_joint_force.core.contact import ContactParams
-from collab_joint_force.core.environment import Disturbance
-from collab_joint_force.core.observer import MomentumObserver, ObserverParams
-from collab_joint_force.core.plant import FlexibleJointPlant, PlantConfig
+from collab_joint_force.core.observer.contact import ContactParams
+from collab_joint_force.core.sim.environment import Disturbance
+from collab_joint_force.core.observer.momentum import MomentumObserver, ObserverParams
+from collab_joint_force.core.sim.plant import FlexibleJointPlant, PlantConfig
 
 DT = 0.002
 

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from collab_joint_force.scenarios.library import available, find, load, read_yaml
-from collab_joint_force.scenarios.driver import scenario_message
+from collab_joint_force.scenarios.harness import scenario_message
 from collab_joint_force.scenarios.spec import (DEFAULTS_FILE, FILES, merge_defaults, parse,
                                                refusals, ScenarioError)
 

@@ -1,13 +1,13 @@
-"""The observer's state interface (core/observer_state.py): ``state()`` + ``last`` carry all
+"""The observer's state interface (core/observer/state.py): ``state()`` + ``last`` carry all
 that one step hands the next, and ``load_state`` puts them back (what the batch path uses)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from collab_joint_force.core.contact import ContactParams
+from collab_joint_force.core.observer.contact import ContactParams
 from collab_joint_force.core.dynamics import SingleJoint
-from collab_joint_force.core.observer import MomentumObserver, ObserverParams
+from collab_joint_force.core.observer.momentum import MomentumObserver, ObserverParams
 
 DT = 0.002
 PARAMS = ObserverParams(bias_time_constant=0.5)

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from collab_joint_force.core.dynamics import GRAVITY, SingleJoint, stiffness_to_joint
-from collab_joint_force.core.environment import Disturbance, Surface
-from collab_joint_force.core.plant import (check_params, FlexibleJointPlant,
-                                           max_contact_stiffness, PlantConfig)
+from collab_joint_force.core.sim.environment import Disturbance, Surface
+from collab_joint_force.core.sim.plant import (check_params, FlexibleJointPlant,
+                                               max_contact_stiffness, PlantConfig)
 
 DT = 0.002  # the bridge's period
 CFG = PlantConfig()

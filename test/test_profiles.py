@@ -1,4 +1,4 @@
-"""Tests of collab_joint_force.core.profiles (declarative time functions)."""
+"""Tests of collab_joint_force.core.sim.profiles (declarative time functions)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from collab_joint_force.core.profiles import paper_eq15, paper_eq16_stiffness, Profile
+from collab_joint_force.core.sim.profiles import paper_eq15, paper_eq16_stiffness, Profile
 
 
 def test_constant_and_bare_number() -> None:
@@ -131,7 +131,7 @@ def test_min_bound_bounds_samples_and_is_reached_where_exact() -> None:
 
 
 def test_a_surface_refuses_a_stiffness_that_goes_negative() -> None:
-    from collab_joint_force.core.environment import Surface
+    from collab_joint_force.core.sim.environment import Surface
     with pytest.raises(ValueError, match='stiffness must be >= 0 N/m at every time'):
         Surface(stiffness={'type': 'steps', 'times': [2.0], 'values': [-5.0],
                            'initial': 1000.0})

@@ -1,4 +1,4 @@
-"""Graded collision reactions (core/reactions.py) and their wiring in ControlCycle.
+"""Graded collision reactions (core/law/reactions.py) and their wiring in ControlCycle.
 
 Closed loop on the simulated joint (plant + observer + ControlCycle, the offline path): a
 2.9 Nm contact on 10000 N/m, then a collision handed to ``ControlCycle.collision`` directly.
@@ -11,8 +11,9 @@ import math
 import numpy as np
 import pytest
 
-from collab_joint_force.core.reactions import (
-    check_reaction, COLLIDED, NORMAL, ReactionConfig, Reactions, REACTING, REACTIONS, STEP)
+from collab_joint_force.core.law.reactions import (check_reaction, COLLIDED, NORMAL,
+                                                   ReactionConfig, Reactions, REACTING, REACTIONS,
+                                                   STEP)
 
 PERIOD = 0.002
 STEP_MAX = 0.004
@@ -110,10 +111,10 @@ def _loop(reaction: str, **params: object):
     """Plant, observer, ControlCycle (the offline path's objects) pressing 2.9 Nm on
     10000 N/m; returns a stepping closure and the cycle."""
     from collab_joint_force.params import node_config
-    from collab_joint_force.control_cycle import ControlCycle
-    from collab_joint_force.core.impedance import ImpedanceController
-    from collab_joint_force.core.observer import MomentumObserver
-    from collab_joint_force.core.plant import FlexibleJointPlant
+    from collab_joint_force.core.law.cycle import ControlCycle
+    from collab_joint_force.core.law.controller import ImpedanceController
+    from collab_joint_force.core.observer.momentum import MomentumObserver
+    from collab_joint_force.core.sim.plant import FlexibleJointPlant
     from collab_joint_force.nodes import impedance_controller as ctrl
     from collab_joint_force.nodes import observer as obs_node
     from collab_joint_force.nodes import sim_bridge
@@ -238,7 +239,7 @@ def test_stop_and_resume_caps_the_force_and_resumes_when_clear() -> None:
         step(fd=0.0)
     assert cyc.reactions.state == REACTING                     # still touching the surface
     # the obstacle leaves: the surface goes away, the contact is released, free motion
-    from collab_joint_force.core.environment import Surface
+    from collab_joint_force.core.sim.environment import Surface
     plant.set_surface(Surface(position=0.3, stiffness=0.0))
     for _ in range(int(1.0 / PERIOD)):
         step(fd=0.0)
@@ -281,8 +282,8 @@ def test_collision_older_than_the_last_is_dropped() -> None:
 
 def test_bag_replay_feeds_the_collision_topic_to_the_same_rules() -> None:
     """The offline controller stage decodes a recorded ``collision`` like the node."""
-    from collab_joint_force.bag import cdr
-    from collab_joint_force.bag.controller_stage import ControllerStage
+    from collab_joint_force import cdr
+    from collab_joint_force.replay.controller_stage import ControllerStage
     stage = ControllerStage({'collision_reaction': 'hold'})
     names = ['joint1/active', 'joint1/residual', 'joint1/threshold', 'joint1/expected']
     msg = cdr.encode_joint_state((5, 0), names, position=[1.0, 0.6, 0.3, -2.9])

@@ -9,7 +9,7 @@ import pytest
 
 from conftest import spin_future, spin_until
 
-from collab_joint_force.core.reactions import STATES, TAKEN
+from collab_joint_force.core.law.reactions import STATES, TAKEN
 
 
 class _Rig:

@@ -23,16 +23,16 @@ from typing import Any, Callable, Dict, List, Sequence
 import numpy as np
 import pytest
 
-from collab_joint_force.bag import cdr
-from collab_joint_force.bag.batch import read_runs, Rows, write_rows
+from collab_joint_force import cdr
+from collab_joint_force.replay.batch import read_runs, Rows, write_rows
 from collab_joint_force.bag.metadata import qos_dict
-from collab_joint_force.bag.reprocess import ObserverStage, reprocess, stage_params
+from collab_joint_force.replay.reprocess import ObserverStage, reprocess, stage_params
 from collab_joint_force.bag.storage import Bag, BagWriter
-from collab_joint_force.bag.tool import main as tool_main
-from collab_joint_force.conversions import decode_joint_state
-from collab_joint_force.core.contact import ContactParams
+from collab_joint_force.replay.tool import main as tool_main
+from collab_joint_force.cdr import decode_joint_state
+from collab_joint_force.core.observer.contact import ContactParams
 from collab_joint_force.core.dynamics import SingleJoint, TwoLinkPlanar
-from collab_joint_force.core.observer import MomentumObserver, ObserverParams, STATUSES
+from collab_joint_force.core.observer.momentum import MomentumObserver, ObserverParams, STATUSES
 from conftest import ALL_ROSBAG2
 
 T0 = 1_797_285_062_589_468_135

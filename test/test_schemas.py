@@ -18,8 +18,8 @@ from collab_joint_force.schemas import NODES
 REPO = pathlib.Path(__file__).resolve().parents[1]
 #: modules that read parameter tables without running a node
 READERS = ['collab_joint_force.schemas.' + n for n in NODES] + [
-    'collab_joint_force.params', 'collab_joint_force.bag.reprocess',
-    'collab_joint_force.bag.tool', 'collab_joint_force.scenarios.library',
+    'collab_joint_force.params', 'collab_joint_force.replay.reprocess',
+    'collab_joint_force.replay.tool', 'collab_joint_force.scenarios.library',
     'collab_joint_force.sweep.offline', 'collab_joint_force.sweep.grid']
 
 

@@ -133,7 +133,7 @@ class Plan:
 def test_soak(closed_loop: Any) -> None:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
-    from collab_joint_force.core.impedance_status import PHASE_HOLD
+    from collab_joint_force.core.law.status import PHASE_HOLD
 
     total = MINUTES * 60.0
     plan = Plan(total)

@@ -220,7 +220,7 @@ def drive_bus() -> Any:
 
     import canopen
 
-    from collab_joint_force.drive.sim import DriveSim, make_plant
+    from collab_joint_force.drive.sim_drive import DriveSim, make_plant
     channel = f'h15s-{uuid.uuid4().hex[:8]}'
     net = canopen.Network()
     net.NOTIFIER_CYCLE = 0.1

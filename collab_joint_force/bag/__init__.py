@@ -1,4 +1,5 @@
-"""MCAP bags in rosbag2 Jazzy's layout, without rosbag2; the offline replay.
+"""MCAP bags in rosbag2 Jazzy's layout, without rosbag2 (storage only: the offline replay is
+``replay/``).
 
 The format and the rosbag2 behaviour it follows: ``docs/bags.md``. Nothing here needs a running
 ROS graph; the nodes are ``nodes/recorder.py`` and ``nodes/player.py``.
@@ -10,13 +11,6 @@ ROS graph; the nodes are ``nodes/recorder.py`` and ``nodes/player.py``.
 * :mod:`.storage`: bag directories: writing with splitting, opening
 * :mod:`.consistency`: metadata.yaml against the files
 * :mod:`.recover`: rebuilding a bag after a crash
-* :mod:`.cdr`: exact CDR of the few types the offline path reads and writes
-* :mod:`.batch`: runs of messages as columns
-* :mod:`.reprocess`: the offline path over a bag
-* :mod:`.stage_base`: what the stages share
-* :mod:`.observer_stage`: its observer stage
-* :mod:`.controller_stage`: its controller stage
-* :mod:`.tool`: ``bag info|recover|reprocess`` (``bag score``: ``bag_command.py``)
 """
 
 from .mcap_io import FLUSH_PERIOD, McapError, McapFileWriter  # noqa: F401

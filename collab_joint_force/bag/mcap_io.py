@@ -43,8 +43,8 @@ from mcap.opcode import Opcode
 from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata,
                           MetadataIndex, Schema, Statistics, SummaryOffset)
 
-from .mcap_read import (check_magic, FileSummary, iter_messages, MAGIC,  # noqa: F401
-                        McapError, read_summary, scan, ScanResult)
+from .mcap_read import (check_magic, FileSummary, iter_messages, MAGIC, McapError,  # noqa: F401
+                        read_summary, scan, ScanResult)
 
 CHUNK_SIZE = 786432          # mcap C++ DefaultChunkSize, rosbag2's default
 FLUSH_PERIOD = 1.0           # [s] oldest message age at which an open chunk is closed

@@ -20,8 +20,7 @@ from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import (Channel, ChunkIndex, Header, Message, Metadata, Schema,
-                          Statistics)
+from mcap.records import Channel, ChunkIndex, Header, Message, Metadata, Schema, Statistics
 
 MAGIC = b'\x89MCAP0\r\n'
 _MSG_BODY = struct.Struct('<HIQQ')

@@ -15,8 +15,8 @@ import re
 from typing import Dict, List, Tuple
 
 from .mcap_io import check_magic, McapError, McapFileWriter, read_summary, scan, ScanResult
-from .metadata import (BagMetadata, FileInfo, INT64_MAX, MetadataError, parse_metadata,
-                       parse_qos, serialized_metadata, summarize, TopicInfo)
+from .metadata import (BagMetadata, FileInfo, INT64_MAX, MetadataError, parse_metadata, parse_qos,
+                       serialized_metadata, summarize, TopicInfo)
 from .storage import (BagError, fsync_dir, METADATA_FILE, metadata_from_file, ros_distro,
                       write_metadata_file)
 

@@ -88,7 +88,7 @@ def publisher(seconds: float, rate: float, wait: float = 15.0) -> int:
 def run(seconds: float, rate: float, workdir: Optional[str] = None,
         preset: str = 'none') -> Dict[str, object]:
     """Run the benchmark; returns the figures."""
-    from collab_joint_force.bag.reprocess import reprocess
+    from collab_joint_force.replay.reprocess import reprocess
     from collab_joint_force.bag.storage import Bag
     tmp = pathlib.Path(workdir or tempfile.mkdtemp(prefix='bag_bench_'))
     bag_dir = tmp / 'bench_bag'

@@ -37,8 +37,8 @@ def _time(fn: Callable[[int], Any], steps: int) -> float:
 
 
 def controller_step(n: int, steps: int) -> float:
-    from collab_joint_force.core.impedance import ImpedanceController
-    from collab_joint_force.core.impedance_config import ImpedanceConfig
+    from collab_joint_force.core.law.controller import ImpedanceController
+    from collab_joint_force.core.law.config import ImpedanceConfig
     ctl = ImpedanceController(ImpedanceConfig(), n, 0.25, 1)
     ctl.reset(np.full(n, 0.3))
     rng = np.random.default_rng(0)
@@ -53,8 +53,8 @@ def controller_step(n: int, steps: int) -> float:
 
 
 def plant_step(steps: int) -> float:
-    from collab_joint_force.core.environment import Surface
-    from collab_joint_force.core.plant import FlexibleJointPlant, PlantConfig
+    from collab_joint_force.core.sim.environment import Surface
+    from collab_joint_force.core.sim.plant import FlexibleJointPlant, PlantConfig
     plant = FlexibleJointPlant(PlantConfig(), Surface(position=0.2, stiffness=10000.0), None)
     plant.reset(0.19)
 
@@ -98,7 +98,7 @@ def conversion(n: int, steps: int) -> Dict[str, float]:
 
 def core_costs(steps: int = 5000) -> Dict[str, Dict[str, float]]:
     """``{"1": {...}, "7": {...}}`` of the module docstring, us per call."""
-    from collab_joint_force.bench.observer_core import DiagonalChain, bench_step
+    from collab_joint_force.bench.observer_cost import DiagonalChain, bench_step
     from collab_joint_force.core.dynamics import SingleJoint
     out: Dict[str, Dict[str, float]] = {}
     for n, model in ((1, SingleJoint()), (7, DiagonalChain(7))):

@@ -14,9 +14,7 @@ from __future__ import annotations
 import logging
 from typing import Any, Optional, Tuple
 
-from collab_joint_force.core import cia402
-
-#: (index, subindex, name) every drive must have.
+from collab_joint_force.drive import cia402
 REQUIRED = ((0x6040, 0, 'controlword'), (0x6041, 0, 'statusword'),
             (0x6060, 0, 'modes of operation'), (0x6061, 0, 'modes of operation display'),
             (0x6064, 0, 'position actual value'), (0x606C, 0, 'velocity actual value'),

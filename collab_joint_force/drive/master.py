@@ -1,7 +1,7 @@
 """CANopen master for CiA 402 joints over python-canopen (NMT, SDO, PDO, SYNC, EMCY, heartbeat).
 
 No ROS here: ``drive_bridge`` wraps it. The per-joint logic (state machine, no-jump enable,
-envelope, command timeout) is :class:`collab_joint_force.core.cia402.Axis`, which knows nothing
+envelope, command timeout) is :class:`collab_joint_force.drive.cia402.Axis`, which knows nothing
 of CAN, so an EtherCAT (CoE) master could drive the same objects.
 
 Bring-up (:meth:`DriveMaster.bring_up`) is :mod:`.bringup`: SDO configuration, PDO mapping,
@@ -21,8 +21,8 @@ import threading
 import time
 from typing import Any, Callable, Deque, Dict, List, Optional, Sequence, Tuple, Union
 
-from collab_joint_force.core import cia402
-from collab_joint_force.core.cia402 import Axis, Envelope, Sample, Scaling
+from collab_joint_force.drive import cia402
+from collab_joint_force.drive.cia402 import Axis, Envelope, Sample, Scaling
 from collab_joint_force.drive.bringup import (configure, DriveError, interpolation_period,
                                               map_pdos, TPDOS)
 

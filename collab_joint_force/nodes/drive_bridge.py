@@ -8,7 +8,7 @@ joint). Services (std_srvs/Trigger, as ros2_canopen's): ``~/recover`` (fault res
 from the actual position), ``~/enable``, ``~/disable``.
 
 The bus work is :class:`collab_joint_force.drive.master.DriveMaster` (python-canopen), the
-per-joint rules :class:`collab_joint_force.core.cia402.Axis`, the parameters
+per-joint rules :class:`collab_joint_force.drive.cia402.Axis`, the parameters
 :mod:`collab_joint_force.schemas.drive_bridge`; this node declares them, converts messages and
 publishes. A joint whose heartbeat is lost is left out of
 ``joint_states`` (the controller's watchdog then holds) and its diagnostics go ERROR until
@@ -34,7 +34,7 @@ from std_srvs.srv import Trigger
 
 from collab_joint_force import qos
 from collab_joint_force.conversions import MessageError, float_array, sec_to_stamp
-from collab_joint_force.core.cia402 import Sample
+from collab_joint_force.drive.cia402 import Sample
 from collab_joint_force.drive.bringup import DriveError
 from collab_joint_force.drive.master import DriveMaster
 from collab_joint_force.nodes.runtime import diagnostic_array, run, Throttle

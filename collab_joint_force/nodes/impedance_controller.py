@@ -7,25 +7,25 @@ JointState, effort = estimated external torque), ``contact`` (std_msgs/Bool), ``
 holds the position at start) and ``collision`` (the observer's sensor_msgs/JointState named
 vector ``<joint>/active``, ``<joint>/residual``, ``<joint>/threshold``, ``<joint>/expected``;
 the graded reaction ``collision_reaction`` and the hard limits ``force_max``,
-``contact_speed_max``: :mod:`collab_joint_force.core.reactions`). Service ``~/reset``
+``contact_speed_max``: :mod:`collab_joint_force.core.law.reactions`). Service ``~/reset``
 (std_srvs/Trigger): leave the ``collided`` state (any state) for free motion at the last
 command, without a jump. Publishes ``position_command`` (std_msgs/Float64MultiArray),
 ``~/status`` (sensor_msgs/JointState as a named vector: ``name`` = ``<joint>/<field>`` for
 :data:`STATUS_FIELDS`, ``position`` the values, stamp = the joint state's), ``expected_torque``
 (sensor_msgs/JointState: stamp = the joint state's of the cycle, ``effort`` = the external
-torque the law expects the observer to report, :mod:`collab_joint_force.core.impedance_expect`;
+torque the law expects the observer to report, :mod:`collab_joint_force.core.law.expect`;
 the observer's collision residual subtracts it) and ``/diagnostics``.
 
 It runs on the stamps of its inputs, one cycle per (joint state, estimate) pair of one stamp,
 so a lockstep simulation is deterministic. The input rules (pairing, dt, desired force and
 reference, the stamp watchdog and resume) are those of
-:class:`~collab_joint_force.control_cycle.ControlCycle`, written out once in
-:mod:`collab_joint_force.control_cycle` and shared with the offline replay. This node adds
+:class:`~collab_joint_force.core.law.cycle.ControlCycle`, written out once in
+:mod:`collab_joint_force.core.law.cycle` and shared with the offline replay. This node adds
 only a wall-time watchdog: no joint state for about twice ``watchdog_timeout`` of wall time
 (off on simulated time) marks the inputs stale (the status says so), and the cycle's resume
 rule applies when they return.
 
-The law is :mod:`collab_joint_force.core.impedance`, the parameters
+The law is :mod:`collab_joint_force.core.law.controller`, the parameters
 :mod:`collab_joint_force.schemas.impedance_controller`; this node only declares them, converts
 messages and publishes.
 """
@@ -45,18 +45,18 @@ from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from collab_joint_force import qos
-from collab_joint_force.control_cycle import ControlCycle, status_table
-from collab_joint_force.conversions import (
-    collision_arrays, DECODERS, decode_joint_state, estimate_array, float_array, JointMatcher,
-    joint_state_arrays, MessageError, stamp_key)
-from collab_joint_force.core.impedance import ImpedanceController
-from collab_joint_force.core.impedance_status import PHASE_HOLD, PHASE_NAMES
-from collab_joint_force.core.reactions import STATES
-from collab_joint_force.nodes.runtime import (diagnostic_array, LOG_WINDOW, Recurring, run,
-                                              Throttle)
+from collab_joint_force.core.law.cycle import ControlCycle, status_table
+from collab_joint_force.conversions import (collision_arrays, estimate_array, float_array,
+                                            JointMatcher, joint_state_arrays, MessageError,
+                                            stamp_key)
+from collab_joint_force.cdr import DECODERS, decode_joint_state
+from collab_joint_force.core.law.controller import ImpedanceController
+from collab_joint_force.core.law.status import PHASE_HOLD, PHASE_NAMES
+from collab_joint_force.core.law.reactions import STATES
+from collab_joint_force.nodes.runtime import diagnostic_array, LOG_WINDOW, Recurring, run, Throttle
 from collab_joint_force.params import Config, NodeParameters
-from collab_joint_force.schemas.impedance_controller import (law_config, REACTION_PARAMS,
-                                                             SCHEMA, STATUS_FIELDS, validate)
+from collab_joint_force.schemas.impedance_controller import (law_config, REACTION_PARAMS, SCHEMA,
+                                                             STATUS_FIELDS, validate)
 
 
 class ImpedanceControllerNode(Node):
@@ -96,7 +96,7 @@ class ImpedanceControllerNode(Node):
         self.expected_pub = self.create_publisher(JointState, 'expected_torque',
                                                   qos.CONTROL_PUB)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
-        # raw: the callbacks get the CDR bytes and decode them (conversions.DECODERS)
+        # raw: the callbacks get the CDR bytes and decode them (cdr.DECODERS)
         raw = decode == 'cdr'
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
                                  qos.CONTROL_SUB, raw=raw)

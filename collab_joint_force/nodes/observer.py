@@ -9,7 +9,7 @@ controller's ``expected_torque``, which it subscribes: :mod:`.observer_collision
 (std_srvs/Trigger): payload and friction identification from the last free motion, applied
 through the parameters (:mod:`.observer_identify`).
 
-The math is :mod:`collab_joint_force.core.observer` (paper eqs. 3-7), the parameters
+The math is :mod:`collab_joint_force.core.observer.momentum` (paper eqs. 3-7), the parameters
 :mod:`collab_joint_force.schemas.observer`; this node only declares them, converts messages and
 publishes.
 """
@@ -30,13 +30,12 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from collab_joint_force import qos
-from collab_joint_force.conversions import (DECODERS, JointMatcher, MessageError,
-                                            decode_joint_state, joint_state_arrays)
-from collab_joint_force.core.observer import MomentumObserver
+from collab_joint_force.conversions import JointMatcher, MessageError, joint_state_arrays
+from collab_joint_force.cdr import DECODERS, decode_joint_state
+from collab_joint_force.core.observer.momentum import MomentumObserver
 from collab_joint_force.nodes.observer_collision import NodeCollision
 from collab_joint_force.nodes.observer_identify import NodeIdentifier
-from collab_joint_force.nodes.runtime import (diagnostic_array, LOG_WINDOW, Recurring, run,
-                                              Throttle)
+from collab_joint_force.nodes.runtime import diagnostic_array, LOG_WINDOW, Recurring, run, Throttle
 from collab_joint_force.params import Config, NodeParameters
 from collab_joint_force.schemas.observer import (build_model, contact_params, observer_params,
                                                  SCHEMA, validate)
@@ -69,7 +68,7 @@ class ObserverNode(Node):
         self.pub = self.create_publisher(JointState, 'external_torque', qos.CONTROL_PUB)
         self.contact_pub = self.create_publisher(Bool, 'contact', qos.STATE)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
-        # raw: the callback gets the CDR bytes and decodes them itself (conversions.DECODERS)
+        # raw: the callback gets the CDR bytes and decodes them itself (cdr.DECODERS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
                                  qos.CONTROL_SUB, raw=decode == 'cdr')
         self.create_service(Trigger, '~/identify', self.ident.on_identify)

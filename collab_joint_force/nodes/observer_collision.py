@@ -1,6 +1,7 @@
 """The observer node's collision flags: ``expected_torque`` in, ``collision`` out.
 
-The rule is :mod:`collab_joint_force.core.collision` (residual ``estimate - expected`` against
+The rule is :mod:`collab_joint_force.core.observer.collision` (residual ``estimate - expected``
+against
 ``collision_threshold``, with the contact flag's hysteresis and minimum duration); this part of
 the observer node subscribes ``expected_torque`` (sensor_msgs/JointState, ``effort`` = the
 external torque the controller expects, stamped with the joint state of its cycle) and publishes
@@ -21,10 +22,10 @@ import numpy as np
 from sensor_msgs.msg import JointState
 
 from collab_joint_force import qos
-from collab_joint_force.conversions import (JointMatcher, MessageError, decode_joint_state,
-                                            estimate_array, stamp_key)
-from collab_joint_force.core.collision import CollisionDetector, CollisionResult
-from collab_joint_force.core.contact import ContactParams
+from collab_joint_force.conversions import JointMatcher, MessageError, estimate_array, stamp_key
+from collab_joint_force.cdr import decode_joint_state
+from collab_joint_force.core.observer.collision import CollisionDetector, CollisionResult
+from collab_joint_force.core.observer.contact import ContactParams
 
 #: per-joint fields of the ``collision`` message, in order
 COLLISION_FIELDS = ('active', 'residual', 'threshold', 'expected')

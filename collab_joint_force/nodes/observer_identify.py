@@ -1,6 +1,7 @@
 """The observer node's payload identification: ``~/identify``, continuous mode, diagnostics.
 
-The math is :mod:`collab_joint_force.core.payload` (RLS on the observer's own regressor). This
+The math is :mod:`collab_joint_force.core.observer.payload` (RLS on the observer's own regressor).
+This
 module only wires it to the node: every accepted joint state goes to the identifier with the
 contact flag; ``~/identify`` (std_srvs/Trigger) identifies from the last ``identify_window``
 seconds and applies ``load_mass``, ``friction_coulomb`` and ``friction_viscous`` through the
@@ -20,9 +21,9 @@ import numpy as np
 from rclpy.parameter import Parameter
 
 from collab_joint_force.core.dynamics import RigidBodyModel
-from collab_joint_force.core.identification import Identification
-from collab_joint_force.core.observer_limits import proposed_threshold
-from collab_joint_force.core.payload import PayloadIdentifier
+from collab_joint_force.core.observer.identification import Identification
+from collab_joint_force.core.observer.limits import proposed_threshold
+from collab_joint_force.core.observer.payload import PayloadIdentifier
 from collab_joint_force.params import Config
 from collab_joint_force.schemas.observer import identify_params, monitor_params
 

@@ -40,8 +40,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSPro
 
 from collab_joint_force import qos as named_qos
 from collab_joint_force.bag import msgdefs
-from collab_joint_force.bag.metadata import (adapt_offer_to_recorded_offers, duration_ns,
-                                             INT64_MAX)
+from collab_joint_force.bag.metadata import adapt_offer_to_recorded_offers, duration_ns, INT64_MAX
 from collab_joint_force.bag.storage import Bag, BagError
 from collab_joint_force.nodes.runtime import run
 from collab_joint_force.params import ConfigError, NodeParameters

@@ -9,7 +9,7 @@ the exit code is 0; parameters rejected at startup print the reason and exit wit
 
 Real-time options (before ``--ros-args``; measured by ``python -m collab_joint_force.bench``):
 ``--decode cdr|rclpy`` (``CJF_DECODE``): received JointStates come from a raw subscription
-through :func:`collab_joint_force.conversions.decode_joint_state` (3 us) instead of rclpy's
+through :func:`collab_joint_force.cdr.decode_joint_state` (3 us) instead of rclpy's
 message objects (15-25 us, and more garbage); default ``cdr``. ``--gc freeze|default``
 (``CJF_GC``): ``gc.freeze()`` once the nodes are built, so a full collection never walks the
 ~40k startup objects (a full collection took 20-90 ms here); default ``freeze``.
@@ -26,7 +26,7 @@ import os
 import sys
 from typing import Any, Callable, List, Optional, Sequence
 
-from collab_joint_force.conversions import DECODERS
+from collab_joint_force.cdr import DECODERS
 from collab_joint_force.params import ConfigError
 
 EXECUTORS = ('events', 'single')

@@ -20,7 +20,7 @@ Two clock modes (``mode``, fixed at startup):
 ``-p paused:=true`` publishes nothing until it is unpaused (``ros2 param set /sim_bridge paused
 false``), so a recorder or a driver in another process can connect first and miss nothing.
 
-The physics is :mod:`collab_joint_force.core.plant`, the parameters
+The physics is :mod:`collab_joint_force.core.sim.plant`, the parameters
 :mod:`collab_joint_force.schemas.sim_bridge`; this node only declares them, converts messages
 and publishes.
 """
@@ -41,12 +41,12 @@ from std_msgs.msg import Float64MultiArray
 
 from collab_joint_force import qos
 from collab_joint_force.conversions import MessageError, float_array, sec_to_stamp
-from collab_joint_force.core.plant import FlexibleJointPlant
-from collab_joint_force.core.plant_config import torque_resolution
+from collab_joint_force.core.sim.plant import FlexibleJointPlant
+from collab_joint_force.core.sim.plant_config import torque_resolution
 from collab_joint_force.nodes.runtime import Throttle, diagnostic_array, run
 from collab_joint_force.params import Config, NodeParameters
-from collab_joint_force.schemas.sim_bridge import (environment, PLANT_FIELDS, plant_config,
-                                                   SCHEMA, TRUTH_FIELDS, validate)
+from collab_joint_force.schemas.sim_bridge import (environment, PLANT_FIELDS, plant_config, SCHEMA,
+                                                   TRUTH_FIELDS, validate)
 
 
 class SimBridge(Node):

@@ -4,7 +4,7 @@
 * :mod:`.library`: finding and loading the scenario files (``files/``)
 * :mod:`.runner`: one variant in closed loop on simulated time, recorded to a bag
 * :mod:`.processes`: the same with the nodes as separate processes over DDS
-* :mod:`.driver`: what both share: the driver and recorder nodes, the run's record
+* :mod:`.harness`: what both share: the driver and recorder nodes, the run's record
 * :mod:`.score`: bag -> time series -> the scenario's metrics
 * :mod:`.measures`: the metrics
 * :mod:`.report`: terminal table, ``report.md``, ``metrics.json``

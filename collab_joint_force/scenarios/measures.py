@@ -56,7 +56,7 @@ false_collisions    collision events (rising edges of the flag) in ``windows`` (
                     every scenario where no collision is intended          windows
 collision_residual_ the detector's input at its peak, ``max z`` over ``windows`` (default all),
 peak                the detector replayed on the estimate and the controller's expectation
-                    (:func:`~collab_joint_force.core.collision.replay`, the scenario's
+                    (:func:`~collab_joint_force.core.observer.collision.replay`, the scenario's
                     threshold, default durations and drift) [Nm]: the margin to the
                     threshold                                              windows
 ==================  ====================================================  =================
@@ -257,8 +257,8 @@ def _collision_metric(s: Series, mtype: str, p: Mapping[str, Any], threshold: fl
         return float(cm.edge_count(s.t, s.collision, _windows(p)))
     if s.expected is None:
         return math.nan
-    from collab_joint_force.core.collision import replay
-    from collab_joint_force.core.contact import ContactParams
+    from collab_joint_force.core.observer.collision import replay
+    from collab_joint_force.core.observer.contact import ContactParams
     _, z = replay(s.t, s.est, s.expected, ContactParams(threshold=threshold))
     sel = cm.masks(s.t, _windows(p)) & np.isfinite(z)
     return float(np.max(z[sel])) if np.any(sel) else math.nan

@@ -21,7 +21,7 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from collab_joint_force.core.impedance_status import PHASE_NAMES
+from collab_joint_force.core.law.status import PHASE_NAMES
 from collab_joint_force.scenarios.measures import Series
 from collab_joint_force.scenarios.spec import Scenario
 

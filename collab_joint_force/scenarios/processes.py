@@ -28,9 +28,9 @@ import sys
 import time
 from typing import Any, Dict, List, Optional
 
-from collab_joint_force.scenarios.driver import (
-    close_recorder, make_driver, make_recorder, PERIOD, Progress, record_change, RunResult,
-    SCENARIO_TOPIC, spin_until, wall_limit)
+from collab_joint_force.scenarios.harness import (close_recorder, make_driver, make_recorder,
+                                                  PERIOD, Progress, record_change, RunResult,
+                                                  SCENARIO_TOPIC, spin_until, wall_limit)
 from collab_joint_force.scenarios.spec import Scenario
 
 STALL_S = 20.0            # no /clock for this long [s of wall time] = stalled

@@ -36,9 +36,9 @@ import pathlib
 import time
 from typing import Any, Dict, Iterator, List, Optional
 
-from collab_joint_force.scenarios.driver import (close_recorder, make_driver, make_recorder,
-                                                 Progress, record_change, RunResult,
-                                                 spin_until, TOPICS, wall_limit)
+from collab_joint_force.scenarios.harness import (close_recorder, make_driver, make_recorder,
+                                                  Progress, record_change, RunResult, spin_until,
+                                                  TOPICS, wall_limit)
 from collab_joint_force.scenarios.processes import run_processes
 from collab_joint_force.scenarios.spec import Scenario
 

@@ -245,7 +245,7 @@ def score_bag(path: str, scenario: Optional[Dict[str, Any]] = None) -> Dict[str,
 
 def scenario_doc(name_or_path: str, variant: Optional[str]) -> Dict[str, Any]:
     """A ``/scenario`` document from a scenario file (for bags recorded without one)."""
-    from collab_joint_force.scenarios.driver import scenario_message
+    from collab_joint_force.scenarios.harness import scenario_message
     from collab_joint_force.scenarios.library import load
     sc = load(name_or_path)
     return json.loads(scenario_message(sc, variant or sc.ours))

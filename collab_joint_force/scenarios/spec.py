@@ -24,7 +24,7 @@ run, with the target 0, and ``collision_residual_peak``, the margin to the thres
 ``targets``: ``{metric: {max?, min?, vs_baseline?}}`` (``vs_baseline: r``: ours <= r x
 baseline); ``claims``: ``{metric: text}``, what the paper states.
 
-Profiles are :mod:`collab_joint_force.core.profiles` specs. ``_defaults.yaml`` is merged under
+Profiles are :mod:`collab_joint_force.core.sim.profiles` specs. ``_defaults.yaml`` is merged under
 every scenario (``nodes`` per node and ``sensor`` and ``environment`` key by key, anything else
 only when the scenario leaves it out). Every error is a :class:`ScenarioError` naming the file
 and the key. Finding and loading files: :mod:`.library` (``load``, ``available``).
@@ -40,7 +40,7 @@ from typing import Any, Dict, List, Mapping, Optional
 
 import yaml
 
-from collab_joint_force.core.profiles import Profile
+from collab_joint_force.core.sim.profiles import Profile
 from collab_joint_force.params import Param, check_value, defaults
 from collab_joint_force.scenarios.measures import METRIC_TYPES
 from collab_joint_force.schemas import schema_module
@@ -163,7 +163,7 @@ class Scenario:
 
 def _resolution(bridge: Mapping[str, Any]) -> float:
     from dataclasses import fields
-    from collab_joint_force.core.plant_config import PlantConfig, torque_resolution
+    from collab_joint_force.core.sim.plant_config import PlantConfig, torque_resolution
     names = {f.name for f in fields(PlantConfig)}
     return torque_resolution(PlantConfig(**{k: v for k, v in bridge.items() if k in names}))
 

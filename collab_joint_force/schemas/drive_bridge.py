@@ -4,7 +4,7 @@ configuration (:class:`~collab_joint_force.drive.master.MasterConfig`) they make
 No rclpy: the node (:mod:`collab_joint_force.nodes.drive_bridge`) and ``tools/gen_config.py``
 read the table here. The bus settings take their defaults from the master's
 :class:`~collab_joint_force.drive.master.MasterConfig`, the per-joint ones from
-:class:`~collab_joint_force.core.cia402.Scaling` and ``Envelope`` (written once, there).
+:class:`~collab_joint_force.drive.cia402.Scaling` and ``Envelope`` (written once, there).
 """
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ from __future__ import annotations
 import math
 from typing import Any, List
 
-from collab_joint_force.core.cia402 import Envelope, Scaling
+from collab_joint_force.drive.cia402 import Envelope, Scaling
 from collab_joint_force.drive.bringup import interpolation_period
 from collab_joint_force.drive.master import EFFORT_SOURCES, MasterConfig
-from collab_joint_force.drive.sim import EDS
+from collab_joint_force.drive.sim_drive import EDS
 from collab_joint_force.params import Config, Param
 
 #: parameters given once for every joint or once per joint

@@ -2,9 +2,9 @@
 core's configuration and the layout of ``~/status``.
 
 No rclpy: the node (:mod:`collab_joint_force.nodes.impedance_controller`), the offline replay
-(:mod:`collab_joint_force.bag.controller_stage`), the sweep and the scenario loader all read
+(:mod:`collab_joint_force.replay.controller_stage`), the sweep and the scenario loader all read
 the table here. Every parameter the law reads takes its default from
-:class:`~collab_joint_force.core.impedance_config.ImpedanceConfig` (``expected_period`` from its
+:class:`~collab_joint_force.core.law.config.ImpedanceConfig` (``expected_period`` from its
 ``dt_nominal``), so the shipped tuning is written once, in the core.
 """
 
@@ -14,9 +14,9 @@ import dataclasses
 import math
 from typing import List
 
-from collab_joint_force.core.impedance_config import (check_params, ImpedanceConfig,
-                                                      LINK_LENGTH, SURFACE_SIDE)
-from collab_joint_force.core.reactions import check_reaction, ReactionConfig, REACTIONS
+from collab_joint_force.core.law.config import (check_params, ImpedanceConfig, LINK_LENGTH,
+                                                SURFACE_SIDE)
+from collab_joint_force.core.law.reactions import check_reaction, ReactionConfig, REACTIONS
 from collab_joint_force.params import Config, Param
 
 #: the fields of ``~/status`` per joint (``name`` = ``<joint>/<field>``); ``collision``: the
@@ -65,7 +65,7 @@ SCHEMA = [
     Param('k_env_max', _LAW.k_env_max, 'stiffest surface this configuration is meant for: '
           'fixed-gain laws (constant) are only stable below about 1.1e4 N/m with B = 45', 'N/m',
           10.0, 1e7),
-    # collisions (core/reactions.py; README "Collisions"): what a collision does, at run time
+    # collisions (core/law/reactions.py; README "Collisions"): what a collision does, at run time
     Param('collision_reaction', _RX.reaction, 'what an unexpected collision does: ignore (log '
           'only), hold (freeze the command), soften (ramp the tracked force to zero over '
           'soften_time, keeping contact), retract (back away from the surface by '

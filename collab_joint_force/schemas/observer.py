@@ -2,7 +2,7 @@
 configuration (model, observer, contact detector, identification).
 
 No rclpy: the node (:mod:`collab_joint_force.nodes.observer`), the offline replay
-(:mod:`collab_joint_force.bag.observer_stage`), the sweep and the scenario loader all read the
+(:mod:`collab_joint_force.replay.observer_stage`), the sweep and the scenario loader all read the
 table here. Each parameter the core reads takes its default from the core's dataclass
 (``SingleJoint``, ``ObserverParams``, ``ContactParams``, ``IdentifyParams``,
 ``ModelErrorParams``), so the defaults are written once, in the core.
@@ -12,14 +12,14 @@ from __future__ import annotations
 
 from typing import List
 
-from collab_joint_force.core.collision import DEFAULT_DRIFT, DEFAULT_TIMEOUT
-from collab_joint_force.core.contact import check_contact_params, ContactParams
+from collab_joint_force.core.observer.collision import DEFAULT_DRIFT, DEFAULT_TIMEOUT
+from collab_joint_force.core.observer.contact import check_contact_params, ContactParams
 from collab_joint_force.core.dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
-from collab_joint_force.core.identification import check_identify_params, IdentifyParams
-from collab_joint_force.core.observer import check_gains, ObserverParams
-from collab_joint_force.core.observer_limits import (bias_reasons, ObserverDynamics,
+from collab_joint_force.core.observer.identification import check_identify_params, IdentifyParams
+from collab_joint_force.core.observer.momentum import check_gains, ObserverParams
+from collab_joint_force.core.observer.limits import (bias_reasons, ObserverDynamics,
                                                      resolution_reasons)
-from collab_joint_force.core.payload import ModelErrorParams
+from collab_joint_force.core.observer.payload import ModelErrorParams
 from collab_joint_force.params import Config, Param
 
 _JOINT, _OBS, _CONTACT = SingleJoint(), ObserverParams(), ContactParams()

@@ -3,7 +3,7 @@ configuration and environment, and the layout of ``~/ground_truth``.
 
 No rclpy: the node (:mod:`collab_joint_force.nodes.sim_bridge`), the sweep's offline loop and
 the scenario loader all read the table here. The plant's parameters take their defaults from
-:class:`~collab_joint_force.core.plant_config.PlantConfig` (same names), so they are written
+:class:`~collab_joint_force.core.sim.plant_config.PlantConfig` (same names), so they are written
 once, in the core.
 """
 
@@ -15,10 +15,10 @@ from typing import Any, List, Optional
 
 import yaml
 
-from collab_joint_force.core.environment import Disturbance, Surface
-from collab_joint_force.core.plant import EFFORT_SOURCES, PlantConfig
-from collab_joint_force.core.plant import check_params as check_plant
-from collab_joint_force.core.profiles import Profile
+from collab_joint_force.core.sim.environment import Disturbance, Surface
+from collab_joint_force.core.sim.plant import EFFORT_SOURCES, PlantConfig
+from collab_joint_force.core.sim.plant import check_params as check_plant
+from collab_joint_force.core.sim.profiles import Profile
 from collab_joint_force.params import Config, Param
 
 #: the named vector of ``~/ground_truth`` (``name`` = these, ``position`` = their values)

@@ -12,10 +12,10 @@ does with the same objects and in the same order, at about 0.1 ms per 2 ms cycle
   the estimate of that cycle reaches the controller (the executor's FIFO order in-process);
 * the observer: ``MomentumObserver.step`` on the joint state (its ``external_torque`` is
   published before its ``contact``, so a changed flag reaches the controller one cycle later),
-  then its :class:`~collab_joint_force.core.collision.CollisionDetector` on the estimate,
+  then its :class:`~collab_joint_force.core.observer.collision.CollisionDetector` on the estimate,
   against the controller's ``expected_torque`` of the previous cycle (one cycle late, as over
   DDS: the controller answers the estimate the observer has just published);
-* the controller: :class:`~collab_joint_force.control_cycle.ControlCycle` around
+* the controller: :class:`~collab_joint_force.core.law.cycle.ControlCycle` around
   ``ImpedanceController``, the node's own input rules; the detector's collision state goes to
   ``ControlCycle.collision`` after the contact flag (the observer node publishes
   ``collision`` after ``external_torque`` and ``contact``, so the live controller acts on it
@@ -67,11 +67,11 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
         raise ValueError(f'{sc.name}: run-time parameter changes need the node runner')
     if not sc.controller:
         raise ValueError(f'{sc.name}: observer-only scenarios need the node runner')
-    from collab_joint_force.control_cycle import ControlCycle
-    from collab_joint_force.core.collision import CollisionDetector
-    from collab_joint_force.core.impedance import ImpedanceController
-    from collab_joint_force.core.observer import MomentumObserver
-    from collab_joint_force.core.plant import FlexibleJointPlant
+    from collab_joint_force.core.law.cycle import ControlCycle
+    from collab_joint_force.core.observer.collision import CollisionDetector
+    from collab_joint_force.core.law.controller import ImpedanceController
+    from collab_joint_force.core.observer.momentum import MomentumObserver
+    from collab_joint_force.core.sim.plant import FlexibleJointPlant
     from collab_joint_force.schemas.impedance_controller import law_config
     from collab_joint_force.schemas.observer import build_model, contact_params, observer_params
     from collab_joint_force.schemas.sim_bridge import environment, plant_config

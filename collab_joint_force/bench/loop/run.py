@@ -265,12 +265,12 @@ def replay_speed(bag: pathlib.Path, work: pathlib.Path, env: Dict[str, str]
     import json
     tool = ROOT / 'collab_joint_force' / 'bag' / 'tool.py'
     if not tool.exists():
-        return None, 'collab_joint_force/bag/tool.py not present'
+        return None, 'collab_joint_force/replay/tool.py not present'
     out = work / 'reprocessed'
     if out.exists():    # the bench's own output of an earlier run (the tool never overwrites)
         import shutil
         shutil.rmtree(out)
-    p = subprocess.run([sys.executable, '-m', 'collab_joint_force.bag.tool', 'reprocess',
+    p = subprocess.run([sys.executable, '-m', 'collab_joint_force.replay.tool', 'reprocess',
                         str(bag), str(out), '--json'], capture_output=True, text=True,
                        env=env, timeout=600)
     if p.returncode != 0:

@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from collab_joint_force.core.impedance_state import Cycle, ImpedanceState, LawConstants
-from collab_joint_force.core.impedance_status import CLAMP_POS, CLAMP_STEP, CLAMP_TRAVEL, \
-    CLAMP_VEL, PHASE_HOLD
+from .state import Cycle, ImpedanceState, LawConstants
+from .status import CLAMP_POS, CLAMP_STEP, CLAMP_TRAVEL, CLAMP_VEL, PHASE_HOLD
 
 
 def gains_and_reference(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
@@ -58,7 +57,7 @@ def gains_and_reference(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: floa
 def adaptive_damping(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float = 0.0) -> None:
     """Adaptive damping Phi (Duan et al. 2018; Jung, Hsia, Bonitz 2004, paper ref. [15]),
     integrated conditionally (``dt`` unused: the stage signature of
-    :data:`collab_joint_force.core.impedance.STAGES`):
+    :data:`collab_joint_force.core.law.controller.STAGES`):
 
         Phi(k) = clip(Phi(k-1) + grow sigma ef_c(k-1) / B_s, +-phi_max)
 

@@ -4,7 +4,8 @@ The observer cannot tell an intended contact from a collision: both are external
 controller can, since it knows the force it asks for. Each cycle it states the external torque
 it expects the observer to report, ``e``, the same sign as the estimate ``tau_ext_hat`` (the
 surface's reaction: ``e = -s E`` for a force ``E >= 0`` on the surface side ``s``); the
-observer's residual ``r - e`` (:mod:`collab_joint_force.core.collision`) is then a collision
+observer's residual ``r - e`` (:mod:`collab_joint_force.core.observer.collision`) is then a
+collision
 only where the estimate leaves what the law intends.  Per joint, in force units:
 
 * tracking (onset, contact) or held: the force the contact loop makes of the ramped desired
@@ -43,7 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from collab_joint_force.core.impedance_state import Cycle, ImpedanceState, LawConstants
+from .state import Cycle, ImpedanceState, LawConstants
 
 
 #: where the force is to fall, the loop's crossover is taken this much slower: on the offline

@@ -4,7 +4,7 @@ While the controller tracks a force, the estimate ``r`` *is* the contact torque,
 :mod:`.contact` flag (``|r| > threshold``) is always on and tells nothing. The controller
 publishes each cycle the external torque ``e`` it expects the observer to report (its ramped
 desired force, signed like the contact's reaction torque, through its model of the observer's
-lag: :func:`collab_joint_force.core.impedance_expect.expected_torque`); a *collision* is the
+lag: :func:`collab_joint_force.core.law.expect.expected_torque`); a *collision* is the
 residual ``r - e`` leaving what that expectation allows, per joint ``i``:
 
 * ``e_i = 0`` (free motion, no desired force): ``z_i = |r_i - e_i| = |r_i|``, the contact rule
@@ -58,7 +58,7 @@ from typing import Optional
 
 import numpy as np
 
-from collab_joint_force.core.contact import ContactDetector, ContactParams
+from .contact import ContactDetector, ContactParams
 
 #: an expectation older than this behind the estimate is stale by default [s stamp time]: the
 #: controller is gone, not late. 20 ms was a scheduling stall of the controller's process on a

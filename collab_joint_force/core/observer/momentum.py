@@ -67,12 +67,12 @@ from typing import Optional
 import numpy as np
 
 from .contact import ArrayLike, ContactDetector, ContactParams, check_contact_params
-from .dynamics import RigidBodyModel
-from .observer_batch import BatchResult, run_batch
-from .observer_discrete import (_CACHE_SIZE, _arr, _fmt, check_gains,  # noqa: F401
-                                K1_DT_MAX, second_order_transition,
-                                second_order_transition_scalar, WN_DT_MAX, ZETA_MAX, ZETA_MIN)
-from .observer_state import ObserverResult, ObserverState, STATUSES  # noqa: F401
+from collab_joint_force.core.dynamics import RigidBodyModel
+from .batch import BatchResult, run_batch
+from .discrete import (_CACHE_SIZE, _arr, _fmt, check_gains, K1_DT_MAX,  # noqa: F401
+                       second_order_transition, second_order_transition_scalar, WN_DT_MAX,
+                       ZETA_MAX, ZETA_MIN)
+from .state import ObserverResult, ObserverState, STATUSES  # noqa: F401
 
 STATUS_OK, STATUS_HELD, STATUS_RESET = 'ok', 'held', 'reset'
 STATUS_REJECTED, STATUS_INIT = 'rejected', 'init'

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .dynamics import GRAVITY, SingleJoint, stiffness_to_joint
+from collab_joint_force.core.dynamics import GRAVITY, SingleJoint, stiffness_to_joint
 from .environment import as_surface
 
 STABILITY_BOUND = 0.5  # max h |lambda|: RK4 is stable to ~2.6, 0.5 keeps it accurate

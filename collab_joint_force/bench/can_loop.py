@@ -1,6 +1,6 @@
 """The closed loop over a CAN bus in separate processes, and the bus figures.
 
-``python -m collab_joint_force.drive.loop [--bridge drive|sim] [--duration S] [--json]``
+``python -m collab_joint_force.bench.can_loop [--bridge drive|sim] [--duration S] [--json]``
 
 ``drive``: ``drive_sim`` (the simulated CiA 402 joint) and ``drive_bridge`` on python-can's
 ``udp_multicast`` bus (separate processes, as with SocketCAN), with ``observer`` and
@@ -74,7 +74,8 @@ def _start(bridge: str, work: pathlib.Path, group: str, period: float) -> Dict[s
     procs = {}
     if bridge == 'drive':
         procs['drive_sim'] = _spawn(
-            ['collab_joint_force.drive.sim', '--interface', 'udp_multicast', '--channel', group,
+            ['collab_joint_force.drive.sim_drive', '--interface', 'udp_multicast', '--channel',
+             group,
              '--node-id', '1', '--q0', str(b['q0']), '--surface-position',
              str(b['surface_position']), '--surface-stiffness', str(b['surface_stiffness']),
              '--truth-out', str(work / 'truth.npz')], work / 'drive_sim.log')

@@ -1,7 +1,7 @@
 """The impedance controller's input rules, shared by the live node and the offline replay.
 
 No rclpy: the node (:mod:`collab_joint_force.nodes.impedance_controller`) and the bag's
-controller stage (:mod:`collab_joint_force.bag.controller_stage`) decode their messages, then
+controller stage (:mod:`collab_joint_force.replay.controller_stage`) decode their messages, then
 hand the values to one :class:`ControlCycle`, so the two cannot drift apart. These rules are
 written here once; the node and the stage point to this list:
 
@@ -20,7 +20,7 @@ written here once; the node and the stage point to this list:
   ~0.13 s at Ka = 2000 to settle) it keeps holding until ``resume_settle`` has passed, after a
   shorter one (a late or lost message of a running observer) it resumes at once.
 
-* collisions (:mod:`collab_joint_force.core.reactions`): the observer side's ``collision``
+* collisions (:mod:`collab_joint_force.core.law.reactions`): the observer side's ``collision``
   state enters through :meth:`ControlCycle.collision` (the node decodes the message, offline
   loops call it directly, before the controller's cycle of that stamp) and is acted on at the
   next cycle: the graded reaction and the hard limits decide whether the law runs (with its
@@ -41,7 +41,7 @@ from typing import Any, Callable, Dict, Mapping, Optional, Protocol, Tuple
 
 import numpy as np
 
-from collab_joint_force.core.reactions import COMMAND, Reactions
+from .reactions import COMMAND, Reactions
 from collab_joint_force.schemas.impedance_controller import reaction_config
 
 Publish = Callable[[np.ndarray, Any, Optional[int]], None]
@@ -49,7 +49,7 @@ Publish = Callable[[np.ndarray, Any, Optional[int]], None]
 
 class ControllerCore(Protocol):
     """What :class:`ControlCycle` uses of its core
-    (:class:`~collab_joint_force.core.impedance.ImpedanceController`): no private state."""
+    (:class:`~collab_joint_force.core.law.controller.ImpedanceController`): no private state."""
 
     q_out: np.ndarray          # the last command [rad] (n,)
     last_status: Any           # the last ``ImpedanceStatus``

@@ -12,13 +12,11 @@ from typing import Sequence
 
 import numpy as np
 
-from collab_joint_force.core.impedance_config import (check_params, ImpedanceConfig,
-                                                      LINK_LENGTH, SURFACE_SIDE)
-from collab_joint_force.core.impedance_estimator import StiffnessEstimator
-from collab_joint_force.core.impedance_output import clamp_output
-from collab_joint_force.core.impedance_state import (
-    ImpedanceState, LawConstants, derive, initial_state)
-from collab_joint_force.core.impedance_status import ImpedanceStatus
+from .config import check_params, ImpedanceConfig, LINK_LENGTH, SURFACE_SIDE
+from .estimator import StiffnessEstimator
+from .integration import clamp_output
+from .state import ImpedanceState, LawConstants, derive, initial_state
+from .status import ImpedanceStatus
 
 
 def _state_view(name: str, doc: str) -> property:

@@ -22,8 +22,8 @@ from typing import Any, Dict, Iterator, List, Optional, Sequence
 
 import numpy as np
 
-from .mcap_read import _chunk_payload, _inflate, read_summary
-from .storage import Bag, BagWriter
+from collab_joint_force.bag.mcap_read import _chunk_payload, _inflate, read_summary
+from collab_joint_force.bag.storage import Bag, BagWriter
 
 RUN = 8192                    # messages per run on the fallback path
 _MESSAGE, _MESSAGE_INDEX = 0x05, 0x07
@@ -180,7 +180,7 @@ def read_runs(bag: Bag, topics: Sequence[str]) -> Iterator[Rows]:
 
 def _slow_runs(path: str, topics: Sequence[str], skip: int) -> Iterator[Rows]:
     """Runs of :func:`.mcap_read.iter_messages` (what ``Bag.messages`` reads), after ``skip``."""
-    from .mcap_read import iter_messages
+    from collab_joint_force.bag.mcap_read import iter_messages
     run = Rows.empty()
     for channel, _, msg in iter_messages(path, topics):
         if skip:

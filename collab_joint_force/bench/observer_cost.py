@@ -1,4 +1,4 @@
-"""Per-step cost of the momentum observers: ``python -m collab_joint_force.bench.observer_core``.
+"""Per-step cost of the momentum observers: ``python -m collab_joint_force.bench.observer_cost``.
 
 Times :meth:`MomentumObserver.step` (model calls, discretization, contact detection) for the
 paper's single joint and a 7-joint chain, orders 1 and 2, with a fixed dt (transition matrix
@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from collab_joint_force.core.dynamics import GRAVITY, RigidBodyModel, SingleJoint
-from collab_joint_force.core.observer import MomentumObserver, ObserverParams
+from collab_joint_force.core.observer.momentum import MomentumObserver, ObserverParams
 
 
 class DiagonalChain(RigidBodyModel):

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import math
 from typing import List
 
-from .observer_discrete import second_order_transition_scalar
+from .discrete import second_order_transition_scalar
 
 RESOLUTION_MULTIPLE = 2.0
 

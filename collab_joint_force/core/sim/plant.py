@@ -49,7 +49,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .dynamics import GRAVITY
+from collab_joint_force.core.dynamics import GRAVITY
 from .environment import as_disturbance, as_surface, Surface
 from .plant_config import (EFFORT_SOURCES, GroundTruth, max_contact_stiffness, max_eigenvalue,
                            Measurement, PlantConfig, ServoGains, servo_gains, STABILITY_BOUND,

@@ -25,7 +25,7 @@ import numbers
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional
 
-from .dynamics import stiffness_to_joint
+from collab_joint_force.core.dynamics import stiffness_to_joint
 from .profiles import Profile, SpecLike
 
 
@@ -130,7 +130,7 @@ class Disturbance:
 
     @staticmethod
     def from_spec(spec: SpecLike) -> 'Disturbance':
-        """Build from a profile spec (see :mod:`collab_joint_force.core.profiles`)."""
+        """Build from a profile spec (see :mod:`collab_joint_force.core.sim.profiles`)."""
         return Disturbance(spec)
 
 

@@ -27,7 +27,8 @@ Stage interface: ``name``, ``inputs`` (topics), ``outputs`` (topic -> (type, off
 ``process`` would. Speed: the bag is read a chunk at a time into columns
 (:func:`~.batch.read_runs`), joint states are decoded and the estimates encoded with numpy
 over runs of one layout (:mod:`.cdr`), and the observer runs as
-:meth:`~collab_joint_force.core.observer.MomentumObserver.run` (plain floats, bit-identical to
+:meth:`~collab_joint_force.core.observer.momentum.MomentumObserver.run` (plain floats,
+bit-identical to
 ``step``); ``batch=False`` takes the message-by-message path (``Bag.messages``, ``process``),
 which the tests hold the fast one to.
 """
@@ -42,12 +43,12 @@ import os
 import time
 from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
-from collab_joint_force.conversions import decode_joint_state
+from collab_joint_force.cdr import decode_joint_state
 
 from .batch import read_runs, Rows, write_rows
 from .controller_stage import ControllerStage
 from .observer_stage import ObserverStage
-from .storage import Bag, BagWriter
+from collab_joint_force.bag.storage import Bag, BagWriter
 
 #: Stage name -> class(params, namespace), with ``schema()`` and ``node`` (its node's name).
 STAGES: Dict[str, Any] = {'observer': ObserverStage, 'controller': ControllerStage}

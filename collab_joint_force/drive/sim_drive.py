@@ -1,11 +1,12 @@
 """``drive_sim``: a simulated CiA 402 joint drive, a CANopen slave on a CAN bus (no ROS graph).
 
 A python-canopen ``LocalNode`` on the shipped EDS (``drive/eds/cia402_joint.eds``) wraps the
-flexible-joint plant (:mod:`collab_joint_force.core.plant`). The plant's own servo is the drive's
+flexible-joint plant (:mod:`collab_joint_force.core.sim.plant`). The plant's own servo is the
+drive's
 dual-loop position controller; cyclic synchronous position (mode 8) is the only mode accepted.
 
 On each SYNC, when NMT operational: the controlword of the last RPDO goes through the drive's
-state machine (:func:`collab_joint_force.core.cia402.drive_transition`), the TPDOs (whatever the
+state machine (:func:`collab_joint_force.drive.cia402.drive_transition`), the TPDOs (whatever the
 master mapped) are sent with the values at this SYNC, then the plant advances one interpolation
 period (0x60C2) toward the target position of the RPDO. Outside Operation enabled a brake holds
 the position where the joint was. A target farther than ``following_window`` from the actual
@@ -31,9 +32,9 @@ import threading
 import time
 from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple
 
-from collab_joint_force.core import cia402
-from collab_joint_force.core.cia402 import Scaling
-from collab_joint_force.core.plant import FlexibleJointPlant, PlantConfig
+from collab_joint_force.drive import cia402
+from collab_joint_force.drive.cia402 import Scaling
+from collab_joint_force.core.sim.plant import FlexibleJointPlant, PlantConfig
 
 NOTIFIER_CYCLE = 0.1   # s, python-canopen's receive poll: bounds how long closing the bus takes
 EDS = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'eds', 'cia402_joint.eds')
@@ -307,7 +308,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def make_plant(q0: float, surface_position: float, stiffness: float) -> FlexibleJointPlant:
     """The default plant (paper Table 1), optionally with a still surface."""
-    from collab_joint_force.core.environment import Surface
+    from collab_joint_force.core.sim.environment import Surface
     cfg = PlantConfig()
     surface = (Surface(position=surface_position, stiffness=stiffness,
                        length=cfg.link_length) if stiffness > 0.0 else None)

@@ -41,8 +41,8 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .dynamics import GRAVITY, RigidBodyModel, SingleJoint, TwoLinkPlanar
-from .observer_discrete import second_order_transition
+from collab_joint_force.core.dynamics import GRAVITY, RigidBodyModel, SingleJoint, TwoLinkPlanar
+from .discrete import second_order_transition
 
 #: the load field of each supported rigid-body model
 LOAD_FIELDS = {SingleJoint: 'mass', TwoLinkPlanar: 'm2'}

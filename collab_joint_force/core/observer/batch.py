@@ -38,9 +38,8 @@ from typing import Any, Dict, List, NamedTuple, Tuple
 
 import numpy as np
 
-from .dynamics import SingleJoint
-from .observer_state import (HELD, INIT, OK, ObserverResult, ObserverState, REJECTED, RESET,
-                             STATUSES)
+from collab_joint_force.core.dynamics import SingleJoint
+from .state import HELD, INIT, OK, ObserverResult, ObserverState, REJECTED, RESET, STATUSES
 
 _NAN = math.nan
 

@@ -36,10 +36,9 @@ from typing import Deque, Optional, Sequence, Set, Tuple
 
 import numpy as np
 
-from .dynamics import RigidBodyModel
-from .identification import (excitation_reasons, fit, Identification, IdentifyParams,
-                             prior_cov, RecursiveLeastSquares, Regressor, RegressorFilter,
-                             Row, stack)
+from collab_joint_force.core.dynamics import RigidBodyModel
+from .identification import (excitation_reasons, fit, Identification, IdentifyParams, prior_cov,
+                             RecursiveLeastSquares, Regressor, RegressorFilter, Row, stack)
 
 
 @dataclass(frozen=True)

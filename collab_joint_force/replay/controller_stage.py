@@ -4,8 +4,8 @@ Same schema and validation (``schemas.impedance_controller.SCHEMA`` / ``validate
 (``ImpedanceController(law_config(cfg), n, link_length, surface_side)``) and the node's rules.
 
 The input rules (pairing, dt, desired force and reference, the collision reaction, stamp
-watchdog and resume) are :class:`collab_joint_force.control_cycle.ControlCycle`, the same object
-the node uses, and are written out once, in :mod:`collab_joint_force.control_cycle`. Here the
+watchdog and resume) are :class:`collab_joint_force.core.law.cycle.ControlCycle`, the same object
+the node uses, and are written out once, in :mod:`collab_joint_force.core.law.cycle`. Here the
 observer's ``collision`` named vector goes to ``ControlCycle.collision`` as live (a
 ``~/reset`` service call is not in a bag: none is replayed).
 
@@ -22,14 +22,14 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
-from collab_joint_force.control_cycle import ControlCycle, status_table
-from collab_joint_force.conversions import decode_joint_state
+from collab_joint_force.core.law.cycle import ControlCycle, status_table
+from collab_joint_force.cdr import decode_joint_state
 from collab_joint_force.params import node_config
-from collab_joint_force.schemas.impedance_controller import (law_config, SCHEMA,
-                                                             STATUS_FIELDS, validate)
+from collab_joint_force.schemas.impedance_controller import (law_config, SCHEMA, STATUS_FIELDS,
+                                                             validate)
 
-from . import cdr
-from .metadata import qos_dict
+from collab_joint_force import cdr
+from collab_joint_force.bag.metadata import qos_dict
 from .stage_base import Emitted
 
 
@@ -46,7 +46,7 @@ class ControllerStage:
 
     def __init__(self, params: Optional[Dict[str, Any]] = None, namespace: str = '') -> None:
         from collab_joint_force.conversions import JointMatcher
-        from collab_joint_force.core.impedance import ImpedanceController
+        from collab_joint_force.core.law.controller import ImpedanceController
         self.cfg = cfg = node_config(SCHEMA, validate, params or {})
         names = list(cfg['joint_names'])
         self.n = len(names)

@@ -33,10 +33,10 @@ import os
 import sys
 from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
 
-from .mcap_io import McapError
-from .metadata import INT64_MAX, MetadataError
-from .recover import recover
-from .storage import Bag, BagError
+from collab_joint_force.bag.mcap_io import McapError
+from collab_joint_force.bag.metadata import INT64_MAX, MetadataError
+from collab_joint_force.bag.recover import recover
+from collab_joint_force.bag.storage import Bag, BagError
 
 
 def _size(n: float) -> str:

@@ -95,15 +95,13 @@ from typing import Any
 
 import numpy as np
 
-from collab_joint_force.core.impedance_base import ImpedanceBase
-from collab_joint_force.core.impedance_expect import expected_torque
-from collab_joint_force.core.impedance_output import (
-    adaptive_damping, clamps_and_backoff, commit, gains_and_reference, give_up, integrate,
-    release_travel_bound)
-from collab_joint_force.core.impedance_status import ImpedanceStatus
-from collab_joint_force.core.impedance_stages import (
-    fd_ramp, force_errors, guarded_approach, lag_model, oscillation_guard, phases,
-    read_inputs, stiffness_schedule, surface_velocity)
+from .base import ImpedanceBase
+from .expect import expected_torque
+from .integration import (adaptive_damping, clamps_and_backoff, commit, gains_and_reference,
+                          give_up, integrate, release_travel_bound)
+from .status import ImpedanceStatus
+from .stages import (fd_ramp, force_errors, guarded_approach, lag_model, oscillation_guard, phases,
+                     read_inputs, stiffness_schedule, surface_velocity)
 
 __all__ = ['ImpedanceController']
 

@@ -15,9 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from collab_joint_force.core.impedance_status import PHASE_CONTACT, PHASE_FREE, \
-    PHASE_ONSET, PHASE_RELEASE
-from collab_joint_force.core.impedance_state import Cycle, ImpedanceState, LawConstants
+from .status import PHASE_CONTACT, PHASE_FREE, PHASE_ONSET, PHASE_RELEASE
+from .state import Cycle, ImpedanceState, LawConstants
 
 
 #: a guarded reference is limited only when it runs ahead of the limit by more than this [rad]

@@ -7,7 +7,8 @@ schema and validation (``schemas.observer.SCHEMA`` / ``validate``), the same cor
 the configured names, ``effort`` = estimate) and ``contact``. :meth:`ObserverStage.process_rows`
 does the same for a run of messages: one numpy decode per layout
 (:func:`.cdr.decode_joint_states`, with the checks of ``joint_state_arrays``), one
-:meth:`~collab_joint_force.core.observer.MomentumObserver.run` (bit-identical to ``step``), one
+:meth:`~collab_joint_force.core.observer.momentum.MomentumObserver.run` (bit-identical to
+``step``), one
 :func:`.cdr.encode_joint_states`.
 """
 
@@ -17,14 +18,14 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from collab_joint_force.conversions import decode_joint_state
+from collab_joint_force.cdr import decode_joint_state
 from collab_joint_force.params import node_config
 from collab_joint_force.schemas.observer import (build_model, contact_params, observer_params,
                                                  SCHEMA, validate)
 
-from . import cdr
+from collab_joint_force import cdr
 from .batch import Rows
-from .metadata import qos_dict
+from collab_joint_force.bag.metadata import qos_dict
 from .stage_base import Emitted
 
 
@@ -51,7 +52,7 @@ class ObserverStage:
 
     def __init__(self, params: Optional[Dict[str, Any]] = None, namespace: str = '') -> None:
         from collab_joint_force.conversions import JointMatcher
-        from collab_joint_force.core.observer import MomentumObserver
+        from collab_joint_force.core.observer.momentum import MomentumObserver
         self.cfg = node_config(SCHEMA, validate, params or {})
         cfg = self.cfg
         self.core = MomentumObserver(build_model(cfg), observer_params(cfg), contact_params(cfg))
@@ -151,7 +152,7 @@ class ObserverStage:
 
     def process_rows(self, rows: Rows) -> Rows:
         """A run of joint states -> what :meth:`process` would emit for each, in order."""
-        from collab_joint_force.core.observer_batch import HELD, REJECTED, RESET
+        from collab_joint_force.core.observer.batch import HELD, REJECTED, RESET
         valid, t, q, qd, tau, sec, nsec = self._decode_rows(rows)
         self.received += len(rows)
         self.rejected += int(len(rows) - np.count_nonzero(valid))

@@ -19,11 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from collab_joint_force.core.impedance_estimator import (
-    Lag2, OscillationDetector, StiffnessEstimator)
-from collab_joint_force.core.impedance_config import ImpedanceConfig
-from collab_joint_force.core.impedance_status import (
-    PHASE_CONTACT, PHASE_FREE, PHASE_HOLD, PHASE_ONSET, PHASE_RELEASE)
+from .estimator import Lag2, OscillationDetector, StiffnessEstimator
+from .config import ImpedanceConfig
+from .status import PHASE_CONTACT, PHASE_FREE, PHASE_HOLD, PHASE_ONSET, PHASE_RELEASE
 
 
 @dataclass(slots=True, eq=False)

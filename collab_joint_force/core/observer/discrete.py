@@ -1,6 +1,7 @@
 """Exact discretization of the momentum observers and the gain region they accept.
 
-See :mod:`collab_joint_force.core.observer` for the equations; this module holds the closed-form
+See :mod:`collab_joint_force.core.observer.momentum` for the equations; this module holds the
+closed-form
 transition matrices (per joint, vectorized) and :func:`check_gains`.
 """
 

@@ -1,0 +1,8 @@
+"""The simulated joint: the flexible joint with its drive servo and sensors, the contact surface
+and disturbances, time profiles. Imports ``core.dynamics``, numpy and the standard library.
+
+* :mod:`.plant`: the flexible joint with its drive servo and sensors
+* :mod:`.plant_config`: the plant's parameters, checks and readings
+* :mod:`.environment`: the contact surface and the disturbance torque
+* :mod:`.profiles`: declarative time profiles f(t)
+"""

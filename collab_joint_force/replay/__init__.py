@@ -1,0 +1,9 @@
+"""The offline replay: a bag's inputs through the nodes' message paths, without a ROS graph.
+
+* :mod:`.batch`: runs of messages as columns
+* :mod:`.reprocess`: the offline path over a bag
+* :mod:`.stage_base`: what the stages share
+* :mod:`.observer_stage`: its observer stage
+* :mod:`.controller_stage`: its controller stage
+* :mod:`.tool`: ``bag info|recover|reprocess`` (``bag score``: ``bag_command.py``)
+"""
