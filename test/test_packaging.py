@@ -62,7 +62,7 @@ def test_layout(install_tree: pathlib.Path) -> None:
     assert (share / 'msg_defs/sensor_msgs/msg/JointState.msg').is_file()
     assert (share / 'eds' / 'cia402_joint.eds').is_file(), 'the simulated drive EDS missing'
     assert (_site_packages(install_tree) / PKG / 'drive' / 'eds' / 'cia402_joint.eds').is_file()
-    assert (_site_packages(install_tree) / PKG / 'core' / 'observer.py').is_file()
+    assert (_site_packages(install_tree) / PKG / 'core' / 'observer' / 'momentum.py').is_file()
     for exe in EXECUTABLES:
         path = install_tree / 'lib' / PKG / exe
         assert path.is_file(), f'{path} missing: ros2 run would not find {exe}'
