@@ -1,6 +1,7 @@
 """Declarative scenarios of the demo.
 
 * :mod:`.spec`: the scenario format (YAML), merged and validated
+* :mod:`.checks`: the checks of one value of a scenario document (number, profile, keys, ...)
 * :mod:`.library`: finding and loading the scenario files (``files/``)
 * :mod:`.runner`: one variant in closed loop on simulated time, recorded to a bag
 * :mod:`.processes`: the same with the nodes as separate processes over DDS

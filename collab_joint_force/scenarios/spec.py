@@ -34,14 +34,15 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
-import math
 import pathlib
-from typing import Any, Dict, List, Mapping, Optional
+from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import yaml
 
 from collab_joint_force.core.sim.profiles import Profile
 from collab_joint_force.params import Param, check_value, defaults
+from collab_joint_force.scenarios.checks import (check_keys, err, mapping, number, profile,
+                                                 ScenarioError, typed)
 from collab_joint_force.scenarios.measures import METRIC_TYPES
 from collab_joint_force.schemas import schema_module
 
@@ -65,10 +66,6 @@ _OWNED = {'mode', 'seed', 'q0', 'surface_position', 'surface_motion', 'surface_s
 #: intended in a run unless the scenario says where (``false_collisions: {windows: ...}``)
 IMPLICIT_METRICS: Dict[str, Dict[str, Any]] = {
     'false_collisions': {}, 'collision_residual_peak': {}}
-
-
-class ScenarioError(ValueError):
-    """A scenario file is missing, unreadable or invalid; the message says where and why."""
 
 
 def schemas() -> Dict[str, List[Param]]:
@@ -173,69 +170,6 @@ def flow(spec: Any) -> str:
     return yaml.safe_dump(spec, default_flow_style=True, width=10 ** 6).strip()
 
 
-def _err(where: str, msg: str) -> ScenarioError:
-    return ScenarioError(f'{where}: {msg}')
-
-
-def _number(doc: Mapping[str, Any], key: str, where: str, default: Any = None,
-            positive: bool = False) -> float:
-    if key not in doc or doc[key] is None:
-        if default is None:
-            raise _err(where, f'missing required key {key!r}')
-        return float(default)
-    v = doc[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise _err(where, f'{key!r} must be a finite number, got {v!r}')
-    if positive and v <= 0:
-        raise _err(where, f'{key!r} must be > 0, got {v!r}')
-    return float(v)
-
-
-def _profile(value: Any, where: str, optional: bool = False) -> Optional[Profile]:
-    if value is None:
-        if optional:
-            return None
-        raise _err(where, 'missing (a number or a profile spec)')
-    try:
-        return Profile.from_spec(value)
-    except (ValueError, TypeError) as exc:
-        raise _err(where, str(exc)) from None
-
-
-def _mapping(value: Any, where: str) -> Dict[str, Any]:
-    if value is None:
-        return {}
-    if not isinstance(value, Mapping):
-        raise _err(where, f'must be a mapping, got {value!r}')
-    return dict(value)
-
-
-def _check_keys(doc: Mapping[str, Any], allowed: set, where: str) -> None:
-    extra = sorted(set(doc) - allowed)
-    if extra:
-        raise _err(where, f'unknown key(s) {extra}; allowed: {sorted(allowed)}')
-
-
-def _typed(schema: List[Param], params: Mapping[str, Any], where: str,
-           runtime: bool = False) -> Dict[str, Any]:
-    """Check node parameters against the node's schema; ints become floats where needed."""
-    by_name = {p.name: p for p in schema}
-    out = {}
-    for name, value in params.items():
-        spec = by_name.get(name)
-        if spec is None:
-            raise _err(where, f'unknown parameter {name!r}')
-        if runtime and spec.read_only:
-            raise _err(where, f'parameter {name!r} is read-only at run time')
-        if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        reason = check_value(spec, value)
-        if reason:
-            raise _err(where, reason)
-        out[name] = value
-    return out
-
-
 def merge_defaults(doc: Dict[str, Any], base: Mapping[str, Any]) -> Dict[str, Any]:
     """``doc`` over ``base``: ``nodes`` (per node), ``sensor`` and ``environment`` key by key,
     everything else whole."""
@@ -255,118 +189,37 @@ def merge_defaults(doc: Dict[str, Any], base: Mapping[str, Any]) -> Dict[str, An
 
 
 def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Scenario:
-    """Validate a merged scenario document and build a :class:`Scenario`."""
+    """Validate a merged scenario document and build a :class:`Scenario` (each part checked in
+    the order of its key below, the first error raised)."""
     if not isinstance(doc, Mapping):
-        raise _err(where, f'a scenario must be a mapping, got {type(doc).__name__}')
-    _check_keys(doc, TOP_KEYS, where)
-    sc_name = doc.get('name')
-    if not isinstance(sc_name, str) or not sc_name:
-        raise _err(where, "missing 'name' (a string)")
-    if name is not None and sc_name != name:
-        raise _err(where, f'name {sc_name!r} must equal the file name {name!r}')
-    duration = _number(doc, 'duration', where, positive=True)
-    seed = doc.get('seed', 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise _err(where, f"'seed' must be an integer >= 0, got {seed!r}")
-    controller = doc.get('controller', True)
-    if not isinstance(controller, bool):
-        raise _err(where, f"'controller' must be true or false, got {controller!r}")
-    env_doc = _mapping(doc.get('environment'), f'{where}: environment')
-    _check_keys(env_doc, ENV_KEYS, f'{where}: environment')
-    stiff = _stiffness(env_doc, where)
-    side = env_doc.get('side', 1)
-    if side not in (1, -1) or isinstance(side, bool):
-        raise _err(where, f'environment.side must be +1 or -1, got {side!r}')
-    env = {'surface_position': _number(env_doc, 'surface_position', f'{where}: environment',
-                                       0.2),
-           'surface_motion': _profile(env_doc.get('surface_motion'),
-                                      f'{where}: environment.surface_motion', True),
-           'stiffness': stiff,
-           'damping': _number(env_doc, 'damping', f'{where}: environment', 0.0),
-           'side': int(side)}
-    sensor = _mapping(doc.get('sensor'), f'{where}: sensor')
-    _check_keys(sensor, SENSOR_KEYS, f'{where}: sensor')
+        raise err(where, f'a scenario must be a mapping, got {type(doc).__name__}')
+    check_keys(doc, TOP_KEYS, where)
+    sc_name, duration, seed, controller = _header(doc, where, name)
+    env = _environment(mapping(doc.get('environment'), f'{where}: environment'), where)
+    sensor = mapping(doc.get('sensor'), f'{where}: sensor')
+    check_keys(sensor, SENSOR_KEYS, f'{where}: sensor')
     sch = schemas()
-    sensor = _typed(sch['sim_bridge'], sensor, f'{where}: sensor')
-    nodes_doc = _mapping(doc.get('nodes'), f'{where}: nodes')
-    _check_keys(nodes_doc, set(NODE_NAMES), f'{where}: nodes')
-    nodes = {}
-    for n, params in nodes_doc.items():
-        params = _mapping(params, f'{where}: nodes.{n}')
-        owned = sorted(set(params) & _OWNED) if n == 'sim_bridge' else []
-        if owned:
-            raise _err(where, f'nodes.sim_bridge: {owned} come from environment, sensor, seed '
-                              'and q0; set them there')
-        nodes[n] = _typed(sch[n], params, f'{where}: nodes.{n}')
-    changes = []
-    for i, ch in enumerate(doc.get('changes') or []):
-        w = f'{where}: changes[{i}]'
-        ch = _mapping(ch, w)
-        _check_keys(ch, {'time', 'node', 'set', 'call'}, w)
-        t = _number(ch, 'time', w)
-        if not 0.0 <= t < duration:
-            raise _err(w, f'time {t:g} s must be within [0, duration {duration:g}) s')
-        node = ch.get('node')
-        if node not in NODE_NAMES:
-            raise _err(w, f'node must be one of {list(NODE_NAMES)}, got {node!r}')
-        if 'call' in ch:
-            if ch['call'] not in CALLS.get(node, ()) or 'set' in ch:
-                raise _err(w, f"call must be one of {CALLS} (without 'set'), got "
-                              f"{ch['call']!r} on {node}")
-            changes.append(Change(t, node, {}, ch['call']))
-            continue
-        params = _mapping(ch.get('set'), f'{w}.set')
-        if not params:
-            raise _err(w, "'set' must name at least one parameter")
-        changes.append(Change(t, node, _typed(sch[node], params, f'{w}.set', runtime=True)))
-    changes.sort(key=lambda c: c.time)
-    variants_doc = _mapping(doc.get('variants'), f'{where}: variants')
-    if len(variants_doc) < 1:
-        raise _err(where, "'variants' must name at least one run")
-    variants = {}
-    for v, per_node in variants_doc.items():
-        per_node = _mapping(per_node, f'{where}: variants.{v}')
-        _check_keys(per_node, set(NODE_NAMES), f'{where}: variants.{v}')
-        variants[str(v)] = {n: _typed(sch[n], _mapping(p, f'{where}: variants.{v}.{n}'),
-                                      f'{where}: variants.{v}.{n}')
-                            for n, p in per_node.items()}
+    sensor = typed(sch['sim_bridge'], sensor, f'{where}: sensor')
+    nodes = _nodes(mapping(doc.get('nodes'), f'{where}: nodes'), sch, where)
+    changes = _changes(doc.get('changes') or [], duration, sch, where)
+    variants = _variants(mapping(doc.get('variants'), f'{where}: variants'), sch, where)
     ours, baseline = doc.get('ours'), doc.get('baseline')
     for key, val in (('ours', ours), ('baseline', baseline)):
         if val not in variants:
-            raise _err(where, f'{key!r} must name one of the variants {sorted(variants)}, '
-                              f'got {val!r}')
-    metrics = {}
-    for m, spec in _mapping(doc.get('metrics'), f'{where}: metrics').items():
-        spec = _mapping(spec, f'{where}: metrics.{m}')
-        mtype = spec.get('type', m)
-        if mtype not in METRIC_TYPES:
-            raise _err(where, f'metrics.{m}: unknown metric type {mtype!r}; known: '
-                              f'{sorted(METRIC_TYPES)}')
-        _check_keys(spec, set(METRIC_TYPES[mtype]) | {'type'}, f'{where}: metrics.{m}')
-        metrics[str(m)] = spec
-    targets = {}
-    if controller:
-        # every run with the controller is scored for collisions (issue 16), declared or not
-        for m, spec in IMPLICIT_METRICS.items():
-            metrics.setdefault(m, dict(spec))
-    for m, tgt in _mapping(doc.get('targets'), f'{where}: targets').items():
-        tgt = _mapping(tgt, f'{where}: targets.{m}')
-        if m not in metrics:
-            raise _err(where, f'targets.{m}: no such metric; metrics: {sorted(metrics)}')
-        _check_keys(tgt, TARGET_KEYS, f'{where}: targets.{m}')
-        targets[str(m)] = {k: _number(tgt, k, f'{where}: targets.{m}') for k in tgt}
-    if controller and 'false_collisions' not in targets and \
-            metrics['false_collisions'] == IMPLICIT_METRICS['false_collisions']:
-        targets['false_collisions'] = {'max': 0.0}
-    claims = {str(k): str(v) for k, v in _mapping(doc.get('claims'),
-                                                  f'{where}: claims').items()}
+            raise err(where, f'{key!r} must name one of the variants {sorted(variants)}, '
+                             f'got {val!r}')
+    metrics = _metrics(mapping(doc.get('metrics'), f'{where}: metrics'), controller, where)
+    targets = _targets(mapping(doc.get('targets'), f'{where}: targets'), metrics, controller,
+                       where)
+    claims = {str(k): str(v) for k, v in mapping(doc.get('claims'),
+                                                 f'{where}: claims').items()}
     sc = Scenario(
         name=sc_name, title=str(doc.get('title', sc_name)), section=str(doc.get('section', '')),
-        duration=duration, seed=seed, q0=_number(doc, 'q0', where, 0.0),
-        desired_force=_profile(doc.get('desired_force', 0.0), f'{where}: desired_force'),
-        reference=_profile(doc.get('reference', doc.get('q0', 0.0)), f'{where}: reference'),
+        duration=duration, seed=seed, q0=number(doc, 'q0', where, 0.0),
+        desired_force=profile(doc.get('desired_force', 0.0), f'{where}: desired_force'),
+        reference=profile(doc.get('reference', doc.get('q0', 0.0)), f'{where}: reference'),
         controller=controller, environment=env,
-        disturbance=_profile(doc.get('disturbance'), f'{where}: disturbance', True),
+        disturbance=profile(doc.get('disturbance'), f'{where}: disturbance', True),
         sensor=sensor, nodes=nodes, changes=changes, variants=variants, ours=ours,
         baseline=baseline, metrics=metrics, targets=targets, claims=claims,
         raw=copy.deepcopy(dict(doc)))
@@ -374,18 +227,148 @@ def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Sc
     return sc
 
 
+def _header(doc: Mapping[str, Any], where: str,
+            name: Optional[str]) -> Tuple[str, float, int, bool]:
+    """(name, duration, seed, controller) of a scenario document, each checked."""
+    sc_name = doc.get('name')
+    if not isinstance(sc_name, str) or not sc_name:
+        raise err(where, "missing 'name' (a string)")
+    if name is not None and sc_name != name:
+        raise err(where, f'name {sc_name!r} must equal the file name {name!r}')
+    duration = number(doc, 'duration', where, positive=True)
+    seed = doc.get('seed', 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise err(where, f"'seed' must be an integer >= 0, got {seed!r}")
+    controller = doc.get('controller', True)
+    if not isinstance(controller, bool):
+        raise err(where, f"'controller' must be true or false, got {controller!r}")
+    return sc_name, duration, seed, controller
+
+
+def _environment(env_doc: Dict[str, Any], where: str) -> Dict[str, Any]:
+    """``environment``: the surface (position, motion, stiffness, damping, side)."""
+    check_keys(env_doc, ENV_KEYS, f'{where}: environment')
+    stiff = _stiffness(env_doc, where)
+    side = env_doc.get('side', 1)
+    if side not in (1, -1) or isinstance(side, bool):
+        raise err(where, f'environment.side must be +1 or -1, got {side!r}')
+    return {'surface_position': number(env_doc, 'surface_position', f'{where}: environment',
+                                       0.2),
+            'surface_motion': profile(env_doc.get('surface_motion'),
+                                      f'{where}: environment.surface_motion', True),
+            'stiffness': stiff,
+            'damping': number(env_doc, 'damping', f'{where}: environment', 0.0),
+            'side': int(side)}
+
+
+def _nodes(nodes_doc: Dict[str, Any], sch: Mapping[str, List[Param]],
+           where: str) -> Dict[str, Dict[str, Any]]:
+    """``nodes``: each node's parameters against its schema (the bridge's scenario-owned ones
+    refused)."""
+    check_keys(nodes_doc, set(NODE_NAMES), f'{where}: nodes')
+    nodes = {}
+    for n, params in nodes_doc.items():
+        params = mapping(params, f'{where}: nodes.{n}')
+        owned = sorted(set(params) & _OWNED) if n == 'sim_bridge' else []
+        if owned:
+            raise err(where, f'nodes.sim_bridge: {owned} come from environment, sensor, seed '
+                             'and q0; set them there')
+        nodes[n] = typed(sch[n], params, f'{where}: nodes.{n}')
+    return nodes
+
+
+def _changes(changes_doc: List[Any], duration: float, sch: Mapping[str, List[Param]],
+             where: str) -> List[Change]:
+    """``changes``: parameter sets and service calls at times in [0, duration), by time."""
+    changes = []
+    for i, ch in enumerate(changes_doc):
+        w = f'{where}: changes[{i}]'
+        ch = mapping(ch, w)
+        check_keys(ch, {'time', 'node', 'set', 'call'}, w)
+        t = number(ch, 'time', w)
+        if not 0.0 <= t < duration:
+            raise err(w, f'time {t:g} s must be within [0, duration {duration:g}) s')
+        node = ch.get('node')
+        if node not in NODE_NAMES:
+            raise err(w, f'node must be one of {list(NODE_NAMES)}, got {node!r}')
+        if 'call' in ch:
+            if ch['call'] not in CALLS.get(node, ()) or 'set' in ch:
+                raise err(w, f"call must be one of {CALLS} (without 'set'), got "
+                             f"{ch['call']!r} on {node}")
+            changes.append(Change(t, node, {}, ch['call']))
+            continue
+        params = mapping(ch.get('set'), f'{w}.set')
+        if not params:
+            raise err(w, "'set' must name at least one parameter")
+        changes.append(Change(t, node, typed(sch[node], params, f'{w}.set', runtime=True)))
+    changes.sort(key=lambda c: c.time)
+    return changes
+
+
+def _variants(variants_doc: Dict[str, Any], sch: Mapping[str, List[Param]],
+              where: str) -> Dict[str, Dict[str, Dict[str, Any]]]:
+    """``variants``: at least one run, each per-node parameters against the schemas."""
+    if len(variants_doc) < 1:
+        raise err(where, "'variants' must name at least one run")
+    variants = {}
+    for v, per_node in variants_doc.items():
+        per_node = mapping(per_node, f'{where}: variants.{v}')
+        check_keys(per_node, set(NODE_NAMES), f'{where}: variants.{v}')
+        variants[str(v)] = {n: typed(sch[n], mapping(p, f'{where}: variants.{v}.{n}'),
+                                     f'{where}: variants.{v}.{n}')
+                            for n, p in per_node.items()}
+    return variants
+
+
+def _metrics(metrics_doc: Dict[str, Any], controller: bool,
+             where: str) -> Dict[str, Dict[str, Any]]:
+    """``metrics``: each of a known type with its keys, plus the implicit ones of a run with
+    the controller."""
+    metrics = {}
+    for m, spec in metrics_doc.items():
+        spec = mapping(spec, f'{where}: metrics.{m}')
+        mtype = spec.get('type', m)
+        if mtype not in METRIC_TYPES:
+            raise err(where, f'metrics.{m}: unknown metric type {mtype!r}; known: '
+                             f'{sorted(METRIC_TYPES)}')
+        check_keys(spec, set(METRIC_TYPES[mtype]) | {'type'}, f'{where}: metrics.{m}')
+        metrics[str(m)] = spec
+    if controller:
+        # every run with the controller is scored for collisions (issue 16), declared or not
+        for m, spec in IMPLICIT_METRICS.items():
+            metrics.setdefault(m, dict(spec))
+    return metrics
+
+
+def _targets(targets_doc: Dict[str, Any], metrics: Mapping[str, Any], controller: bool,
+             where: str) -> Dict[str, Dict[str, float]]:
+    """``targets``: bounds on declared metrics; no false collision unless the scenario sets
+    its own."""
+    targets = {}
+    for m, tgt in targets_doc.items():
+        tgt = mapping(tgt, f'{where}: targets.{m}')
+        if m not in metrics:
+            raise err(where, f'targets.{m}: no such metric; metrics: {sorted(metrics)}')
+        check_keys(tgt, TARGET_KEYS, f'{where}: targets.{m}')
+        targets[str(m)] = {k: number(tgt, k, f'{where}: targets.{m}') for k in tgt}
+    if controller and 'false_collisions' not in targets and \
+            metrics['false_collisions'] == IMPLICIT_METRICS['false_collisions']:
+        targets['false_collisions'] = {'max': 0.0}
+    return targets
+
+
 def _stiffness(env_doc: Mapping[str, Any], where: str) -> Any:
     """``environment.stiffness``: a number >= 0 or a schedule that never goes below 0."""
     key = f'{where}: environment.stiffness'
     stiff = env_doc.get('stiffness', 0.0)
     if isinstance(stiff, Mapping):
-        prof = _profile(stiff, key)
+        prof = profile(stiff, key)
         low = prof.min_bound()
         if low < 0.0:
             raise ScenarioError(f'{key}: the schedule goes down to {low:g} N/m; a stiffness '
                                 'must be >= 0 at every time (0 = no surface)')
         return prof
-    value = _number(env_doc, 'stiffness', f'{where}: environment', 0.0)
+    value = number(env_doc, 'stiffness', f'{where}: environment', 0.0)
     if value < 0.0:
         raise ScenarioError(f'{key}: must be >= 0 N/m (0 = no surface), got {value:g}')
     return value
@@ -418,7 +401,7 @@ def refusals(sc: Scenario, variant: str) -> List[str]:
     out = []
     for node, params in sc.node_params(variant).items():
         try:
-            cfg = {**defaults(sch[node]), **_typed(sch[node], params, sc.name)}
+            cfg = {**defaults(sch[node]), **typed(sch[node], params, sc.name)}
         except ScenarioError as exc:
             out.append(f'{node}: {exc}')
             continue
