@@ -105,6 +105,22 @@ class FlexibleJointPlant:
         self._dq = two_pi / 2 ** c.link_encoder_bits if c.link_encoder_bits else 0.0
         self._am = 1.0 - math.exp(-two_pi * c.motor_velocity_cutoff_hz * self._ts)
         self._al = 1.0 - math.exp(-two_pi * c.velocity_cutoff_hz * self._ts)
+        self._k = self._loop_constants()
+
+    def _loop_constants(self) -> tuple:
+        """What :meth:`_advance` reads of the configuration, derived once per configuration
+        (names as there: transmission, inertias, friction, servo gains and limit, reference
+        model coefficients, periods, encoder steps, filter gains, servo switches)."""
+        c, g = self._cfg, self._gains
+        invkt, wr, kp, tmax = 1.0 / c.transmission_stiffness, g.omega_r, g.kp, c.tau_max
+        return (c.transmission_stiffness, c.transmission_damping, invkt,
+                self._b, self._m, 1.0 / self._b, 1.0 / self._m, self._mgl,
+                c.motor_viscous, c.motor_coulomb, c.link_viscous, c.link_coulomb,
+                1.0 / c.friction_smoothing, kp, g.kd, g.ki, tmax,
+                tmax * (1.0 + kp * invkt),  # the integral carries the P term's K_p tau_j / K_t
+                wr ** 5, 5.0 * wr ** 4, 10.0 * wr ** 3, 10.0 * wr ** 2, 5.0 * wr,
+                self._ts, c.servo_rate_hz, self._h, self._dth, self._dq, self._am, self._al,
+                c.servo_enabled, c.servo_gravity_comp, c.servo_feedforward)
 
     @property
     def config(self) -> PlantConfig:
@@ -205,18 +221,9 @@ class FlexibleJointPlant:
         self._meas = Measurement(self._t, q_e, self._vf, eff, th_e, self._wf, self._tau_m)
 
     def _advance(self, t_end: float) -> bool:  # one flat loop with locals, for speed
-        c, g = self._cfg, self._gains
-        kt, dt_, invkt = c.transmission_stiffness, c.transmission_damping, \
-            1.0 / c.transmission_stiffness
-        b, m, invb, invm, mgl = self._b, self._m, 1.0 / self._b, 1.0 / self._m, self._mgl
-        cm, fm, cl, fl, ivs = c.motor_viscous, c.motor_coulomb, c.link_viscous, c.link_coulomb, \
-            1.0 / c.friction_smoothing
-        kp, kd, ki, tmax, wr = g.kp, g.kd, g.ki, c.tau_max, g.omega_r
-        imax = tmax * (1.0 + kp * invkt)  # the integral also carries the P term's K_p tau_j / K_t
-        r5, r4, r3, r2, r1 = wr ** 5, 5.0 * wr ** 4, 10.0 * wr ** 3, 10.0 * wr ** 2, 5.0 * wr
-        ts, rate, hmax, dth, dq = self._ts, c.servo_rate_hz, self._h, self._dth, self._dq
-        am, al, servo_on, gcomp, ff = self._am, self._al, c.servo_enabled, \
-            c.servo_gravity_comp, c.servo_feedforward
+        """RK4 to ``t_end``, a servo tick each servo period; False (state kept) if not finite."""
+        kt, dt_, invkt, b, m, invb, invm, mgl, cm, fm, cl, fl, ivs, kp, kd, ki, tmax, imax, \
+            r5, r4, r3, r2, r1, ts, rate, hmax, dth, dq, am, al, servo_on, gcomp, ff = self._k
         surf, dist, qc = self._surface, self._disturbance, self._q_cmd
         side = surf.side if surf is not None else 0
         th, q, w, v, t, t_start = self._th, self._q, self._w, self._v, self._t, self._t
