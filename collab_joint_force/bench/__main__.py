@@ -164,7 +164,8 @@ def print_report(report: Dict[str, Any], results: Dict[str, Dict[str, Dict[str, 
           f"{m['loadavg_end']}, {m['date']}; written {out_path}")
 
 
-def main(argv: Optional[List[str]] = None) -> int:
+def parse_args(argv: Optional[List[str]] = None) -> argparse.Namespace:
+    """The command line (``--quick`` already applied; rates and kinds as lists)."""
     ap = argparse.ArgumentParser(prog='python -m collab_joint_force.bench',
                                  description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=10.0, help='length of a window [s]')
@@ -197,6 +198,62 @@ def main(argv: Optional[List[str]] = None) -> int:
         ns.node_cycles = min(ns.node_cycles, 200)
     ns.rates = [float(r) for r in ns.rates.split(',') if r]
     ns.kinds = [k for k in ns.kinds.split(',') if k]
+    return ns
+
+
+def file_configs(report: Dict[str, Any], results: Dict[str, Dict[str, Dict[str, Any]]],
+                 dds_profile: str) -> None:
+    """The loop runs into ``report``: ``configs`` (the contract's kinds) and ``extra_configs``
+    (the rest), suffixed ``_dds_profile`` for the profile's runs of an A/B and ``_loaded`` for
+    the loaded machine when the idle one ran too; every contract key present (null: not run)."""
+    def split(res: Dict[str, Dict[str, Any]], suffix: str) -> None:
+        report['configs' + suffix] = {k: v for k, v in res.items()
+                                      if k.rsplit('_', 1)[0] in lb.KINDS}
+        report['extra_configs' + suffix] = {k: v for k, v in res.items()
+                                            if k.rsplit('_', 1)[0] not in lb.KINDS}
+    for cond, by_variant in results.items():
+        # only --load ran: it fills the contract's configs
+        suffix = '' if cond == 'idle' or 'idle' not in results else '_' + cond
+        for variant, res in by_variant.items():
+            if variant == 'plain' or dds_profile == 'on':
+                split(res, suffix)
+            else:
+                split(res, '_dds_profile' + suffix)
+    for key in [k for k in report if k.startswith('configs')]:
+        for name in CONTRACT_CONFIGS:     # every key of the contract; null = not run
+            report[key].setdefault(name, None)
+
+
+def recorder_run(report: Dict[str, Any], ns: argparse.Namespace, work: pathlib.Path) -> None:
+    """The three-process loop at 1 kHz with the recorder, then the replay speed of its bag,
+    into ``report`` (or why not)."""
+    report['recorder_loss_1khz'] = None
+    report['replay_speed_x'] = None
+    if ns.no_recorder or not lb.recorder_available():
+        report['recorder_note'] = ('skipped (--no-recorder)' if ns.no_recorder
+                                   else 'collab_joint_force/nodes/recorder.py not present')
+        report['replay_note'] = 'needs the recorder run'
+        return
+    print('[bench] 3proc_1000hz with the recorder ...', flush=True)
+    bag = work / 'recorder' / 'bag'
+    if bag.exists():
+        import shutil
+        shutil.rmtree(bag)
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        r = lb.run_config('3proc', 1000.0, work / 'recorder', ns.domain_id, ns.warmup,
+                          ns.seconds, ns.node_opt, recorder=bag)
+        report['recorder_loss_1khz'] = r['recorder']['loss']
+        report['recorder_run'] = r
+        speed, note = lb.replay_speed(bag, work / 'recorder', lb.child_env(ns.domain_id))
+        report['replay_speed_x'], report['replay_note'] = speed, note
+    except Exception as exc:   # noqa: BLE001 - reported in the JSON
+        report['recorder_note'] = f'recorder run failed: {exc}'
+        report['replay_note'] = 'needs the recorder run'
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    ns = parse_args(argv)
     out_path = pathlib.Path(ns.out)
     work = out_path.parent / 'runs'
     conditions = ['loaded'] if ns.load else (['idle'] if ns.idle else ['idle', 'loaded'])
@@ -209,46 +266,8 @@ def main(argv: Optional[List[str]] = None) -> int:
                 results[cond] = run_condition(ns, True, work)
         else:
             results[cond] = run_condition(ns, False, work)
-
-    def split(res: Dict[str, Dict[str, Any]], suffix: str) -> None:
-        report['configs' + suffix] = {k: v for k, v in res.items()
-                                      if k.rsplit('_', 1)[0] in lb.KINDS}
-        report['extra_configs' + suffix] = {k: v for k, v in res.items()
-                                            if k.rsplit('_', 1)[0] not in lb.KINDS}
-    for cond, by_variant in results.items():
-        # only --load ran: it fills the contract's configs
-        suffix = '' if cond == 'idle' or 'idle' not in results else '_' + cond
-        for variant, res in by_variant.items():
-            if variant == 'plain' or ns.dds_profile == 'on':
-                split(res, suffix)
-            else:
-                split(res, '_dds_profile' + suffix)
-    for key in [k for k in report if k.startswith('configs')]:
-        for name in CONTRACT_CONFIGS:     # every key of the contract; null = not run
-            report[key].setdefault(name, None)
-    report['recorder_loss_1khz'] = None
-    report['replay_speed_x'] = None
-    if ns.no_recorder or not lb.recorder_available():
-        report['recorder_note'] = ('skipped (--no-recorder)' if ns.no_recorder
-                                   else 'collab_joint_force/nodes/recorder.py not present')
-        report['replay_note'] = 'needs the recorder run'
-    else:
-        print('[bench] 3proc_1000hz with the recorder ...', flush=True)
-        bag = work / 'recorder' / 'bag'
-        if bag.exists():
-            import shutil
-            shutil.rmtree(bag)
-        bag.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            r = lb.run_config('3proc', 1000.0, work / 'recorder', ns.domain_id, ns.warmup,
-                              ns.seconds, ns.node_opt, recorder=bag)
-            report['recorder_loss_1khz'] = r['recorder']['loss']
-            report['recorder_run'] = r
-            speed, note = lb.replay_speed(bag, work / 'recorder', lb.child_env(ns.domain_id))
-            report['replay_speed_x'], report['replay_note'] = speed, note
-        except Exception as exc:   # noqa: BLE001 - reported in the JSON
-            report['recorder_note'] = f'recorder run failed: {exc}'
-            report['replay_note'] = 'needs the recorder run'
+    file_configs(report, results, ns.dds_profile)
+    recorder_run(report, ns, work)
     print('[bench] core costs ...', flush=True)
     report['core_us_per_step'] = core_costs(ns.core_steps)
     print('[bench] node costs per cycle ...', flush=True)
