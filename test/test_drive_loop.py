@@ -6,7 +6,7 @@ from __future__ import annotations
 
 
 def test_closed_loop_over_can_matches_sim_bridge(tmp_path: object) -> None:
-    from collab_joint_force.bench.can_loop import run_loop
+    from collab_joint_force.bench.loop.can import run_loop
     drive = run_loop('drive', 10.0, work=tmp_path / 'drive')
     sim = run_loop('sim', 10.0, work=tmp_path / 'sim')
     assert all(code == 0 for code in drive['exit_codes'].values()), drive

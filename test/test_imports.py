@@ -57,7 +57,7 @@ RUNS_NODES = {
     'bench.loop.probe': 'starts the nodes it times',
     'bench.loop.ros_floor': 'runs the rclpy floor on the node runtime',
     'bench.loop.floor': 'tunes its process as the node runtime does',
-    'bench.can_loop': 'runs the CAN closed loop with the node runtime executor',
+    'bench.loop.can': 'runs the CAN closed loop with the node runtime executor',
 }
 
 

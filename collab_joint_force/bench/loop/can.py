@@ -1,6 +1,6 @@
 """The closed loop over a CAN bus in separate processes, and the bus figures.
 
-``python -m collab_joint_force.bench.can_loop [--bridge drive|sim] [--duration S] [--json]``
+``python -m collab_joint_force.bench.loop.can [--bridge drive|sim] [--duration S] [--json]``
 
 ``drive``: ``drive_sim`` (the simulated CiA 402 joint) and ``drive_bridge`` on python-can's
 ``udp_multicast`` bus (separate processes, as with SocketCAN), with ``observer`` and
@@ -29,7 +29,7 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 SCENARIO = 'still_medium_0.8'
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 WATCHDOG = 0.05   # s: the controller's watchdog, on wall time (the scenario's 1 s is for lockstep)
 
 
