@@ -63,7 +63,8 @@ def scenario_message(sc: Scenario, variant: str) -> str:
 
 def make_driver(sc: Scenario, variant: str, context: Any, setter: Callable,
                 result: RunResult, progress: Optional[Progress]) -> Any:
-    """The node feeding the scenario's inputs on every ``/clock`` (module docstring)."""
+    """The node feeding the scenario's inputs on every ``/clock`` (module docstring): its
+    topics and timers here, what it does in :class:`_DriverSteps`."""
     from rclpy.clock import Clock, ClockType
     from rclpy.node import Node
     from rclpy.parameter import Parameter
@@ -74,10 +75,11 @@ def make_driver(sc: Scenario, variant: str, context: Any, setter: Callable,
 
     from collab_joint_force import qos
 
-    class Driver(Node):
+    class Driver(_DriverSteps, Node):
         def __init__(self) -> None:
             super().__init__('scenario_driver', context=context,
                              parameter_overrides=[Parameter('use_sim_time', value=True)])
+            self._sc, self._setter, self._result, self._report = sc, setter, result, progress
             self.t = 0.0
             self.done = Future()
             self.pending = list(sc.changes)
@@ -98,53 +100,62 @@ def make_driver(sc: Scenario, variant: str, context: Any, setter: Callable,
             self.create_timer(0.25, self._progress, clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.sc_pub.publish(String(data=scenario_message(sc, variant)))
 
-        def preroll(self) -> None:
-            """One /clock of 1 ns, so a recorder on sim time starts subscribing."""
-            msg = ClockMsg()
-            msg.clock.nanosec = 1
-            self.clock_pub.publish(msg)
-
-        def _on_clock(self, msg: Any) -> None:
-            t = msg.clock.sec + msg.clock.nanosec * 1e-9
-            if t < PERIOD / 2:
-                return                         # the pre-roll
-            self.t = t
-            while self.pending and self.pending[0].time <= t + 1e-9:
-                ch = self.pending.pop(0)
-                if ch.call:
-                    self._call(ch.node, ch.call, t)
-                else:
-                    setter(ch.node, ch.params, t)
-            if self.cmd_pub is not None:
-                self._ref.data = [sc.reference(t)]
-                self.cmd_pub.publish(self._ref)
-            else:
-                self._fd.data = [sc.desired_force(t)]
-                self.fd_pub.publish(self._fd)
-            self._ref.data = [sc.reference(t)]
-            self.ref_pub.publish(self._ref)
-            if t >= sc.duration + 1.5 * PERIOD and not self.done.done():
-                self.done.set_result(True)
-
-        def _call(self, node: str, service: str, t: float) -> None:
-            """A scenario's service call (std_srvs/Trigger), recorded like a change."""
-            from std_srvs.srv import Trigger
-            cli = self.create_client(Trigger, f'/{node}/{service}')
-            fut = cli.call_async(Trigger.Request())
-
-            def done(f: Any) -> None:
-                try:
-                    r = f.result()
-                    record_change(result, node, {'call': service}, t, r.success, r.message)
-                except Exception as exc:  # noqa: BLE001 - report, do not crash the run
-                    record_change(result, node, {'call': service}, t, False, str(exc))
-            fut.add_done_callback(done)
-
-        def _progress(self) -> None:
-            if progress is not None:
-                progress(self.t, sc.duration)
-
     return Driver()
+
+
+class _DriverSteps:
+    """What the driver node does (mixed into the rclpy ``Node`` of :func:`make_driver`, which
+    sets the scenario, the setter, the result, the progress callback and the publishers)."""
+
+    def preroll(self) -> None:
+        """One /clock of 1 ns, so a recorder on sim time starts subscribing."""
+        from rosgraph_msgs.msg import Clock as ClockMsg
+        msg = ClockMsg()
+        msg.clock.nanosec = 1
+        self.clock_pub.publish(msg)
+
+    def _on_clock(self, msg: Any) -> None:
+        """The inputs at the clock's time, the changes whose time has come, the end."""
+        sc = self._sc
+        t = msg.clock.sec + msg.clock.nanosec * 1e-9
+        if t < PERIOD / 2:
+            return                         # the pre-roll
+        self.t = t
+        while self.pending and self.pending[0].time <= t + 1e-9:
+            ch = self.pending.pop(0)
+            if ch.call:
+                self._call(ch.node, ch.call, t)
+            else:
+                self._setter(ch.node, ch.params, t)
+        if self.cmd_pub is not None:
+            self._ref.data = [sc.reference(t)]
+            self.cmd_pub.publish(self._ref)
+        else:
+            self._fd.data = [sc.desired_force(t)]
+            self.fd_pub.publish(self._fd)
+        self._ref.data = [sc.reference(t)]
+        self.ref_pub.publish(self._ref)
+        if t >= sc.duration + 1.5 * PERIOD and not self.done.done():
+            self.done.set_result(True)
+
+    def _call(self, node: str, service: str, t: float) -> None:
+        """A scenario's service call (std_srvs/Trigger), recorded like a change."""
+        from std_srvs.srv import Trigger
+        cli = self.create_client(Trigger, f'/{node}/{service}')
+        fut = cli.call_async(Trigger.Request())
+        result = self._result
+
+        def done(f: Any) -> None:
+            try:
+                r = f.result()
+                record_change(result, node, {'call': service}, t, r.success, r.message)
+            except Exception as exc:  # noqa: BLE001 - report, do not crash the run
+                record_change(result, node, {'call': service}, t, False, str(exc))
+        fut.add_done_callback(done)
+
+    def _progress(self) -> None:
+        if self._report is not None:
+            self._report(self.t, self._sc.duration)
 
 
 #: the demo's bags: zstd chunks (rosbag2's zstd_fast preset), a third of the size for 0.4 ms of

@@ -1,5 +1,5 @@
 """``--processes``: the nodes of a run as separate processes over DDS (see :mod:`.runner`,
-which calls :func:`run_processes`; what both share is :mod:`.driver`).
+which calls :func:`run_processes`; what both share is :mod:`.harness`).
 
 The bridge, observer and controller are started at once (``python -m
 collab_joint_force.nodes.<node> --ros-args --params-file <work>/params/<node>.yaml``, the
@@ -172,7 +172,6 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
                   progress: Optional[Progress] = None) -> RunResult:
     """One variant with the nodes as separate processes over DDS (module docstring)."""
     import rclpy
-    from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
     from collab_joint_force.nodes.runtime import make_executor
@@ -189,84 +188,25 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
     driver = None
     t_wall = time.monotonic()
     try:
-        def setter(node: str, values: Dict[str, Any], t: float) -> None:
-            fut = clients[node].set_parameters([Parameter(k, value=v)
-                                                for k, v in values.items()])
-
-            def done(f: Any) -> None:
-                try:
-                    res = f.result().results
-                    bad = [r.reason for r in res if not r.successful]
-                    record_change(result, node, values, t, not bad, '; '.join(bad))
-                except Exception as exc:  # noqa: BLE001 - report, do not crash the run
-                    record_change(result, node, values, t, False, str(exc))
-            fut.add_done_callback(done)
-
         rec = make_recorder(ctx, bag_dir)
-        driver = make_driver(sc, variant, ctx, setter, result, progress)
+        driver = make_driver(sc, variant, ctx, _setter(clients, result), result, progress)
         ex.add_node(rec)
         ex.add_node(driver)
         bridge_diag = BridgeDiagnostics(driver)
         consumers = [n for n in sc.node_list if n != 'sim_bridge']
-        # all at once, the bridge paused: a participant started later took up to 3.5 s to be
-        # discovered here, and a bridge stepping meanwhile ran without the driver (no
-        # reference, no desired force) and without the recorder (no ground truth)
-        for node in sc.node_list:
-            node_params = dict(params[node], paused=True) if node == 'sim_bridge' else \
-                params[node]
-            f = _params_file(work / 'params' / f'{node}.yaml', node, node_params)
-            procs[node] = _spawn(node, f, work / 'logs' / f'{node}.log', node != 'sim_bridge')
+        _start_nodes(sc, params, work, procs)
         for node in sc.node_list:
             clients[node] = AsyncParameterClient(driver, node)
-
-        def dead() -> Dict[str, int]:
-            return {n: p.returncode for n, p in procs.items() if p.poll() is not None}
-
-        def subscribed() -> bool:   # by name: the recorder subscribes /joint_states too
-            names = {i.node_name for i in driver.get_subscriptions_info_by_topic(
-                '/joint_states')}
-            return set(consumers) <= names
-        up = spin_until(ex, lambda: dead() or subscribed(), 30.0)
-        exited = dead()
-        if not up or exited:
-            result.error = (f'nodes exited at startup {exited} (logs in {work / "logs"})'
-                            if exited else 'nodes did not come up within 30 s')
+        error = _wait_started(ex, driver, procs, consumers, work)
+        if not error:
+            driver.preroll()
+            error = _wait_connected(ex, sc, rec, driver, bridge_diag, procs, consumers, work)
+        if not error and not unpause(ex, clients['sim_bridge']):
+            error = 'sim_bridge did not accept paused:=false within 10 s'
+        if error:
+            result.error = error
             return result
-        driver.preroll()
-        wanted = {'/external_torque', '/contact', '/collision', '/reference_position',
-                  SCENARIO_TOPIC, '/position_command'} | (set(BRIDGE_TOPICS) - {'/clock'})
-        if sc.controller:
-            wanted |= {'/desired_force', '/impedance_controller/status', '/expected_torque'}
-
-        def connected() -> bool:
-            return (wanted <= set(rec.subscriptions_by_topic) and not unmatched(rec, driver)
-                    and not bridge_diag.missing(len(consumers)))
-        if not spin_until(ex, lambda: dead() or connected(), 30.0) or dead():
-            missing = sorted(wanted - set(rec.subscriptions_by_topic))
-            result.error = (f'nodes exited at startup {dead()} (logs in {work / "logs"})'
-                            if dead() else 'not connected within 30 s: recorder not subscribed '
-                            f'to {missing}, not matched here {unmatched(rec, driver)}, bridge: '
-                            f'{bridge_diag.missing(len(consumers))}')
-            return result
-        if not unpause(ex, clients['sim_bridge']):
-            result.error = 'sim_bridge did not accept paused:=false within 10 s'
-            return result
-        last = [driver.t, time.monotonic()]
-
-        def finished() -> bool:
-            if driver.t != last[0]:
-                last[:] = [driver.t, time.monotonic()]
-            return (driver.done.done() or procs['sim_bridge'].poll() is not None
-                    or time.monotonic() - last[1] > STALL_S)
-        spin_until(ex, finished, wall_limit(sc) + 10.0)
-        spin_until(ex, lambda: len(result.changes) >= len(sc.changes), 2.0)
-        result.sim_s = driver.t
-        result.steps = int(round(driver.t / PERIOD))
-        if not driver.done.done():
-            code = procs['sim_bridge'].poll()
-            result.error = (f'sim_bridge exited with {code}' if code is not None else
-                            f'stalled at t = {driver.t:.3f} s of {sc.duration:g} s (no /clock '
-                            f'for {STALL_S:g} s; logs in {work / "logs"})')
+        _run_to_end(ex, sc, driver, procs, result, work)
     finally:
         result.wall_s = time.monotonic() - t_wall
         problems = _tear_down(ex, procs, [driver] if driver is not None else [], rec)
@@ -276,3 +216,99 @@ def run_processes(sc: Scenario, variant: str, bag_dir: pathlib.Path, work: pathl
     if problems and not result.error:
         result.error = 'not ended cleanly: ' + '; '.join(problems)
     return result
+
+
+def _setter(clients: Dict[str, Any], result: RunResult) -> Any:
+    """The driver's parameter setter: a change through the target node's parameter service
+    (``clients``, filled once the nodes are started), its outcome recorded in ``result``."""
+    from rclpy.parameter import Parameter
+
+    def setter(node: str, values: Dict[str, Any], t: float) -> None:
+        fut = clients[node].set_parameters([Parameter(k, value=v) for k, v in values.items()])
+
+        def done(f: Any) -> None:
+            try:
+                res = f.result().results
+                bad = [r.reason for r in res if not r.successful]
+                record_change(result, node, values, t, not bad, '; '.join(bad))
+            except Exception as exc:  # noqa: BLE001 - report, do not crash the run
+                record_change(result, node, values, t, False, str(exc))
+        fut.add_done_callback(done)
+    return setter
+
+
+def _start_nodes(sc: Scenario, params: Dict[str, Dict[str, Any]], work: pathlib.Path,
+                 procs: Dict[str, subprocess.Popen]) -> None:
+    """Every node of the run as a process (into ``procs``), the bridge paused."""
+    # all at once, the bridge paused: a participant started later took up to 3.5 s to be
+    # discovered here, and a bridge stepping meanwhile ran without the driver (no
+    # reference, no desired force) and without the recorder (no ground truth)
+    for node in sc.node_list:
+        node_params = dict(params[node], paused=True) if node == 'sim_bridge' else \
+            params[node]
+        f = _params_file(work / 'params' / f'{node}.yaml', node, node_params)
+        procs[node] = _spawn(node, f, work / 'logs' / f'{node}.log', node != 'sim_bridge')
+
+
+def _dead(procs: Dict[str, subprocess.Popen]) -> Dict[str, int]:
+    """The node processes that have exited: name -> exit code."""
+    return {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+
+
+def _wait_started(ex: Any, driver: Any, procs: Dict[str, subprocess.Popen],
+                  consumers: List[str], work: pathlib.Path) -> str:
+    """Until the consumers subscribe ``/joint_states`` (30 s); why not ('' when they did)."""
+    def subscribed() -> bool:   # by name: the recorder subscribes /joint_states too
+        names = {i.node_name for i in driver.get_subscriptions_info_by_topic(
+            '/joint_states')}
+        return set(consumers) <= names
+    up = spin_until(ex, lambda: _dead(procs) or subscribed(), 30.0)
+    exited = _dead(procs)
+    if not up or exited:
+        return (f'nodes exited at startup {exited} (logs in {work / "logs"})'
+                if exited else 'nodes did not come up within 30 s')
+    return ''
+
+
+def _wait_connected(ex: Any, sc: Scenario, rec: Any, driver: Any, bridge_diag: Any,
+                    procs: Dict[str, subprocess.Popen], consumers: List[str],
+                    work: pathlib.Path) -> str:
+    """Until the recorder has every topic, this process matches the bridge and the bridge its
+    consumers (30 s); why not ('' when all are connected)."""
+    wanted = {'/external_torque', '/contact', '/collision', '/reference_position',
+              SCENARIO_TOPIC, '/position_command'} | (set(BRIDGE_TOPICS) - {'/clock'})
+    if sc.controller:
+        wanted |= {'/desired_force', '/impedance_controller/status', '/expected_torque'}
+
+    def connected() -> bool:
+        return (wanted <= set(rec.subscriptions_by_topic) and not unmatched(rec, driver)
+                and not bridge_diag.missing(len(consumers)))
+    if not spin_until(ex, lambda: _dead(procs) or connected(), 30.0) or _dead(procs):
+        missing = sorted(wanted - set(rec.subscriptions_by_topic))
+        return (f'nodes exited at startup {_dead(procs)} (logs in {work / "logs"})'
+                if _dead(procs) else 'not connected within 30 s: recorder not subscribed '
+                f'to {missing}, not matched here {unmatched(rec, driver)}, bridge: '
+                f'{bridge_diag.missing(len(consumers))}')
+    return ''
+
+
+def _run_to_end(ex: Any, sc: Scenario, driver: Any, procs: Dict[str, subprocess.Popen],
+                result: RunResult, work: pathlib.Path) -> None:
+    """Spin until the driver is done, the bridge exits or the run stalls (``STALL_S`` without
+    /clock); the simulated time, the steps and any error into ``result``."""
+    last = [driver.t, time.monotonic()]
+
+    def finished() -> bool:
+        if driver.t != last[0]:
+            last[:] = [driver.t, time.monotonic()]
+        return (driver.done.done() or procs['sim_bridge'].poll() is not None
+                or time.monotonic() - last[1] > STALL_S)
+    spin_until(ex, finished, wall_limit(sc) + 10.0)
+    spin_until(ex, lambda: len(result.changes) >= len(sc.changes), 2.0)
+    result.sim_s = driver.t
+    result.steps = int(round(driver.t / PERIOD))
+    if not driver.done.done():
+        code = procs['sim_bridge'].poll()
+        result.error = (f'sim_bridge exited with {code}' if code is not None else
+                        f'stalled at t = {driver.t:.3f} s of {sc.duration:g} s (no /clock '
+                        f'for {STALL_S:g} s; logs in {work / "logs"})')
