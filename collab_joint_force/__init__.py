@@ -1,6 +1,6 @@
 """collab_joint_force: sensorless force tracking for a collaborative joint (ICIRA 2021).
 
-* ``core/``: the algorithms, pure numpy (plant, observers, force law, drive logic, metrics)
+* ``core/``: the algorithms, pure numpy (observer, force law, simulated joint, metrics)
 * ``schemas/``: each node's parameters, whole-configuration checks, config -> core (no rclpy)
 * ``params.py``: the declarative parameter machinery (``Param``, ``NodeParameters``)
 * ``qos.py``: the named QoS profiles
@@ -8,7 +8,7 @@
 * ``cdr.py``: exact CDR of the types read and written raw, the one JointState decoder
 * ``bag/``: MCAP bags the rosbag2 way (storage)
 * ``replay/``: the offline replay of a bag through the nodes' message paths
-* ``drive/``: CiA 402 drives over CANopen
+* ``drive/``: CiA 402 drives over CANopen (the protocol, the master, a simulated drive)
 * ``nodes/``: the ROS 2 nodes
 * ``scenarios/``: the demo's scenarios, runner, scoring and report
 * ``sweep/``: the force law over its envelope
@@ -16,6 +16,15 @@
 * ``tuning.py``: the force law's tuning harness (the shipped defaults were chosen with it)
 * ``demo.py``: the ``demo`` command
 * ``bag_command.py``: the ``bag`` command
+
+The layers, lowest first; a module imports only its own layer or lower ones and no two folders
+import each other (the README's layout section draws them; ``test/test_imports.py`` holds the
+same table and checks every import): ``core/`` (numpy and the standard library only) ->
+``params``, ``conversions``, ``cdr``, ``qos`` -> ``drive/``, ``bag/`` -> ``schemas/`` ->
+``replay/`` -> ``nodes/`` -> ``scenarios/`` -> ``sweep/``, ``bench/`` -> ``demo``,
+``bag_command``, ``tuning``. This ``__init__`` holds the name and the version.
+
+May import: nothing of the package.
 """
 
 __version__ = '0.1.0'

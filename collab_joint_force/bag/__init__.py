@@ -4,6 +4,9 @@
 The format and the rosbag2 behaviour it follows: ``docs/bags.md``. Nothing here needs a running
 ROS graph; the nodes are ``nodes/recorder.py`` and ``nodes/player.py``.
 
+May import: ``core/``, ``params``, ``conversions``, ``cdr``, ``qos`` (the layers below); not
+``schemas/``, ``replay/``, ``nodes/`` or anything above.
+
 * :mod:`.msgdefs`: schema text and type hash of a ROS type
 * :mod:`.metadata`: QoS and metadata.yaml
 * :mod:`.mcap_io`: one MCAP file: the writer, its storage presets and flush policy

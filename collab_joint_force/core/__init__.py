@@ -1,8 +1,11 @@
 """The algorithms, pure numpy: no rclpy, no clock (``dt`` and state explicit).
 
-Owns the estimation, the control law and the simulation; imports only ``core/``, numpy and the
-standard library. Within it: ``observer`` and ``sim`` use ``dynamics``; ``law`` uses neither
-the observer nor the simulation (it gets their outputs as arrays).
+Owns the estimation, the control law, the simulation and their scores.
+
+May import: ``core/``, numpy and the standard library. Within it, lowest first: ``dynamics``
+and ``metrics`` (the shared ground); ``observer``, ``sim`` and ``law`` over the ground, none
+importing another (the law gets the observer's and the plant's outputs as arrays); the
+closed-loop stepper over those three.
 
 * :mod:`.dynamics`: rigid-body link models M(q), C(q, q'), G(q)
 * :mod:`.metrics`: scores of force-tracking and observer runs

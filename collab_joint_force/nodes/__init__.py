@@ -2,6 +2,9 @@
 
 Each node's parameters are ``schemas/<node>.py``.
 
+May import: ``replay/`` and every layer below it (``schemas/``, ``bag/``, ``drive/``,
+``core/``, ...); not ``scenarios/``, ``sweep/``, ``bench/`` or the commands.
+
 * :mod:`.sim_bridge`: the simulated joint behind ROS topics
 * :mod:`.drive_bridge`: CiA 402 drives over CANopen behind the same topics
 * :mod:`.observer`: joint states in, external torque and contact out

@@ -6,4 +6,7 @@
 * :mod:`.observer_stage`: its observer stage
 * :mod:`.controller_stage`: its controller stage
 * :mod:`.tool`: ``bag info|recover|reprocess`` (``bag score``: ``bag_command.py``)
+
+May import: ``schemas/`` and every layer below it (``bag/`` for the storage, the core's
+observer and law); not ``nodes/`` or anything above.
 """

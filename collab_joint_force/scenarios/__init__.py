@@ -1,4 +1,7 @@
-"""Declarative scenarios of the demo.
+"""Declarative scenarios of the demo: the format, the files, running and scoring them.
+
+May import: ``nodes/`` and every layer below it; only :mod:`.runner`, :mod:`.processes` and
+:mod:`.harness`, which start nodes, import ``nodes/`` (the rest reads ``schemas/``).
 
 * :mod:`.spec`: the scenario format (YAML), merged and validated
 * :mod:`.checks`: the checks of one value of a scenario document (number, profile, keys, ...)

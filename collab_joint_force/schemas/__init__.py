@@ -9,10 +9,13 @@ whole-configuration check and the conversions from a configuration to the core's
 * :mod:`.drive_bridge`: the CANopen drives (``master_config``, ``per_joint``)
 
 Each has ``SCHEMA`` and ``validate(config) -> [reasons]``. The nodes (``nodes/``), the offline
-replay (``bag/``), the scenarios, the sweep and ``tools/gen_config.py`` read them; none needs a
+replay (``replay/``), the scenarios, the sweep and ``tools/gen_config.py`` read them; none needs a
 ROS runtime to read a parameter table. Defaults the core also uses are taken from the core's
 dataclasses (written once, there). The machinery (``Param``, ``node_config``,
 ``NodeParameters``) is :mod:`collab_joint_force.params`.
+
+May import: ``core/``, ``params``, ``conversions``, ``cdr``, ``qos``, ``drive/``, ``bag/`` (the
+layers below); not ``replay/``, ``nodes/`` or anything above.
 """
 
 from __future__ import annotations

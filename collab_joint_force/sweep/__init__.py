@@ -8,4 +8,7 @@
 * :mod:`.report`: ``sweep.json``, the heatmaps, ``report.md``, the terminal table
 
 ``test/test_sweep.py`` checks that :mod:`.offline` scores as the node runner does.
+
+May import: ``scenarios/`` and every layer below it except ``nodes/`` (no rclpy: the parameter
+tables come from ``schemas/``); not ``bench/`` or the commands.
 """

@@ -14,6 +14,6 @@ Over a CAN bus (``drive_sim`` + ``drive_bridge`` in place of the simulated bridg
 * :mod:`.can`: the loop over python-can's ``udp_multicast`` bus, the bus figures
   (``python -m collab_joint_force.bench.loop.can``)
 
-May import everything below ``bench`` in the layers (README, Layout); only the modules that
-start nodes import ``nodes/``.
+May import: what ``bench/`` may (``scenarios/`` and every layer below it); only the modules
+that start nodes import ``nodes/``.
 """
