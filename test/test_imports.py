@@ -190,7 +190,10 @@ def _show(graph: Dict[str, Dict[str, int]], cycle: List[str]) -> str:
 
 
 def _where(name: str, line: int) -> str:
-    return f'{MODULES[name].relative_to(ROOT.parent)}:{line}'
+    """'collab_joint_force/a/b.py:line' of a module (of a made-up one, its would-be path)."""
+    path = MODULES[name].relative_to(ROOT.parent) if name in MODULES else \
+        pathlib.Path(PACKAGE, *name.split('.')).with_suffix('.py')
+    return f'{path}:{line}'
 
 
 def _unit(name: str) -> Optional[str]:
@@ -236,7 +239,7 @@ def _local_imports(name: str) -> List[Tuple[str, int]]:
 def _folder(name: str) -> str:
     """The folder of a module: its package ('' for the top), each top-level module one of its
     own (``params``, ``demo``, ...), a package's ``__init__`` its package."""
-    if '.' not in name or _is_package(name):
+    if '.' not in name or (name in MODULES and _is_package(name)):
         return name
     return name.rpartition('.')[0]
 
