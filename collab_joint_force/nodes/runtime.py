@@ -4,8 +4,9 @@
 events|single`` before ``--ros-args`` (or ``CJF_EXECUTOR``); the default is rclpy's
 ``EventsExecutor``, measured here to cost 3-4x less CPU than ``SingleThreadedExecutor`` with far
 fewer missed cycles (``MultiThreadedExecutor`` cannot hold 500 Hz and is not offered).
-SIGINT and SIGTERM shut down cleanly (rclpy's signal handlers), the node's ``close()`` runs, and
-the exit code is 0; parameters rejected at startup print the reason and exit with 2.
+SIGINT and SIGTERM shut down cleanly (a second one during the cleanup too), the node's
+``close()`` runs, and the exit code is 0; parameters rejected at startup print the reason and
+exit with 2.
 
 Real-time options (before ``--ros-args``; measured by ``python -m collab_joint_force.bench``):
 ``--decode cdr|rclpy`` (``CJF_DECODE``): received JointStates come from a raw subscription
@@ -124,7 +125,8 @@ def split_args(argv: Optional[Sequence[str]], description: str,
 
 def run(node_factory: Callable[[argparse.Namespace], Any], description: str,
         argv: Optional[List[str]] = None,
-        add_args: Optional[Callable[[argparse.ArgumentParser], None]] = None) -> int:
+        add_args: Optional[Callable[[argparse.ArgumentParser], None]] = None,
+        restore_signals: Optional[bool] = None) -> int:
     """Init rclpy with ``argv``, build the node(s), spin until Ctrl-C / SIGTERM, clean up.
 
     ``node_factory`` returns one node or a list of nodes (all spun by one executor).
@@ -135,9 +137,37 @@ def run(node_factory: Callable[[argparse.Namespace], Any], description: str,
     thread delivered nothing. ``spin_once`` returns to Python at least every 0.1 s, so a signal
     stops the loop within that; measured on a 1 kHz pub/sub pair it also costs less CPU than
     ``spin()`` (14 % against 32 %).
+
+    A signal only ever records itself, from before the nodes are built to after they are
+    closed: a terminal's Ctrl-C reaches every process of its group and
+    ``ros2 launch`` then forwards its own SIGINT, so a second signal lands during ``close()``
+    and ``destroy_node()``; Python's handler would raise KeyboardInterrupt there (a traceback,
+    exit code -2, and a drive bridge that never sent its quick stop). ``restore_signals``
+    (default: when ``argv`` is given, i.e. called as a function) puts the previous handlers
+    back afterwards; a process's ``main()`` keeps ignoring them until it has exited.
     """
     import signal
 
+    stop: List[int] = []
+    handled = (signal.SIGINT, signal.SIGTERM)
+    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
+                for sig in handled}
+    try:
+        return _run(node_factory, description, argv, add_args, stop)
+    finally:
+        if restore_signals if restore_signals is not None else argv is not None:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+        else:
+            for sig in handled:
+                signal.signal(sig, signal.SIG_IGN)
+
+
+def _run(node_factory: Callable[[argparse.Namespace], Any], description: str,
+         argv: Optional[List[str]],
+         add_args: Optional[Callable[[argparse.ArgumentParser], None]],
+         stop: List[int]) -> int:
+    """:func:`run` once its signal handlers are in place (they append to ``stop``)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
@@ -145,9 +175,6 @@ def run(node_factory: Callable[[argparse.Namespace], Any], description: str,
     tune_process(ns.timer_slack_ns, ns.rt_priority)   # before rclpy: its threads inherit it
     rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)
     context = rclpy.get_default_context()
-    stop: List[int] = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
     nodes: List[Any] = []
     try:
         try:
@@ -166,13 +193,11 @@ def run(node_factory: Callable[[argparse.Namespace], Any], description: str,
         try:
             while not stop and context.ok():
                 executor.spin_once(timeout_sec=0.1)
-        except (KeyboardInterrupt, ExternalShutdownException):
+        except ExternalShutdownException:
             pass
         finally:
             executor.shutdown()
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
         for node in nodes:
             close = getattr(node, 'close', None)
             if close is not None:
