@@ -31,6 +31,7 @@ __all__ = ['DriveError', 'DriveMaster', 'EFFORT_SOURCES', 'interpolation_period'
 
 EFFORT_SOURCES = ('dual_encoder', 'torque_actual')
 NOTIFIER_CYCLE = 0.1   # s, python-canopen's receive poll: bounds how long closing the bus takes
+STOP_CYCLES = 2        # SYNC cycles each shutdown phase is sent for, at least
 
 
 @dataclass
@@ -302,24 +303,23 @@ class DriveMaster:
 
     # ------------------------------------------------------------ shutdown
     def shutdown(self, timeout: float = 0.04) -> None:
-        """Quick stop, then disable voltage, then NMT pre-operational (each phase waits for the
-        drives' statusword at most ``timeout`` [s])."""
+        """Quick stop, then disable voltage, then NMT pre-operational.
+
+        Each phase is sent by the SYNC thread for at least :data:`STOP_CYCLES` cycles and
+        until every drive's statusword shows it, at most ``timeout`` [s]. A joint marked lost
+        is included: a lost heartbeat does not mean the drive is off the bus, and a drive that
+        still answers must not go from Operation enabled straight to pre-operational (issue
+        24); one that is really gone only costs the ``timeout``.
+        """
         if self.network is None:
             return
         running = self._thread is not None and self._thread.is_alive()
         if running and self.joints:
-            self._event('quick stop')
-            with self._lock:
-                for joint in self.joints:
-                    joint.axis.stop('quick_stop')
-            self.wait(lambda: all(j.axis.state != cia402.OPERATION_ENABLED or j.lost
-                                  for j in self.joints), timeout)
-            self._event('disable voltage')
-            with self._lock:
-                for joint in self.joints:
-                    joint.axis.stop('disable')
-            self.wait(lambda: all(j.axis.state in (cia402.SWITCH_ON_DISABLED, cia402.FAULT)
-                                  or j.lost for j in self.joints), timeout)
+            self._stop_phase('quick stop', 'quick_stop',
+                             lambda j: j.axis.state != cia402.OPERATION_ENABLED, timeout)
+            self._stop_phase('disable voltage', 'disable',
+                             lambda j: j.axis.state in (cia402.SWITCH_ON_DISABLED, cia402.FAULT),
+                             timeout)
         self._stop.set()
         if self._thread is not None:
             self._thread.join(1.0)
@@ -328,6 +328,17 @@ class DriveMaster:
             joint.node.nmt.state = 'PRE-OPERATIONAL'
         if self.joints:
             self._event('NMT pre-operational')
+
+    def _stop_phase(self, what: str, phase: str, done: Callable[[Joint], bool],
+                    timeout: float) -> bool:
+        """One shutdown phase on every joint, lost ones included; True when all show it."""
+        self._event(what)
+        with self._lock:
+            for joint in self.joints:
+                joint.axis.stop(phase)
+            first = self.syncs
+        return self.wait(lambda: self.syncs >= first + STOP_CYCLES
+                         and all(done(j) for j in self.joints), timeout)
 
     def close(self) -> None:
         """Shut down (if not yet) and release the bus."""
