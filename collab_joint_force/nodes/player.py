@@ -1,9 +1,9 @@
 """``player``: play a bag, publishing the stored bytes unchanged at the recorded timing.
 
-``player <bag> [--rate R] [--topics T ...] [--remap FROM:=TO ...] [--start-offset S] [--loop]
-[--clock [HZ]] [--delay S] [--ros-args ...]``. The bag is a directory (read through its
-metadata.yaml) or a bare ``.mcap`` file, written by our recorder or by rosbag2
-(``docs/bags.md``, "Playback"): messages are published as the raw serialized bytes
+``player <bag> [-r R] [--topics T ...] [-m FROM:=TO ...] [--start-offset S] [-l] [--clock [HZ]]
+[-d S] [--ros-args ...]``: ``ros2 bag play``'s flags (rosbag2 Jazzy) and spellings. The bag is a
+directory (read through its metadata.yaml) or a bare ``.mcap`` file, written by our recorder or
+by rosbag2 (``docs/bags.md``, "Playback"): messages are published as the raw serialized bytes
 (``Publisher.publish(bytes)``, never re-serialized) in log-time order, message *k* at
 ``t0 + (log_time_k - start) / rate``, with the publisher QoS adapted from the recorded offers
 (``adapt_offer_to_recorded_offers``: the offer with keep_last(10) when all offers agree, else
@@ -251,18 +251,23 @@ class PlayerNode(Node):
 
 
 def _add_args(parser: Any) -> None:
+    """``ros2 bag play``'s flags (rosbag2 Jazzy, ros2bag/verb/play.py) that apply here."""
     parser.add_argument('bag', help='bag directory or .mcap file')
-    parser.add_argument('--rate', type=float, default=None, metavar='R', help='speed factor')
+    parser.add_argument('-s', '--storage', choices=('mcap',), default='mcap',
+                        help='storage plugin: mcap only (detected from the files anyway)')
+    parser.add_argument('-r', '--rate', type=float, default=None, metavar='R',
+                        help='speed factor (default 1.0)')
     parser.add_argument('--topics', nargs='+', metavar='T', help='topics to play')
-    parser.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO',
+    parser.add_argument('--remap', '-m', nargs='+', default=[], metavar='FROM:=TO',
                         help='topic remappings')
     parser.add_argument('--start-offset', type=float, default=None, metavar='S',
                         help='start S seconds into the bag')
-    parser.add_argument('--loop', action='store_true', help='play in a loop')
+    parser.add_argument('-l', '--loop', action='store_true', help='play in a loop')
     parser.add_argument('--clock', type=float, nargs='?', const=40.0, default=None,
                         metavar='HZ', help='publish /clock (default 40 Hz)')
-    parser.add_argument('--delay', type=float, default=None, metavar='S',
-                        help='wait S seconds before playing')
+    parser.add_argument('-d', '--delay', type=float, default=None, metavar='S',
+                        help='wait S seconds before playing (then up to wait_for_subscribers '
+                        'for the subscribers to match)')
 
 
 def _overrides(ns: Any) -> List[Any]:

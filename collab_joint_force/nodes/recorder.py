@@ -1,7 +1,9 @@
 """``recorder``: record topics, raw, into a rosbag2-Jazzy-layout MCAP bag directory.
 
-``recorder <bag_dir> [--topics T ...] [--all] [--max-duration S] [--max-size B]
-[--storage-preset-profile none|fastwrite|zstd_fast|zstd_small] [--ros-args ...]``. Every
+``recorder [TOPIC ...] [-o DIR] [-a] [-d S] [-b B] [-s mcap] [--storage-preset-profile
+none|fastwrite|zstd_fast|zstd_small] [--use-sim-time] [--ros-args ...]``: ``ros2 bag record``'s
+flags (rosbag2 Jazzy) where they apply (:func:`interpret`; the former ``recorder DIR``,
+``--max-duration`` and ``--max-size`` still work, with a deprecation line). Every
 message is recorded as the serialized CDR bytes the subscription received (``raw=True``, no
 re-serialization), ``log_time`` = receive time on the node clock (the wall clock, or /clock
 with ``use_sim_time``: under sim time nothing is subscribed before the first /clock, as
@@ -25,9 +27,10 @@ from __future__ import annotations
 
 import datetime
 import os
+import re
 import sys
 import time
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Sequence
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -75,8 +78,11 @@ def is_hidden(topic: str) -> bool:
 class RecorderNode(Node):
     """The recorder; ``node_kwargs`` go to rclpy's Node (context, parameter_overrides)."""
 
-    def __init__(self, node_name: str = 'recorder', **node_kwargs: Any) -> None:
+    def __init__(self, node_name: str = 'recorder', notes: Sequence[str] = (),
+                 **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
+        for note in notes:                       # the command line's deprecation lines
+            self.get_logger().warning(note)
         self.writer: Optional[BagWriter] = None
         self.params = NodeParameters(self, SCHEMA, validate)
         cfg = self.params.values
@@ -184,52 +190,119 @@ class RecorderNode(Node):
             except Exception:  # noqa: BLE001 - context already shut down: nothing to stop
                 pass
         md = self.writer.close()
-        print(f'[recorder] closed {self.uri}: {md.message_count} messages in '
-              f'{len(md.files)} file(s)', file=sys.stderr, flush=True)
+        self.get_logger().info(f'closed {self.uri}: {md.message_count} messages in '
+                               f'{len(md.files)} file(s)')
+
+
+#: the recorder's former spellings, kept for one release: old flag -> rosbag2's
+DEPRECATED = {'--max-duration': '-d/--max-bag-duration', '--max-size': '-b/--max-bag-size'}
+COMPRESSION_MODES = ('none', 'file', 'message')
 
 
 def _add_args(parser: Any) -> None:
-    parser.add_argument('bag_dir', nargs='?', default=None,
+    """``ros2 bag record``'s flags (rosbag2 Jazzy, ros2bag/verb/record.py) that apply here."""
+    parser.add_argument('topics_positional', nargs='*', default=[], metavar='TOPIC',
+                        help="topics to record (as rosbag2; default: the package's topics)")
+    parser.add_argument('--topics', nargs='+', default=[], metavar='TOPIC',
+                        help='topics to record')
+    parser.add_argument('-o', '--output', default=None, metavar='DIR',
                         help='bag directory to create (default rosbag2_<date>-<time>)')
-    parser.add_argument('--topics', nargs='+', metavar='T', help='topics to record')
-    parser.add_argument('--all', action='store_true', help='record all (non-hidden) topics')
-    parser.add_argument('--max-duration', type=float, metavar='S',
-                        help='split into files of at most S seconds')
-    parser.add_argument('--max-size', type=int, metavar='B',
-                        help='split into files of about B bytes')
+    parser.add_argument('-a', '--all', action='store_true',
+                        help='record all topics except hidden ones')
+    parser.add_argument('-d', '--max-bag-duration', type=float, default=None, metavar='S',
+                        help='split into files of at most S seconds (0 = no split)')
+    parser.add_argument('-b', '--max-bag-size', type=int, default=None, metavar='B',
+                        help='split into files of about B bytes (0 = no split)')
+    parser.add_argument('-s', '--storage', choices=('mcap',), default='mcap',
+                        help="storage plugin: mcap only (rosbag2 Jazzy's default)")
     parser.add_argument('--storage-preset-profile', choices=tuple(PRESETS), default=None,
-                        help=f'MCAP writer preset, as rosbag2 (default {DEFAULT_PRESET})')
+                        help=f'MCAP writer preset, as rosbag2 (default {DEFAULT_PRESET}; '
+                        'zstd_fast / zstd_small compress the chunks)')
+    parser.add_argument('--compression-mode', choices=COMPRESSION_MODES, default='none',
+                        help="rosbag2's file/message compression: only none here (use "
+                        '--storage-preset-profile zstd_fast for compressed MCAP chunks)')
+    parser.add_argument('--compression-format', choices=('zstd',), default='',
+                        help='has no effect without a compression mode, as in rosbag2')
+    parser.add_argument('--use-sim-time', action='store_true',
+                        help='stamp with /clock (use_sim_time), as rosbag2')
+    parser.add_argument('--max-duration', dest='old_max_duration', type=float, default=None,
+                        help='deprecated: -d/--max-bag-duration')
+    parser.add_argument('--max-size', dest='old_max_size', type=int, default=None,
+                        help='deprecated: -b/--max-bag-size')
 
 
-def _overrides(ns: Any) -> List[Any]:
-    from rclpy.parameter import Parameter
-    out = []
-    if ns.bag_dir:
-        out.append(Parameter('uri', value=ns.bag_dir))
-    if ns.topics:
-        out.append(Parameter('topics', value=list(ns.topics)))
+def _looks_like_a_path(name: str) -> bool:
+    """A relative name, one no topic can have (``-``, ``.``), or an absolute name whose parent
+    directory exists (``/tmp/run``; ``/joint_states`` and ``/robot1/joint_states`` are
+    topics)."""
+    if not name.startswith('/') or not re.fullmatch(r'[A-Za-z0-9_/~{}]+', name):
+        return True
+    parent = os.path.dirname(name.rstrip('/'))
+    return parent not in ('', '/') and os.path.isdir(parent)
+
+
+def interpret(ns: Any) -> tuple:
+    """The parsed command line -> (parameter values, deprecation lines, error or '').
+
+    rosbag2 takes topics positionally and the bag with ``-o``; the recorder used to take the
+    bag positionally. One positional with no ``-o`` is still read as the bag directory, with a
+    deprecation line, beside ``--topics`` / ``-a`` (which rosbag2 does not combine with
+    positional topics) or when it looks like a path (:func:`_looks_like_a_path`).
+    """
+    notes: List[str] = []
+    positional, output = list(ns.topics_positional), ns.output
+    if output is None and len(positional) == 1 and (ns.topics or ns.all
+                                                    or _looks_like_a_path(positional[0])):
+        output = positional.pop()
+        notes.append(f'a bag directory as positional argument is deprecated (rosbag2 takes '
+                     f'topics there): use -o {output}')
+    values: Dict[str, Any] = {}
+    if output:
+        values['uri'] = output
+    topics = positional + list(ns.topics)
+    if topics:
+        values['topics'] = topics
     if ns.all:
-        out.append(Parameter('all_topics', value=True))
-    if ns.max_duration is not None:
-        out.append(Parameter('max_bag_duration', value=float(ns.max_duration)))
-    if ns.max_size is not None:
-        out.append(Parameter('max_bag_size', value=int(ns.max_size)))
+        values['all_topics'] = True
+    duration, size = ns.max_bag_duration, ns.max_bag_size
+    for old, value in (('--max-duration', ns.old_max_duration), ('--max-size', ns.old_max_size)):
+        if value is not None:
+            notes.append(f'{old} is deprecated: use {DEPRECATED[old]}')
+    duration = ns.old_max_duration if duration is None else duration
+    size = ns.old_max_size if size is None else size
+    if duration is not None:
+        values['max_bag_duration'] = float(duration)
+    if size is not None:
+        values['max_bag_size'] = int(size)
     if ns.storage_preset_profile is not None:
-        out.append(Parameter('storage_preset_profile', value=ns.storage_preset_profile))
-    return out
+        values['storage_preset_profile'] = ns.storage_preset_profile
+    if ns.use_sim_time:
+        values['use_sim_time'] = True
+    error = ''
+    if ns.compression_mode != 'none':
+        error = (f'--compression-mode {ns.compression_mode} is not supported: MCAP bags are '
+                 'compressed by chunk, use --storage-preset-profile zstd_fast or zstd_small')
+    return values, notes, error
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    """``ros2 run collab_joint_force recorder <bag_dir> [options] [--ros-args ...]``."""
+    """``ros2 run collab_joint_force recorder [TOPIC ...] [-o DIR] [-a] [-d S] [-b B]
+    [--storage-preset-profile P] [--ros-args ...]``."""
+    from rclpy.parameter import Parameter
     from collab_joint_force.nodes.runtime import split_args
-    description = 'Record topics into a rosbag2-compatible MCAP bag.'
+    description = ("Record topics into a rosbag2-compatible MCAP bag, with ros2 bag record's "
+                   'flags.')
     ns, _ = split_args(argv, description, _add_args)
-    if ns.bag_dir and os.path.exists(ns.bag_dir):
-        print(f'error: {ns.bag_dir}: bag directory already exists, not overwriting it',
-              file=sys.stderr)
+    values, notes, error = interpret(ns)
+    uri = values.get('uri')
+    if not error and uri and os.path.exists(uri):
+        error = f'{uri}: bag directory already exists, not overwriting it'
+    if error:
+        print(f'error: {error}', file=sys.stderr)
         return 2
-    return run(lambda ns: RecorderNode(parameter_overrides=_overrides(ns)), description, argv,
-               _add_args)
+    overrides = [Parameter(k, value=v) for k, v in values.items()]
+    return run(lambda ns: RecorderNode(parameter_overrides=overrides, notes=notes),
+               description, argv, _add_args)
 
 
 if __name__ == '__main__':
