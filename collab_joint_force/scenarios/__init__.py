@@ -7,6 +7,7 @@
 * :mod:`.harness`: what both share: the driver and recorder nodes, the run's record
 * :mod:`.score`: bag -> time series -> the scenario's metrics
 * :mod:`.measures`: the metrics
+* :mod:`.any_bag`: the metrics of a bag recorded without a scenario (a real joint's)
 * :mod:`.report`: terminal table, ``report.md``, ``metrics.json``
 * :mod:`.plots`: the PNG plots
 """

@@ -17,7 +17,10 @@ package's topics scores the same way, a real robot's included:
   (a real robot) ``F = max(0, -side tau_hat)`` and the observer metrics are undefined (null);
 * which metrics to compute comes from the ``/scenario`` message the runner records (or
   ``--scenario``); a bag whose ``/scenario`` messages disagree holds more than one run and is
-  refused. Only the first joint is scored.
+  refused. A bag with neither (recorded by hand, a real joint's) gets the metrics of any run
+  (:mod:`.any_bag`: force error, contacts, collisions, reactions, time above force_max,
+  free-motion noise, input gaps) and the reason for each one it cannot compute. Only the
+  first joint is scored.
 """
 
 from __future__ import annotations
@@ -227,20 +230,44 @@ def fmt(value: Optional[float]) -> str:
     return f'{value:.4g}'
 
 
-def score_bag(path: str, scenario: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+def score_bag(path: str, scenario: Optional[Dict[str, Any]] = None,
+              force_max: Optional[float] = None, side: int = 1) -> Dict[str, Any]:
     """Metrics of one bag: ``{'scenario', 'variant', 'role', 'force_source', 'metrics'}``.
 
     ``scenario`` (a ``/scenario`` document) overrides the one recorded in the bag. Values are
-    floats, ``inf`` = never and ``nan`` = undefined (:func:`clean` them for JSON)."""
+    floats, ``inf`` = never and ``nan`` = undefined (:func:`clean` them for JSON). A bag with
+    neither is scored as any recorded run (:func:`score_any`; ``force_max``, ``side``)."""
     cols, recorded = read(path)
     doc = scenario or recorded
     if not doc or 'metrics' not in doc:
-        raise ScoreError(f'{path}: no /scenario message in the bag: give --scenario')
+        return score_any(cols, force_max, side)
     s = series(cols, int(doc.get('side', 1)))
     values = compute(s, doc['metrics'], float(doc.get('threshold', 0.3)))
     return {'scenario': doc.get('name', ''), 'variant': doc.get('variant', ''),
             'role': doc.get('role', ''), 'force_source': s.force_source,
             'metrics': values}
+
+
+def score_any(cols: Dict[str, Any], force_max: Optional[float] = None,
+              side: int = 1) -> Dict[str, Any]:
+    """A run without ``/scenario`` (:mod:`.any_bag`): the metrics its topics allow, and in
+    ``not_computed`` the reason for each one they do not; ``force_max`` defaults to the
+    controller's, the contact threshold is the observer's default collision_threshold."""
+    from collab_joint_force.params import defaults
+    from collab_joint_force.scenarios.any_bag import score_run
+    from collab_joint_force.schemas import impedance_controller, observer
+    limit = (float(defaults(impedance_controller.SCHEMA)['force_max']) if force_max is None
+             else float(force_max))
+    threshold = float(defaults(observer.SCHEMA)['collision_threshold'])
+    s = series(cols, side)
+    recorded = {'desired_force': bool(cols['fd']), 'contact': bool(cols['contact']),
+                'collision': bool(cols['col_t']), 'status': bool(cols['st_t']),
+                'estimate': bool(cols['et_t'])}
+    stamps = {'joint_states': cols['js_t'], 'external_torque': cols['et_t']}
+    values, why = score_run(s, recorded, stamps, limit, threshold)
+    return {'scenario': '', 'variant': '', 'role': 'any recorded run',
+            'force_source': s.force_source, 'force_max': limit, 'metrics': values,
+            'not_computed': why}
 
 
 def scenario_doc(name_or_path: str, variant: Optional[str]) -> Dict[str, Any]:
@@ -259,10 +286,15 @@ def main(argv: Optional[List[str]] = None,
     ap.add_argument('--json', action='store_true', help='print the metrics as JSON')
     ap.add_argument('--scenario', help='scenario name or file (default: the one in the bag)')
     ap.add_argument('--variant', help='variant of --scenario (default: ours)')
+    ap.add_argument('--force-max', type=float, default=None, metavar='NM',
+                    help='without a scenario: the limit of above_force_max_s (default: the '
+                    "controller's force_max)")
+    ap.add_argument('--side', type=int, choices=(1, -1), default=1,
+                    help='without ground truth: F = max(0, -side tau_hat) (default 1)')
     a = ap.parse_args(argv)
     try:
         doc = scenario_doc(a.scenario, a.variant) if a.scenario else None
-        res = score_bag(a.bag, doc)
+        res = score_bag(a.bag, doc, a.force_max, a.side)
     except (ScoreError, ValueError, OSError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
@@ -270,10 +302,16 @@ def main(argv: Optional[List[str]] = None,
         res['metrics'] = {k: clean(v) for k, v in res['metrics'].items()}
         print(json.dumps(res, indent=1, sort_keys=True))
         return 0
-    print(f"{res['scenario']} / {res['variant']} ({res['role'] or 'variant'}), "
-          f"force from {res['force_source']}")
+    if 'not_computed' in res:
+        print('no /scenario in the bag: scored as any recorded run, force from '
+              f"{res['force_source']}, force_max {res['force_max']:g} Nm")
+    else:
+        print(f"{res['scenario']} / {res['variant']} ({res['role'] or 'variant'}), "
+              f"force from {res['force_source']}")
     for k, v in res['metrics'].items():
         print(f'  {k:<18} {fmt(v)}')
+    for k, why in res.get('not_computed', {}).items():
+        print(f'  {k:<18} not computed: {why}')
     return 0
 
 
