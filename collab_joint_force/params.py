@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+import re
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence
 
 Config = Dict[str, Any]
@@ -33,7 +34,15 @@ Applier = Callable[[Config, Config], None]
 
 
 class ConfigError(ValueError):
-    """A node's parameters were rejected at startup; the message says why."""
+    """A node's parameters were rejected at startup; the message says why.
+
+    ``node``: the node that refused (its name starts the message, ``observer: parameter Ka:
+    ...``), '' when the raiser does not know it (the stack then names the node it built)."""
+
+    def __init__(self, message: str, node: str = '') -> None:
+        super().__init__(f'{node}: {message}' if node else message)
+        self.node = node
+        self.reason = message
 
 
 @dataclass(frozen=True)
@@ -179,6 +188,26 @@ def descriptor(spec: Param) -> Any:
     return desc
 
 
+def _startup_reason(node: Any, spec: Param, exc: Exception) -> str:
+    """Why the startup override of ``spec`` was refused, without the name (the caller says
+    ``parameter <name>: <reason>``, as the runtime refusals read): :func:`check_value`'s
+    reason when it finds one, else rclpy's own (its descriptor check)."""
+    override = getattr(node, '_parameter_overrides', {}).get(spec.name)
+    value = getattr(override, 'value', None)
+    reason = None
+    if override is not None:
+        reason = check_value(spec, list(value) if isinstance(value, (list, tuple))
+                             or type(value).__name__ == 'array' else value)
+    if reason is None:
+        text = str(exc)
+        m = re.search(r'Reason: (.*): ' + re.escape(spec.name) + '$', text)
+        reason = m.group(1) if m else text
+    for prefix in (f'{spec.name} = ', f'{spec.name} '):
+        if reason.startswith(prefix):
+            return reason[len(prefix):]
+    return reason
+
+
 class NodeParameters:
     """Bind a schema to a node: declare, validate whole candidates, swap atomically.
 
@@ -201,14 +230,17 @@ class NodeParameters:
         node.add_post_set_parameters_callback(self._post_set)
         from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
         try:
-            node.declare_parameters('', [(p.name, p.default, descriptor(p)) for p in schema])
-        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
-            raise ConfigError(str(exc)) from None
+            for p in schema:
+                try:
+                    node.declare_parameter(p.name, p.default, descriptor(p))
+                except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+                    raise ConfigError(f'parameter {p.name}: {_startup_reason(node, p, exc)}',
+                                      node.get_name()) from None
         finally:
             self._declaring = False
         reasons = self._validate(dict(self.values))
         if reasons:
-            raise ConfigError('; '.join(reasons))
+            raise ConfigError('parameters rejected: ' + '; '.join(reasons), node.get_name())
         if self._apply is not None:
             self._apply(dict(self.values), dict(self.values))
 

@@ -171,7 +171,7 @@ def _run_bridge(*params: str) -> subprocess.CompletedProcess:
     (('interface:=virtual', 'channel:=h14-nobody', 'sdo_timeout:=0.05', 'node_ids:=[3]'),
      'node 3: object 0x1000:0 (device type): no answer'),
     (('interface:=virtual', 'channel:=h14-x', f'eds:={__file__}'), 'does not parse'),
-    (('node_ids:=[0]',), 'node_ids = 0 is outside its range [1, 127]'),
+    (('node_ids:=[0]',), 'drive_bridge: parameter node_ids: 0 is outside its range [1, 127]'),
     (('node_ids:=[3, 4]', 'joint_names:=[a, b]', 'gear_ratio:=[100.0, 50.0, 20.0]'),
      'gear_ratio has 3 values: give 1 (every joint) or 2'),
 ])

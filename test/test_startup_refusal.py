@@ -19,7 +19,7 @@ CASES = [   # node, parameter, value as YAML / -p text, a word the reason must c
     ('sim_bridge', 'surface_stiffness', '-1.0', 'surface_stiffness'),
     ('sim_bridge', 'mode', 'warp', 'mode'),
     ('observer', 'Ka', '.nan', 'Ka'),
-    ('observer', 'Ka', '1.0e9', 'out of range'),
+    ('observer', 'Ka', '1.0e9', 'outside its range'),
     ('observer', 'Ka', '9.0e6', 'accuracy limit'),    # in range, outside the stable region
     ('observer', 'collision_threshold', '"high"', 'collision_threshold'),
     ('impedance_controller', 'sigma', '0.2', 'sigma'),   # beyond T*B/M: Routh limit

@@ -31,6 +31,13 @@ from collab_joint_force.cdr import DECODERS
 from collab_joint_force.params import ConfigError
 
 EXECUTORS = ('events', 'single')
+#: the end of every executable's --help: what goes to rcl
+ROS_ARGS_HELP = """ROS arguments, after the options above (rcl's, as for any ROS 2 node):
+  --ros-args -p NAME:=VALUE        set a parameter (refused at start-up with its reason:
+                                   'parameter NAME: ...', exit code 2)
+  --ros-args --params-file FILE    parameters from YAML (a section per node name, or /**)
+  --ros-args -r FROM:=TO           remap a topic or the node (-r __node:=NAME, -r __ns:=/NS)
+  --ros-args --log-level LEVEL     debug, info, warn, error or fatal"""
 GC_MODES = ('freeze', 'default')
 
 
@@ -98,7 +105,8 @@ def split_args(argv: Optional[Sequence[str]], description: str,
     argv = list(sys.argv if argv is None else argv)
     own, ros = ros_sections(argv)
     parser = argparse.ArgumentParser(prog=os.path.basename(argv[0]) if argv else None,
-                                     description=description)
+                                     description=description, epilog=ROS_ARGS_HELP,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--executor', choices=EXECUTORS,
                         default=os.environ.get('CJF_EXECUTOR', 'events'),
                         help='rclpy executor (default: events)')
@@ -181,7 +189,7 @@ def _run(node_factory: Callable[[argparse.Namespace], Any], description: str,
             made = node_factory(ns)
             nodes = list(made) if isinstance(made, (list, tuple)) else [made]
         except ConfigError as exc:
-            print(f'error: parameters rejected: {exc}', file=sys.stderr)
+            print(f'error: {exc}', file=sys.stderr)
             return 2
         executor = make_executor(ns.executor, context=context)
         for node in nodes:

@@ -76,8 +76,27 @@ DEFAULT_NODES = ('observer', 'impedance_controller')
 DESCRIPTION = "The package's nodes composed in one process on one executor."
 
 
+STACK_HELP = """
+Every node gets the process's --ros-args, with rcl's scoping:
+  --params-file FILE   a section per node name goes to that node only, /** to every node:
+                         observer:
+                           ros__parameters: {Ka: 8000.0}
+                         impedance_controller:
+                           ros__parameters: {M: 1.5}
+                       the installed share/collab_joint_force/config/<node>.yaml files can
+                       be given together, one --params-file each
+  -p NAME:=VALUE       goes to every node that declares NAME (give use_sim_time in the
+                       observer's and controller's sections when the bridge is composed)
+  -r FROM:=TO          remaps in every node; -r observer:FROM:=TO only in the observer;
+                       rename one node with -r observer:__node:=NAME
+Example:
+  stack --nodes observer impedance_controller sim_bridge --ros-args \\
+    --params-file observer.yaml --params-file impedance_controller.yaml"""
+
+
 def add_args(parser: argparse.ArgumentParser) -> None:
-    """``--nodes``: which nodes to compose."""
+    """``--nodes``: which nodes to compose; the help's per-node ``--ros-args`` sections."""
+    parser.epilog = (parser.epilog or '') + '\n' + STACK_HELP
     parser.add_argument('--nodes', nargs='+', choices=list(FACTORIES),
                         default=list(DEFAULT_NODES), metavar='NODE',
                         help=f'nodes to run, of {", ".join(FACTORIES)} '
@@ -109,7 +128,9 @@ def build(ns: argparse.Namespace, factories: Optional[Dict[str, Factory]] = None
                 close()
             node.destroy_node()
         if isinstance(exc, ConfigError):
-            raise ConfigError(f'{name}: {exc}') from None
+            if exc.node:             # NodeParameters named it already (a remapped name too)
+                raise
+            raise ConfigError(str(exc), name) from None
         raise
     return nodes
 
