@@ -4,11 +4,13 @@
     ros2 launch collab_joint_force sim_loop.launch.py [record:=true] [bag:=my_run]
 
 The bridge runs on wall time (``mode: wall``, 500 Hz). The controller holds the start position
-until a reference arrives; then publish a reference toward the surface and a desired force
-(README, "With ROS 2 Jazzy installed"):
+until a reference arrives. As in the README ("With ROS 2 Jazzy installed"), first the desired
+force, left running (the controller drops a desired force older than desired_force_timeout,
+2 s, and it repeats at 1 Hz), then, in another terminal, a reference beyond the surface: the
+approach is then guarded (approach_speed); the other order starts with a free-motion impact.
 
+    ros2 topic pub /desired_force std_msgs/msg/Float64MultiArray "{data: [2.0]}"
     ros2 topic pub --once /reference_position std_msgs/msg/Float64MultiArray "{data: [0.25]}"
-    ros2 topic pub --once /desired_force std_msgs/msg/Float64MultiArray "{data: [2.0]}"
 
 launch is not installable from the PyPI wheels this package is tested with: test/test_launch.py
 checks this file statically against launch's Jazzy signatures (README, "Launch files").
