@@ -53,3 +53,8 @@ DIAGNOSTICS = _volatile(10, _RELIABLE)
 
 #: /clock, as rosbag2's player publishes it.
 CLOCK = _volatile(1, _BEST_EFFORT)
+
+#: facts a consumer started later must get at once (the bridges' ``torque_resolution``):
+#: reliable, transient_local, the last value only (what a latched ROS 1 topic was).
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=_RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)

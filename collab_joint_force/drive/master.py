@@ -206,6 +206,22 @@ class DriveMaster:
                       torque_actual=sc.torque(r.get((0x6077, 0), 0)),
                       joint_torque=sc.joint_torque(theta, q))
 
+    def torque_resolution(self) -> List[float]:
+        """Step of the published effort [Nm] per joint, from ``effort_source``: one count of
+        the coarser encoder across the transmission for ``dual_encoder``,
+        ``K_t max(2 pi / link_cpr, 2 pi / (motor_cpr N))``; one 0x6077 count (a thousandth of
+        the rated torque, link side) for ``torque_actual``, ``rated_torque N / 1000``."""
+        import math
+        out = []
+        for i in range(len(self.cfg.node_ids)):
+            sc = _of(self.cfg.scaling, i)
+            if self.cfg.effort_source == 'torque_actual':
+                out.append(1e-3 * sc.rated_torque * sc.gear_ratio)
+            else:
+                out.append(sc.transmission_stiffness * max(
+                    2.0 * math.pi / sc.link_cpr, 2.0 * math.pi / (sc.motor_cpr * sc.gear_ratio)))
+        return out
+
     def effort(self, sample: Sample) -> float:
         """The published joint torque [Nm] of a sample, from ``effort_source``."""
         if self.cfg.effort_source == 'torque_actual':

@@ -3,9 +3,12 @@
 Publishes ``joint_states`` (sensor_msgs/JointState, stamped at the SYNC: position = link encoder
 0x60E4 [rad], velocity 0x606C [rad/s], effort = joint torque [Nm] from ``effort_source``:
 ``dual_encoder`` K_t (motor angle / N - link angle), or ``torque_actual`` 0x6077 scaled) and
-``/diagnostics``; subscribes ``position_command`` (std_msgs/Float64MultiArray, one entry per
-joint). Services (std_srvs/Trigger, as ros2_canopen's): ``~/recover`` (fault reset, re-enable
-from the actual position), ``~/enable``, ``~/disable``.
+``/diagnostics``, and ``torque_resolution`` (std_msgs/Float64MultiArray, the effort's step per
+joint [Nm], :meth:`~collab_joint_force.drive.master.DriveMaster.torque_resolution`; reliable,
+transient_local: a consumer started later gets it at once); subscribes ``position_command``
+(std_msgs/Float64MultiArray, one entry per joint). Services (std_srvs/Trigger, as
+ros2_canopen's): ``~/recover`` (fault reset, re-enable from the actual position), ``~/enable``,
+``~/disable``.
 
 The bus work is :class:`collab_joint_force.drive.master.DriveMaster` (python-canopen), the
 per-joint rules :class:`collab_joint_force.drive.cia402.Axis`, the parameters
@@ -60,6 +63,10 @@ class DriveBridge(Node):
         self.js_pub = self.create_publisher(JointState, 'joint_states', qos.CONTROL_PUB)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
         self.master = DriveMaster(master_config(cfg), self._on_state)
+        # the effort's step, latched for the observer's collision_threshold check
+        self.resolution_pub = self.create_publisher(Float64MultiArray, 'torque_resolution',
+                                                    qos.LATCHED)
+        self.resolution_pub.publish(Float64MultiArray(data=self.master.torque_resolution()))
         self.master.on_event = self._on_event
         self._stale = False
         try:

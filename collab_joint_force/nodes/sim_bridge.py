@@ -2,10 +2,13 @@
 
 Publishes ``joint_states`` (sensor_msgs/JointState: position = link encoder [rad], velocity
 [rad/s], effort = measured joint torque [Nm]; its step is the read-only parameter
-``torque_resolution`` and in ``/diagnostics``) and ``~/ground_truth`` (sensor_msgs/JointState used
-as a named vector: ``name`` holds :data:`TRUTH_FIELDS`, ``position`` their values; for evaluation
-only, the observer and controller never read it). Subscribes ``position_command``
-(std_msgs/Float64MultiArray, one entry per joint, as ros2_control's forward_position_controller).
+``torque_resolution`` (at startup), in ``/diagnostics``, and on the ``torque_resolution`` topic
+(std_msgs/Float64MultiArray, one entry per joint [Nm]; reliable, transient_local, published at
+startup and whenever a parameter change alters it)) and ``~/ground_truth``
+(sensor_msgs/JointState used as a named vector: ``name`` holds :data:`TRUTH_FIELDS`,
+``position`` their values; for evaluation only, the observer and controller never read it).
+Subscribes ``position_command`` (std_msgs/Float64MultiArray, one entry per joint, as
+ros2_control's forward_position_controller).
 
 Two clock modes (``mode``, fixed at startup):
 
@@ -82,6 +85,10 @@ class SimBridge(Node):
         self.js_pub = self.create_publisher(JointState, 'joint_states', qos.CONTROL_PUB)
         self.truth_pub = self.create_publisher(JointState, '~/ground_truth', qos.STATE)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+        self.resolution_pub = self.create_publisher(Float64MultiArray, 'torque_resolution',
+                                                    qos.LATCHED)
+        self._resolution: Optional[float] = None
+        self._publish_resolution()
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
                           if self.lockstep else None)
         self.cmd_sub = self.create_subscription(Float64MultiArray, 'position_command',
@@ -104,8 +111,16 @@ class SimBridge(Node):
             return
         if set(changed) & PLANT_FIELDS:
             self.plant.set_config(plant_config(cfg))
+            self._publish_resolution()
         self.plant.set_surface(surface)
         self.plant.set_disturbance(disturbance)
+
+    def _publish_resolution(self) -> None:
+        """``torque_resolution`` (latched) when it differs from the last one published."""
+        value = torque_resolution(self.plant.config)
+        if value != self._resolution:
+            self._resolution = value
+            self.resolution_pub.publish(Float64MultiArray(data=[value]))
 
     # ---------------------------------------------------------------- stepping
     def _advance(self, dt: float) -> None:
