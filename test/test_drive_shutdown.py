@@ -67,3 +67,25 @@ def test_a_lost_joint_still_gets_its_quick_stop_and_disable(bus: tuple, ids: tup
         assert _transitions(sim)[-2:] == STOPPED, sim.log
         assert sim.node.nmt.state == 'PRE-OPERATIONAL' or 'NMT PRE-OPERATIONAL' in sim.log[-1]
     assert elapsed < 0.1, f'shutdown took {elapsed * 1e3:.0f} ms'
+
+
+def test_drive_bridge_close_after_a_lost_heartbeat_stops_the_drive(bus: tuple,
+                                                                   context: object) -> None:
+    """The node's path (Ctrl-C runs ``close()``): heartbeat lost, then close."""
+    from conftest import ros_params
+    from collab_joint_force.nodes.drive_bridge import DriveBridge
+    channel, net, sims = bus
+    sims.append(DriveSim(net, 7, make_plant(0.25, 0.3, 0.0)))
+    bridge = DriveBridge(context=context, parameter_overrides=ros_params(dict(
+        interface='virtual', channel=channel, node_ids=[7], sdo_timeout=1.0,
+        heartbeat_timeout=0.15)))
+    try:
+        master = bridge.master
+        assert master.wait(master.all_enabled, 2.0)
+        sims[0].stop_heartbeat()
+        assert master.wait(lambda: master.joints[0].lost, 1.0)
+        assert bridge.joint_status(0)[0] == 2            # diagnostics ERROR: lost
+    finally:
+        bridge.close()
+        bridge.destroy_node()
+    assert _transitions(sims[0])[-2:] == STOPPED, sims[0].log
