@@ -110,7 +110,8 @@ def test_every_executable_exits_0_without_traceback(tmp_path: pathlib.Path, case
     env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED='1')
     sim = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.drive.sim_drive',
                             '--interface', 'udp_multicast', '--channel', group],
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+                           start_new_session=True)
     procs: Dict[str, subprocess.Popen] = {}
     try:
         sim_lines: List[str] = []
@@ -141,6 +142,12 @@ def test_every_executable_exits_0_without_traceback(tmp_path: pathlib.Path, case
         for step in ('OPERATION ENABLED -> QUICK STOP ACTIVE',
                      'QUICK STOP ACTIVE -> SWITCH ON DISABLED', 'NMT PRE-OPERATIONAL'):
             assert _wait_for(sim_lines, step, 2.0), f'the drive never saw {step}: {sim_lines}'
+        if case == 'sigterm':                # drive_sim, an executable too
+            sim.send_signal(signal.SIGTERM)
+        else:
+            _burst(sim.pid)
+        assert sim.wait(timeout=20.0) == 0, sim_lines
+        assert not any('Traceback' in line for line in sim_lines), sim_lines
     finally:
         for proc in [*procs.values(), sim]:
             if proc.poll() is None:

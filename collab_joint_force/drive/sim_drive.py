@@ -350,6 +350,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     print(f'drive_sim: node {args.node_id} on {args.interface} {args.channel}', flush=True)
     stop.wait()
+    for sig in (signal.SIGINT, signal.SIGTERM):   # a later one must not kill the exit either
+        signal.signal(sig, signal.SIG_IGN)
     sim.close()
     network.disconnect()
     if args.truth_out:
