@@ -1,7 +1,7 @@
 """The README's ROS, drive and DDS sections and the launch file's docstring say what runs.
 
 Read as text: the drive section's commands make contact (the link starts short of the surface
-and the reference lies beyond it, with a desired force above 0), ``bench.can_loop`` is said to
+and the reference lies beyond it, with a desired force above 0), ``bench.loop.can`` is said to
 start its own nodes, ``~/reset`` is said to leave the joint where it is until a new reference,
 the DDS paragraph no longer says the ros2 CLI is unavailable, and the launch file's docstring
 sends the desired force before the reference, as the README does.
@@ -37,8 +37,8 @@ def test_drive_section_commands_make_contact() -> None:
     ref = float(re.search(r'/reference_position .*"\{data: \[([-0-9.]+)\]\}"', block).group(1))
     assert q0 < surface < ref and fd > 0, (q0, surface, ref, fd)
     assert _order(block) == ['desired_force', 'reference_position']
-    assert 'bench.can_loop' not in block       # it runs alone (it starts its own nodes)
-    assert re.search(r'can_loop.*starts its\s+\*own\*', drive, re.S)
+    assert 'bench.loop.can' not in block       # it runs alone (it starts its own nodes)
+    assert re.search(r'loop\.can.*starts its\s+\*own\*', drive, re.S)
 
 
 def test_reset_and_dds_sentences() -> None:
