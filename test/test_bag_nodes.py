@@ -362,7 +362,7 @@ def test_bad_input_exit_code_2(tmp_path: pathlib.Path, capsys: pytest.CaptureFix
         assert player_main(['player', str(tmp_path / target)]) == 2
         err = capsys.readouterr().err
         assert err.count('\n') == 1 and str(tmp_path / target) in err and why in err, err
-    assert recorder_main(['recorder', str(tmp_path / 'dir')]) == 2
+    assert recorder_main(['recorder', '-o', str(tmp_path / 'dir')]) == 2
     assert 'already exists' in capsys.readouterr().err
     proc = subprocess.run([sys.executable, '-m', 'collab_joint_force.nodes.player',
                            str(tmp_path / 'text.mcap'), '--ros-args', '-r', '__ns:=/x'],

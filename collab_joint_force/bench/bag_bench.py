@@ -96,8 +96,8 @@ def run(seconds: float, rate: float, workdir: Optional[str] = None,
     env.setdefault('PYTHONPATH', str(pathlib.Path(__file__).resolve().parents[2]))
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     rec = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.nodes.recorder',
-                            str(bag_dir), '--storage-preset-profile', preset,
-                            '--topics', *TOPICS], env=env,
+                            '-o', str(bag_dir), '--storage-preset-profile', preset,
+                            *TOPICS], env=env,
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     pub = subprocess.Popen([sys.executable, '-m', 'collab_joint_force.bench.bag_bench',
                             '--publisher', '--seconds', str(seconds), '--rate', str(rate)],

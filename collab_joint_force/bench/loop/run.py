@@ -159,7 +159,7 @@ def run_config(kind: str, rate: float, work: pathlib.Path, domain: int, warmup: 
     try:
         if recorder is not None:
             group.start('recorder', [sys.executable, '-m', 'collab_joint_force.nodes.recorder',
-                                     str(recorder), '--topics', '/joint_states',
+                                     '-o', str(recorder), '/joint_states',
                                      '/external_torque', '/position_command'])
             time.sleep(2.0)
         if kind in ('floor', 'rosfloor'):
