@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from collab_joint_force.core.law.cycle import ControlCycle
-from collab_joint_force.schemas.impedance_controller import SCHEMA
+from collab_joint_force.schemas.impedance_controller import reaction_config, SCHEMA
 
 T0 = 1_000 * 10 ** 9          # stamps [ns]
 P = 2_000_000                 # 2 ms
@@ -64,7 +64,8 @@ class Rig:
         self.out: List[Tuple[np.ndarray, Any, Optional[int]]] = []
         self.rejects: List[str] = []
         self.transitions: List[Tuple[str, str]] = []
-        self.cyc = ControlCycle(self.core, n, self.params, lambda: self.clock,
+        self.cyc = ControlCycle(self.core, n, self.params, reaction_config(self.params),
+                                lambda: self.clock,
                                 lambda q, st, key: self.out.append((q.copy(), st, key)),
                                 self.rejects.append,
                                 lambda level, text: self.transitions.append((level, text)))

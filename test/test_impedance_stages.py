@@ -1,4 +1,4 @@
-"""The law's stages one by one (core/law/stages.py, core/law/integration.py), no ROS.
+"""The law's stages one by one (core/law/stages.py, admittance.py, envelope.py), no ROS.
 
 Each test builds the constants and state of a controller (two joints, sides +1 and -1 unless
 stated), sets the state and the cycle's inputs a stage reads, runs that stage alone and checks
@@ -12,16 +12,16 @@ import pytest
 
 from collab_joint_force.core.law.controller import ImpedanceController
 from collab_joint_force.core.law.config import ImpedanceConfig
-from collab_joint_force.core.law.integration import (adaptive_damping, clamps_and_backoff, commit,
-                                                     gains_and_reference, give_up, integrate,
-                                                     release_travel_bound)
+from collab_joint_force.core.law.admittance import (adaptive_damping, gains_and_reference,
+                                                    integrate)
+from collab_joint_force.core.law.envelope import clamps_and_backoff, give_up, release_travel_bound
 from collab_joint_force.core.law.status import (CLAMP_STEP, CLAMP_TRAVEL, PHASE_CONTACT,
                                                 PHASE_FREE, PHASE_HOLD, PHASE_ONSET, PHASE_RELEASE)
 from collab_joint_force.core.law.stages import (estimator_update, fd_ramp, force_errors,
                                                 guarded_approach, lag_model, oscillation_guard,
                                                 phases, read_inputs, stiffness_schedule,
                                                 surface_velocity)
-from collab_joint_force.core.law.state import Cycle
+from collab_joint_force.core.law.state import commit, Cycle
 
 DT = 0.002
 L = 0.25

@@ -130,7 +130,8 @@ def _loop(reaction: str, **params: object):
     core = ImpedanceController(ctrl.law_config(cc), 1, cc['link_length'], cc['surface_side'])
     clock = [0.0]
     out: list = []
-    cyc = ControlCycle(core, 1, cc, lambda: clock[0], lambda q, s, k: out.append(q[0]))
+    cyc = ControlCycle(core, 1, cc, ctrl.reaction_config(cc), lambda: clock[0],
+                       lambda q, s, k: out.append(q[0]))
     state = {'q_cmd': 0.296, 'ref': 0.296}
 
     def step(fd: float = 2.9) -> dict:

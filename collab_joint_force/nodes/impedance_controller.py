@@ -18,16 +18,17 @@ the observer's collision residual subtracts it) and ``/diagnostics``.
 
 It runs on the stamps of its inputs, one cycle per (joint state, estimate) pair of one stamp,
 so a lockstep simulation is deterministic. The input rules (pairing, dt, desired force and
-reference, the stamp watchdog and resume) are those of
+reference, the collision reaction, the stamp watchdog and resume) are those of
 :class:`~collab_joint_force.core.law.cycle.ControlCycle`, written out once in
-:mod:`collab_joint_force.core.law.cycle` and shared with the offline replay. This node adds
-only a wall-time watchdog: no joint state for about twice ``watchdog_timeout`` of wall time
-(off on simulated time) marks the inputs stale (the status says so), and the cycle's resume
-rule applies when they return.
+:mod:`collab_joint_force.core.law.cycle` and shared with the offline replay; the messages reach
+it through :class:`~collab_joint_force.schemas.impedance_controller.ControllerInputs`, the
+replay's decoder too. This node adds only a wall-time watchdog: no joint state for about twice
+``watchdog_timeout`` of wall time (off on simulated time) marks the inputs stale (the status
+says so), and the cycle's resume rule applies when they return.
 
 The law is :mod:`collab_joint_force.core.law.controller`, the parameters
-:mod:`collab_joint_force.schemas.impedance_controller`; this node only declares them, converts
-messages and publishes.
+:mod:`collab_joint_force.schemas.impedance_controller`; this node only declares them, hands
+the messages to the cycle and publishes.
 """
 
 from __future__ import annotations
@@ -45,17 +46,16 @@ from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from collab_joint_force import qos
-from collab_joint_force.core.law.cycle import ControlCycle, status_table
-from collab_joint_force.conversions import (collision_arrays, estimate_array, float_array,
-                                            JointMatcher, joint_state_arrays, MessageError,
-                                            stamp_key)
-from collab_joint_force.cdr import DECODERS, decode_joint_state
+from collab_joint_force.cdr import DECODERS
 from collab_joint_force.core.law.controller import ImpedanceController
-from collab_joint_force.core.law.status import PHASE_HOLD, PHASE_NAMES
+from collab_joint_force.core.law.cycle import ControlCycle
 from collab_joint_force.core.law.reactions import STATES
+from collab_joint_force.core.law.status import PHASE_HOLD, PHASE_NAMES
 from collab_joint_force.nodes.runtime import diagnostic_array, LOG_WINDOW, Recurring, run, Throttle
 from collab_joint_force.params import Config, NodeParameters
-from collab_joint_force.schemas.impedance_controller import (law_config, REACTION_PARAMS, SCHEMA,
+from collab_joint_force.schemas.impedance_controller import (build_controller, ControllerInputs,
+                                                             law_config, reaction_config,
+                                                             REACTION_PARAMS, SCHEMA,
                                                              STATUS_FIELDS, validate)
 
 
@@ -72,8 +72,6 @@ class ImpedanceControllerNode(Node):
         cfg = self.params.values
         names = list(cfg['joint_names'])
         self.n = len(names)
-        self.matcher = JointMatcher(names)
-        self.et_matcher = JointMatcher(names)
         self._js_wall = time.monotonic()
         self._bad = Throttle(1.0)
         self._holds = Recurring(LOG_WINDOW)    # hold episodes: the first in full, then a summary
@@ -84,10 +82,11 @@ class ImpedanceControllerNode(Node):
         self._cmd = Float64MultiArray()
         self._status = JointState()
         self._status.name = [f'{j}/{f}' for j in names for f in STATUS_FIELDS]
-        # the input rules (pairing, watchdog, resume) live in control_cycle, shared with the
+        # the input rules (pairing, watchdog, resume) live in the ControlCycle, shared with the
         # offline replay; the node clock (sim time under use_sim_time) ages the desired force
-        self.cyc = ControlCycle(self.core, self.n, self.params, self._now, self._publish,
-                                self._reject, self._log_transition)
+        self.cyc = ControlCycle(self.core, self.n, self.params, reaction_config(cfg), self._now,
+                                self._publish, self._reject, self._log_transition)
+        self.inputs = ControllerInputs(self.cyc, names, self._reject)
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'position_command',
                                              qos.CONTROL_PUB)
         self.status_pub = self.create_publisher(JointState, '~/status', qos.STATE)
@@ -102,13 +101,12 @@ class ImpedanceControllerNode(Node):
                                  qos.CONTROL_SUB, raw=raw)
         self.create_subscription(JointState, 'external_torque', self._on_estimate,
                                  qos.CONTROL_SUB, raw=raw)
-        self.create_subscription(Bool, 'contact', self._on_contact, qos.STATE)
-        self.create_subscription(Float64MultiArray, 'desired_force', self._on_desired_force,
+        self.create_subscription(Bool, 'contact', self.inputs.contact, qos.STATE)
+        self.create_subscription(Float64MultiArray, 'desired_force', self.inputs.desired_force,
                                  qos.CONTROL_SUB)
-        self.create_subscription(Float64MultiArray, 'reference_position', self._on_reference,
-                                 qos.CONTROL_SUB)
-        self.create_subscription(JointState, 'collision', self._on_collision, qos.STATE)
-        self._joints = names
+        self.create_subscription(Float64MultiArray, 'reference_position',
+                                 self.inputs.reference, qos.CONTROL_SUB)
+        self.create_subscription(JointState, 'collision', self.inputs.collision, qos.STATE)
         self.create_service(Trigger, '~/reset', self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(max(cfg['watchdog_timeout'], 0.005), self._on_watchdog, clock=steady)
@@ -116,71 +114,26 @@ class ImpedanceControllerNode(Node):
 
     # ---------------------------------------------------------------- parameters
     def _apply(self, cfg: Config, changed: Dict[str, Any]) -> None:
-        law = law_config(cfg)
         if self.core is None:
-            self.core = ImpedanceController(law, len(cfg['joint_names']), cfg['link_length'],
-                                            cfg['surface_side'])
+            self.core = build_controller(cfg)
             return
-        reasons = self.core.set_config(law)
+        reasons = self.core.set_config(law_config(cfg))
         if any(k in changed for k in REACTION_PARAMS):
-            reasons += self.cyc.configure()
+            reasons += self.cyc.configure(reaction_config(cfg))
         if reasons:  # validated before; a core refusal here is a bug worth shouting about
             self.get_logger().error('controller refused validated parameters: '
                                     + '; '.join(reasons))
 
     # ---------------------------------------------------------------- inputs
-    def _on_joint_state(self, msg: JointState) -> None:
-        try:
-            if isinstance(msg, bytes):
-                msg = decode_joint_state(msg)
-            t, q, qd, _ = joint_state_arrays(msg, self.matcher, need=('position',))
-        except MessageError as exc:
-            self._reject(f'joint_states: {exc}')
-            return
-        self._js_wall = time.monotonic()   # only good joint states keep the watchdog quiet
-        self.cyc.joint_state(stamp_key(msg.header.stamp), t, q, qd)
+    def _on_joint_state(self, msg: Any) -> None:
+        if self.inputs.joint_state(msg):
+            self._js_wall = time.monotonic()   # only good joint states keep the watchdog quiet
 
-    def _on_estimate(self, msg: JointState) -> None:
-        try:
-            if isinstance(msg, bytes):
-                msg = decode_joint_state(msg)
-            tau = estimate_array(msg, self.et_matcher)
-        except MessageError as exc:
-            self._reject(f'external_torque: {exc}')
-            return
-        self.cyc.estimate(stamp_key(msg.header.stamp), tau)
+    def _on_estimate(self, msg: Any) -> None:
+        self.inputs.estimate(msg)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
-
-    def _on_contact(self, msg: Bool) -> None:
-        self.cyc.contact(msg.data)
-
-    def _on_desired_force(self, msg: Float64MultiArray) -> None:
-        try:
-            fd = float_array(msg, self.n, 'desired_force')
-        except MessageError as exc:
-            self._reject(str(exc))
-            return
-        self.cyc.desired_force(fd)
-
-    def _on_reference(self, msg: Float64MultiArray) -> None:
-        try:
-            q = float_array(msg, self.n, 'reference_position')
-        except MessageError as exc:
-            self._reject(str(exc))
-            return
-        self.cyc.reference(q)
-
-    def _on_collision(self, msg: JointState) -> None:
-        """The observer's ``collision`` named vector: ``<joint>/active`` and
-        ``<joint>/residual`` of each controlled joint (others ignored)."""
-        try:
-            active, residual = collision_arrays(msg, self._joints)
-        except MessageError as exc:
-            self._reject(f'collision: {exc}')
-            return
-        self.cyc.collision(stamp_key(msg.header.stamp), active, residual)
 
     def _on_reset(self, _request: Trigger.Request,
                   response: Trigger.Response) -> Trigger.Response:
@@ -225,8 +178,7 @@ class ImpedanceControllerNode(Node):
         self.cmd_pub.publish(self._cmd)
         if not self.status_pub.get_subscription_count():
             return   # nobody listens (volatile: nobody could later): 1 us, not 20
-        st.position = status_table(status, bool(self.cyc.stale), self.n,
-                                   self.cyc.reactions).tolist()
+        st.position = self.cyc.status_table(status).tolist()
         self.status_pub.publish(st)
 
     def _reject(self, reason: str) -> None:

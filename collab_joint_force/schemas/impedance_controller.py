@@ -1,21 +1,32 @@
 """The ``impedance_controller`` node's parameters: schema, whole-configuration check, the
-core's configuration and the layout of ``~/status``.
+core's objects from a configuration, the layout of ``~/status`` and the decoding of the inputs.
 
 No rclpy: the node (:mod:`collab_joint_force.nodes.impedance_controller`), the offline replay
 (:mod:`collab_joint_force.replay.controller_stage`), the sweep and the scenario loader all read
 the table here. Every parameter the law reads takes its default from
 :class:`~collab_joint_force.core.law.config.ImpedanceConfig` (``expected_period`` from its
-``dt_nominal``), so the shipped tuning is written once, in the core.
+``dt_nominal``), so the shipped tuning is written once, in the core. The node and the replay
+build their controller with :func:`build_controller` and decode their messages into the
+:class:`~collab_joint_force.core.law.cycle.ControlCycle` with :class:`ControllerInputs`, so
+neither writes a rule of its own.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import List
+from typing import Any, Callable, List, Optional, Sequence
 
+import numpy as np
+
+from collab_joint_force import cdr
+from collab_joint_force.conversions import (collision_arrays, estimate_array, float_array,
+                                            JointMatcher, joint_state_arrays, MessageError,
+                                            stamp_key)
 from collab_joint_force.core.law.config import (check_params, ImpedanceConfig, LINK_LENGTH,
                                                 SURFACE_SIDE)
+from collab_joint_force.core.law.controller import ImpedanceController
+from collab_joint_force.core.law.cycle import ControlCycle
 from collab_joint_force.core.law.reactions import check_reaction, ReactionConfig, REACTIONS
 from collab_joint_force.params import Config, Param
 
@@ -135,6 +146,12 @@ def reaction_config(cfg: Config) -> ReactionConfig:
     return ReactionConfig(**{f: cfg[k] for k, f in REACTION_PARAMS.items()})
 
 
+def build_controller(cfg: Config) -> ImpedanceController:
+    """The law of a (validated) node configuration, one joint per ``joint_names`` entry."""
+    return ImpedanceController(law_config(cfg), len(cfg['joint_names']), cfg['link_length'],
+                               cfg['surface_side'])
+
+
 def validate(cfg: Config) -> List[str]:
     """Whole-configuration check: the law's stability condition, the envelope and the
     reactions (``force_max`` above ``fd_max``: every accepted desired force is trackable)."""
@@ -151,3 +168,93 @@ def validate(cfg: Config) -> List[str]:
     reasons += [r.replace('reaction =', 'collision_reaction =')
                 for r in check_reaction(reaction_config(cfg))]
     return reasons + check_params(law_config(cfg), cfg['expected_period'], cfg['link_length'])
+
+
+class ControllerInputs:
+    """The controller's input messages into its :class:`ControlCycle`, for the node and the
+    offline replay alike: each method takes a message (or its CDR bytes), converts it
+    (:mod:`collab_joint_force.conversions`: joints matched by name, lengths and finiteness
+    checked) and hands the values to ``cyc``; a message that does not convert goes to
+    ``reject(reason)`` and changes nothing.
+
+    ``joint_states`` and ``external_torque`` are JointState (``position``, ``velocity``; the
+    estimate in ``effort``), ``contact`` a Bool, ``desired_force`` and ``reference_position``
+    Float64MultiArray (one entry per joint), ``collision`` the observer's named vector
+    (``<joint>/active``, ``<joint>/residual``); every cycle keys on the header stamp [ns].
+    """
+
+    def __init__(self, cyc: ControlCycle, joints: Sequence[str],
+                 reject: Callable[[str], None]) -> None:
+        self.cyc, self.reject = cyc, reject
+        self.joints = list(joints)
+        self.n = len(self.joints)
+        self.matcher = JointMatcher(self.joints)
+        self.et_matcher = JointMatcher(self.joints)
+
+    def joint_state(self, msg: Any) -> bool:
+        """A ``joint_states`` message; True when it was valid (and went to the cycle)."""
+        try:
+            if isinstance(msg, bytes):
+                msg = cdr.decode_joint_state(msg)
+            t, q, qd, _ = joint_state_arrays(msg, self.matcher, need=('position',))
+        except MessageError as exc:
+            self.reject(f'joint_states: {exc}')
+            return False
+        self.cyc.joint_state(stamp_key(msg.header.stamp), t, q, qd)
+        return True
+
+    def estimate(self, msg: Any) -> None:
+        """An ``external_torque`` message (the observer's estimate)."""
+        try:
+            if isinstance(msg, bytes):
+                msg = cdr.decode_joint_state(msg)
+            tau = estimate_array(msg, self.et_matcher)
+        except MessageError as exc:
+            self.reject(f'external_torque: {exc}')
+            return
+        self.cyc.estimate(stamp_key(msg.header.stamp), tau)
+
+    def contact(self, msg: Any) -> None:
+        """A ``contact`` message (the observer's flag, applied to every joint)."""
+        if isinstance(msg, bytes):
+            try:
+                flag = cdr.decode_bool(msg)
+            except ValueError as exc:
+                self.reject(f'contact: {exc}')
+                return
+        else:
+            flag = msg.data
+        self.cyc.contact(flag)
+
+    def desired_force(self, msg: Any) -> None:
+        """A ``desired_force`` message [Nm per joint]."""
+        fd = self._floats(msg, 'desired_force')
+        if fd is not None:
+            self.cyc.desired_force(fd)
+
+    def reference(self, msg: Any) -> None:
+        """A ``reference_position`` message [rad per joint]."""
+        q = self._floats(msg, 'reference_position')
+        if q is not None:
+            self.cyc.reference(q)
+
+    def collision(self, msg: Any) -> None:
+        """The observer's ``collision`` named vector: ``<joint>/active`` and
+        ``<joint>/residual`` of each controlled joint (others ignored)."""
+        try:
+            if isinstance(msg, bytes):
+                msg = cdr.decode_joint_state(msg)
+            active, residual = collision_arrays(msg, self.joints)
+        except MessageError as exc:
+            self.reject(f'collision: {exc}')
+            return
+        self.cyc.collision(stamp_key(msg.header.stamp), active, residual)
+
+    def _floats(self, msg: Any, what: str) -> Optional[np.ndarray]:
+        try:
+            if isinstance(msg, bytes):
+                msg = cdr.decode_float64_array(msg)
+            return float_array(msg, self.n, what)
+        except ValueError as exc:    # MessageError is one, and so are malformed bytes
+            self.reject(str(exc))
+            return None

@@ -72,7 +72,7 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
     from collab_joint_force.core.law.controller import ImpedanceController
     from collab_joint_force.core.observer.momentum import MomentumObserver
     from collab_joint_force.core.sim.plant import FlexibleJointPlant
-    from collab_joint_force.schemas.impedance_controller import law_config
+    from collab_joint_force.schemas.impedance_controller import law_config, reaction_config
     from collab_joint_force.schemas.observer import build_model, contact_params, observer_params
     from collab_joint_force.schemas.sim_bridge import environment, plant_config
 
@@ -93,7 +93,7 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
     def publish(q_cmd: np.ndarray, status: Any, _key: Any) -> None:
         out.append((q_cmd, status))
 
-    cyc = ControlCycle(core, 1, cc, lambda: clock[0], publish)
+    cyc = ControlCycle(core, 1, cc, reaction_config(cc), lambda: clock[0], publish)
     n = int(math.floor(sc.duration / period + 1e-9)) + 1
     cols = {k: np.full(n, math.nan) for k in (
         't', 'force', 'tau', 'q', 'q_cmd', 'kv', 'est', 'flag', 'fd', 'ref', 'phase', 'k_est',

@@ -1,10 +1,10 @@
 """The force controller's parameters (``ImpedanceConfig``) and their checks (``check_params``).
 
-Pure Python, no clock; the control law is in ``impedance.py``. The defaults are the shipped
+Pure Python, no clock; the control law is in :mod:`.controller`. The defaults are the shipped
 tuning, written once here: the ``impedance_controller`` node's schema
 (:mod:`collab_joint_force.schemas.impedance_controller`) takes its defaults from them.
 
-:func:`check_params` rejects, naming the limit (derivation in ``impedance.py``):
+:func:`check_params` rejects, naming the limit (derivation in :mod:`.controller`):
 
 * ``T*B/M >= 1`` (explicit integration of the admittance pole ``-B/M``);
 * ``sigma >= T*B/M``: Routh limit of the adaptive damping loop, whose characteristic

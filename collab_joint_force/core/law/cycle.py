@@ -41,8 +41,7 @@ from typing import Any, Callable, Dict, Mapping, Optional, Protocol, Tuple
 
 import numpy as np
 
-from .reactions import COMMAND, Reactions
-from collab_joint_force.schemas.impedance_controller import reaction_config
+from .reactions import COMMAND, ReactionConfig, Reactions
 
 Publish = Callable[[np.ndarray, Any, Optional[int]], None]
 
@@ -76,12 +75,15 @@ def _quiet(*_args: Any) -> None:
 class ControlCycle:
     """Input pairing, watchdog and resume rules around an ``ImpedanceController`` core.
 
-    ``params`` is read at use (a mapping or the node's ``NodeParameters``), so runtime
-    parameter changes apply; ``now()`` is the caller's clock [s] for the desired force's age.
+    ``params`` holds the rules' parameters by their node names (``watchdog_timeout``,
+    ``restart_gap``, ``resume_settle``, ``desired_force_timeout``, ``fd_max``, ``q_min``,
+    ``q_max``, ``surface_side``) and is read at use (a mapping or the node's
+    ``NodeParameters``); ``reaction`` configures the collision reactions (:meth:`configure`
+    changes it at run time); ``now()`` is the caller's clock [s] for the desired force's age.
     """
 
     def __init__(self, core: ControllerCore, n: int, params: Mapping[str, Any],
-                 now: Callable[[], float], publish: Publish,
+                 reaction: ReactionConfig, now: Callable[[], float], publish: Publish,
                  reject: Callable[[str], None] = _quiet,
                  transition: Callable[[str, str], None] = _quiet) -> None:
         self.core, self.n, self.params, self.now = core, int(n), params, now
@@ -100,12 +102,12 @@ class ControlCycle:
         self._gap_from_ns = -1
         self.cycles = 0
         self.holds = 0
-        self.reactions = Reactions(reaction_config(params), self.n, params['surface_side'])
+        self.reactions = Reactions(reaction, self.n, params['surface_side'])
         self.collision_ns = -1
 
-    def configure(self) -> list[str]:
-        """Re-read the reaction parameters (after a runtime change; bumpless)."""
-        return self.reactions.set_config(reaction_config(self.params))
+    def configure(self, reaction: ReactionConfig) -> list[str]:
+        """New reaction parameters (a runtime change; bumpless): the reasons refused."""
+        return self.reactions.set_config(reaction)
 
     # ---------------------------------------------------------------- inputs
     def joint_state(self, key: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
@@ -254,19 +256,19 @@ class ControlCycle:
         q_cmd, status = self.core.hold(reason)
         self.publish(q_cmd, status, key)
 
+    # ---------------------------------------------------------------- the status
+    def status_table(self, status: Any) -> np.ndarray:
+        """The ``~/status`` values of ``status`` (the core's ``ImpedanceStatus``) joint-major,
+        in ``STATUS_FIELDS`` order, flattened: the law's fields, ``stale`` (the inputs are),
+        ``collision`` = the reactions' state (``STATES`` index) and ``reaction`` = the last one
+        taken (``TAKEN`` index).
 
-def status_table(status: Any, stale: bool, n: int,
-                 reactions: Optional[Reactions] = None) -> np.ndarray:
-    """The ``~/status`` values joint-major, in ``STATUS_FIELDS`` order, flattened;
-    ``collision`` = the reactions' state (``STATES`` index), ``reaction`` = the last one taken
-    (``TAKEN`` index) when ``reactions`` is given, else 0.
-
-    Every field of the core's ``ImpedanceStatus`` used here is an (n,) array.
-    """
-    state, taken = (reactions.state, reactions.taken_code) if reactions is not None else (0, 0)
-    rows = [status.phase, status.ef, status.fd_eff, status.force, status.k_env,
-            status.damping, status.phi, status.clamped, status.held,
-            np.full(n, 1.0 if stale else 0.0), status.approach,
-            np.full(n, float(state)), np.full(n, float(taken))]
-    # (fields, joints) -> joint-major: 3 us where column_stack takes 20 us
-    return np.array(rows, dtype=float).T.ravel()
+        Every field of the core's ``ImpedanceStatus`` used here is an (n,) array.
+        """
+        n, r = self.n, self.reactions
+        rows = [status.phase, status.ef, status.fd_eff, status.force, status.k_env,
+                status.damping, status.phi, status.clamped, status.held,
+                np.full(n, 1.0 if self.stale else 0.0), status.approach,
+                np.full(n, float(r.state)), np.full(n, float(r.taken_code))]
+        # (fields, joints) -> joint-major: 3 us where column_stack takes 20 us
+        return np.array(rows, dtype=float).T.ravel()

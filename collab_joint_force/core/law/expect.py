@@ -12,7 +12,7 @@ only where the estimate leaves what the law intends.  Per joint, in force units:
   force, ``P``: the rate-limited part of ``Fd`` is fed forward (``dFd_ok``, passed at once),
   the rest (the ramp ``delta`` of a step) closes through the loop at its crossover
   ``w_c = k_s / B_s`` (``k_design L^2 / B`` scheduled), then the observer-lag model ``H`` of
-  the law (``obs_wn``, ``obs_zeta``: :class:`~.impedance_estimator.Lag2`):
+  the law (``obs_wn``, ``obs_zeta``: :class:`~.estimator.Lag2`):
 
       P(k) = P(k-1) + dFd_ok + (1 - exp(-w dt)) (Fd_eff - P(k-1) - dFd_ok)
       w = w_c, or FALL w_c where Fd_eff < P (the loop unloads slower: see FALL)

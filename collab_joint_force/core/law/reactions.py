@@ -39,8 +39,8 @@ command holds, backing away from the surface at ``retract_speed`` while the forc
 
 Every command a reaction makes goes through the controller's envelope (``clamp_output``:
 ``min(step_max, v_max dt)`` per cycle and ``[q_min, q_max]``; the caller does it, see
-``ImpedanceBase.command``).  After ``hold``, ``soften``, ``retract`` and a hard stop the state
-stays ``collided`` until :meth:`reset` (the node's ``~/reset``), which returns to ``normal``;
+``ImpedanceController.command``).  After ``hold``, ``soften``, ``retract`` and a hard stop the
+state stays ``collided`` until :meth:`reset` (the node's ``~/reset``), which returns to ``normal``;
 the caller restarts the law in free motion at the last command (no jump).  A configuration
 change (:meth:`set_config`) is bumpless: a reaction under way keeps its start and goal and
 continues from where it is (soften: its progress fraction; retract: at the new speed); the new

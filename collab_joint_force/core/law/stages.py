@@ -2,10 +2,10 @@
 
 Each stage is a function of the constants ``p`` (:class:`LawConstants`), the state ``st``
 (:class:`ImpedanceState`, updated in place) and the cycle record ``cy`` (:class:`Cycle`);
-``ImpedanceController.step`` (``impedance.py``, where the law is derived) calls them in the
-order of this module, then those of ``impedance_output``.  Symbols: ``s`` the side, ``F`` the
-measured force ``Fc = -s tau_ext_hat``, ``k_hat`` the stiffness estimate, ``H`` the observer
-lag model.  Pure numpy, no clock.
+``ImpedanceController.step`` (:mod:`.controller`, where the law is derived) calls them in the
+order of this module (:data:`~.controller.STAGES`), then those of :mod:`.admittance` and
+:mod:`.envelope`.  Symbols: ``s`` the side, ``F`` the measured force ``Fc = -s tau_ext_hat``,
+``k_hat`` the stiffness estimate, ``H`` the observer lag model.  Pure numpy, no clock.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """The impedance force controller's state, its constants and the per-cycle record.
 
-The law's cycle (``ImpedanceController.step``) is a sequence of stages
-(``impedance_stages``, ``impedance_output``), each a function over
+The law's cycle (``ImpedanceController.step``) is a sequence of stages (:mod:`.stages`,
+:mod:`.admittance`, :mod:`.envelope`, then :func:`commit`, which stores the cycle's results as
+the state the next one starts from), each a function over
 
 * :class:`LawConstants`: what the configuration fixes (``derive``, again on ``set_config``);
 * :class:`ImpedanceState`: every per-joint array the law carries from one cycle to the next
@@ -101,7 +102,7 @@ class ImpedanceState:
     ``since_onset`` the
     time since the last onset, not counted while every joint is free [s].  Guarded approach:
     ``approach`` the speed limit in force per joint (0: none), ``guarding`` any.  Expectation
-    (``impedance_expect``): ``exp_lag`` the observer-lag model of the desired force, ``exp_force``
+    (:mod:`.expect`): ``exp_lag`` the observer-lag model of the desired force, ``exp_force``
     the force the contact loop is expected to make (before that lag), ``exp_run``
     the joints it runs on (tracking or held), ``expected`` the external torque expected of the
     observer [Nm, the estimate's sign].
@@ -223,3 +224,15 @@ class Cycle:
                  'xq', 'dfd_ok', 'delta', 'changed', 'n_free', 'n_rel', 'fd_eff',
                  'y', 'k_s', 've', 'ef', 'ef_c', 'g_ff', 'm_s', 'b_s', 'vr', 'vr_prev', 'qr_prev',
                  'ar', 'phi', 'sp', 'qc', 'vc', 'over', 'q_out', 'v_out', 'flags')
+
+
+def commit(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float = 0.0) -> None:
+    """Store the cycle's command, Phi and inputs as the state the next cycle starts from;
+    the Fd ramp is dropped on joints no longer tracking (``dt`` unused: the stage signature)."""
+    st.q_out, st.vc, st.phi = cy.q_out, cy.v_out, cy.phi
+    delta = cy.delta
+    if cy.changed is not None or cy.n_free or cy.n_rel:
+        delta = delta * st.tracking
+    st.delta = delta
+    st.fd_prev, st.ef_prev, st.qr_prev, st.vr_prev = cy.fd, cy.ef_c, cy.qr, cy.vr
+    st.clamp_prev = cy.flags

@@ -3,7 +3,7 @@ clamp flags.
 
 The phases (``PHASE_*``, names ``PHASE_NAMES``) per joint: free -> onset -> contact ->
 release -> free, and hold (latched by the force-error limit); the clamp flags (``CLAMP_*``)
-are the bits of ``ImpedanceStatus.clamped`` (set by ``impedance_output.clamp_output`` and the
+are the bits of ``ImpedanceStatus.clamped`` (set by ``envelope.clamp_output`` and the
 release travel bound). Pure numpy, no clock.
 """
 
@@ -37,7 +37,7 @@ class ImpedanceStatus(NamedTuple):
     ``'nonfinite'``, ``'ef_max'``), ``approach`` the guarded approach's speed limit in force
     (``approach_speed`` while a joint in free motion has a desired force, else 0),
     ``expected`` the external torque the observer is expected to report [Nm, its sign]
-    (``impedance_expect``).
+    (:mod:`.expect`).
     Properties: ``k_env`` the online environment stiffness
     estimate (force vs. link angle) and ``k_gain`` the stiffness the gains are scheduled on
     [N/m at the link end], ``damping`` the damping in use [Nm s/rad], ``gave_up`` joints

@@ -1,11 +1,14 @@
-"""The law's cycle, second half: gains, Phi, integration, travel bound, clamps, give-up.
+"""The command's envelope: release travel bound, clamps and back-off, give-up.
 
-Stages as in ``impedance_stages`` (same arguments: constants ``p``, state ``st``, cycle
-record ``cy``, ``dt``), called after those, in the order of this module, by
-``ImpedanceController.step``; :func:`commit` stores the cycle's results in the state.
-:func:`clamp_output` (used by :func:`clamps_and_backoff`) applies the step-per-cycle /
-velocity and position limits and returns the velocity consistent with the clamped motion
-(back-calculation anti-windup). Pure numpy, no clock.
+Stages of ``ImpedanceController.step`` (:data:`~.controller.STAGES`; same arguments as those
+of :mod:`.stages`: constants ``p``, state ``st``, cycle record ``cy``, ``dt``), run after the
+admittance (:mod:`.admittance`) has integrated the command ``qc``, in the order of this
+module; they bound it: :func:`release_travel_bound` (extra travel after contact),
+:func:`clamps_and_backoff` (step, velocity and position limits; back-off when given up),
+:func:`give_up` (a persistent force error latches the hold). :func:`clamp_output` applies the
+step-per-cycle / velocity and position limits and returns the velocity consistent with the
+clamped motion (back-calculation anti-windup); the collision reactions' commands go through it
+too (``ImpedanceController.command``). Pure numpy, no clock.
 """
 
 from __future__ import annotations
@@ -14,93 +17,6 @@ import numpy as np
 
 from .state import Cycle, ImpedanceState, LawConstants
 from .status import CLAMP_POS, CLAMP_STEP, CLAMP_TRAVEL, CLAMP_VEL, PHASE_HOLD
-
-
-def gains_and_reference(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
-    """Admittance gains and the reference velocity (Jung's ``qr = qe + Fd / k``):
-
-        scheduled:  M_s = M k_s / k_design,  B_s = B k_s / k_design,
-                    qr' = s (g_ff / k_s + ve)      (ve: the surface's velocity, or 0)
-        otherwise:  M_s = M,  B_s = B,  qr' = s g_ff / Kv
-
-    (unscaled gains in free motion).  Free joints follow the reference ``qd``:
-    ``qr' = (qd(k) - qd(k-1)) / dt``, 0 if faster than ``v_max`` (a step: no feedforward);
-    release joints get none.  Consistent discretization: errors at the start of the step
-    against the previous reference, acceleration feedforward ``qr'' = (qr'(k) - qr'(k-1)) /
-    dt`` (``qr'(k-1) = qr'(k)`` where the phase changed): an admittance on its reference
-    stays exactly on it.
-    """
-    c, s = p.cfg, p.side
-    free = st.in_free
-    if p.scheduled:
-        scale = cy.k_s * p.inv_kd
-        if cy.n_free:
-            scale = np.where(free, 1.0, scale)
-        cy.m_s, cy.b_s = c.M * scale, c.B * scale
-        vr = s * cy.g_ff / cy.k_s
-        if cy.ve is not None:
-            vr = vr + s * cy.ve
-    else:
-        cy.m_s, cy.b_s = c.M, c.B
-        vr = s * cy.g_ff * (1.0 / p.kv_j)
-    if cy.n_free or cy.n_rel:   # a reference faster than v_max is a step: no feedforward
-        v_ref = (cy.qr - st.qr_prev) / dt
-        v_ref = v_ref * (np.abs(v_ref) <= c.v_max)
-        vr = np.where(free, v_ref, vr * st.tracking)
-    vr_prev = st.vr_prev
-    if cy.changed is not None:
-        vr_prev = np.where(cy.changed, vr, vr_prev)
-    cy.vr, cy.vr_prev, cy.qr_prev = vr, vr_prev, st.qr_prev
-    cy.ar = (vr - vr_prev) / dt
-
-
-def adaptive_damping(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float = 0.0) -> None:
-    """Adaptive damping Phi (Duan et al. 2018; Jung, Hsia, Bonitz 2004, paper ref. [15]),
-    integrated conditionally (``dt`` unused: the stage signature of
-    :data:`collab_joint_force.core.law.controller.STAGES`):
-
-        Phi(k) = clip(Phi(k-1) + grow sigma ef_c(k-1) / B_s, +-phi_max)
-
-    ``grow``: in contact and near the target (``|ef_c(k-1)| < phi_band``) or unwinding
-    (``ef_c(k-1) s Phi < 0``), and not clamped last cycle; Phi = 0 in free motion and for
-    the constant law (``sp = s Phi``).
-    """
-    c, s = p.cfg, p.side
-    phi = st.phi
-    if p.adaptive:
-        efp = st.ef_prev
-        near = np.abs(efp) < c.phi_band
-        if np.count_nonzero(near) == p.n:
-            grow = st.in_contact
-        else:
-            grow = st.in_contact & (near | (efp * phi * s < 0.0))
-        if st.clamped:
-            grow = grow & (st.clamp_prev == 0)
-        phi = phi + grow * (c.sigma * efp / cy.b_s)
-        phi = np.minimum(np.maximum(phi, -c.phi_max), c.phi_max)
-        if cy.n_free:
-            phi = phi * ~st.in_free
-        cy.sp = s * phi
-    else:
-        cy.sp = 0.0
-    cy.phi = phi
-
-
-def integrate(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
-    """The admittance: paper eq. 11 with K = 0 (eq. 13) in contact, eq. 12 in free motion,
-    solved for qc'' and integrated by semi-implicit Euler:
-
-        M_s (qc'' - qr'') + B_s (qc' - qr' - s Phi) + K (qc - qr) = s ef_c   (K only free)
-        qc'(k) = qc'(k-1) + qc'' dt,   qc(k) = qc(k-1) + qc'(k) dt
-    """
-    c = p.cfg
-    qc = st.q_out
-    acc = cy.ar + (p.side * cy.ef_c) / cy.m_s - p.b_over_m * (st.vc - cy.vr_prev - cy.sp)
-    if cy.n_free:
-        acc = acc - (c.K_free * st.in_free) * (qc - cy.qr_prev) / cy.m_s
-    vc = st.vc + acc * dt
-    cy.vc = vc
-    cy.qc = qc + vc * dt
 
 
 def release_travel_bound(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
@@ -199,15 +115,3 @@ def give_up(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
         if np.count_nonzero(gave):
             st.set_phase(np.where(gave, PHASE_HOLD, st.phase).astype(np.int8))
             cy.rejected = cy.rejected + ('ef_max',)
-
-
-def commit(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float = 0.0) -> None:
-    """Store the cycle's command, Phi and inputs as the state the next cycle starts from;
-    the Fd ramp is dropped on joints no longer tracking (``dt`` unused: the stage signature)."""
-    st.q_out, st.vc, st.phi = cy.q_out, cy.v_out, cy.phi
-    delta = cy.delta
-    if cy.changed is not None or cy.n_free or cy.n_rel:
-        delta = delta * st.tracking
-    st.delta = delta
-    st.fd_prev, st.ef_prev, st.qr_prev, st.vr_prev = cy.fd, cy.ef_c, cy.qr, cy.vr
-    st.clamp_prev = cy.flags
