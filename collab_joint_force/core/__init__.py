@@ -6,6 +6,7 @@ the observer nor the simulation (it gets their outputs as arrays).
 
 * :mod:`.dynamics`: rigid-body link models M(q), C(q, q'), G(q)
 * :mod:`.metrics`: scores of force-tracking and observer runs
+* :mod:`.arrays`: the array-like type of the core's signatures
 * :mod:`.observer`: the momentum observer and what runs beside it (contact, collision,
   identification), one per-sample cycle
 * :mod:`.law`: the variable impedance force law and the controller's per-cycle rules

@@ -1,5 +1,6 @@
 """The ``observer`` node's parameters: schema, whole-configuration check and the core's
-configuration (model, observer, contact detector, identification).
+configuration (model, observer, contact detector, identification), and :func:`build_cycle`,
+the one place that builds the observer's per-sample cycle from a validated configuration.
 
 No rclpy: the node (:mod:`collab_joint_force.nodes.observer`), the offline replay
 (:mod:`collab_joint_force.replay.observer_stage`), the sweep and the scenario loader all read the
@@ -10,16 +11,20 @@ table here. Each parameter the core reads takes its default from the core's data
 
 from __future__ import annotations
 
-from typing import List
+from typing import List, Optional
 
-from collab_joint_force.core.observer.collision import DEFAULT_DRIFT, DEFAULT_TIMEOUT
+import numpy as np
+
+from collab_joint_force.core.observer.collision import (CollisionDetector, DEFAULT_DRIFT,
+                                                        DEFAULT_TIMEOUT)
 from collab_joint_force.core.observer.contact import check_contact_params, ContactParams
 from collab_joint_force.core.dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
 from collab_joint_force.core.observer.identification import check_identify_params, IdentifyParams
-from collab_joint_force.core.observer.momentum import check_gains, ObserverParams
+from collab_joint_force.core.observer.cycle import ObserverCycle
+from collab_joint_force.core.observer.momentum import check_gains, MomentumObserver, ObserverParams
 from collab_joint_force.core.observer.limits import (bias_reasons, ObserverDynamics,
                                                      resolution_reasons)
-from collab_joint_force.core.observer.payload import ModelErrorParams
+from collab_joint_force.core.observer.payload import ModelErrorParams, PayloadIdentifier
 from collab_joint_force.params import Config, Param
 
 _JOINT, _OBS, _CONTACT = SingleJoint(), ObserverParams(), ContactParams()
@@ -127,6 +132,48 @@ def identify_params(cfg: Config) -> IdentifyParams:
 def monitor_params(cfg: Config) -> ModelErrorParams:
     """Core model-error check settings from a node configuration."""
     return ModelErrorParams(hold_s=cfg['model_error_hold'], min_range=cfg['identify_min_range'])
+
+
+#: the identified parameters, in the identifier's order (shared friction)
+IDENTIFIED = ('load_mass', 'friction_coulomb', 'friction_viscous')
+
+
+def identified_values(cfg: Config) -> np.ndarray:
+    """The identified parameters' current values (:data:`IDENTIFIED` order)."""
+    return np.array([float(cfg[n]) for n in IDENTIFIED])
+
+
+def identify_unavailable(cfg: Config) -> str:
+    """Why the node cannot identify with this configuration ('' when it can)."""
+    if cfg['model'] != 'single_joint':
+        return ('identification in the node needs model single_joint (the core also fits '
+                f"two_link), got {cfg['model']}")
+    return ''
+
+
+def payload_identifier(cfg: Config, model: RigidBodyModel) -> Optional[PayloadIdentifier]:
+    """The identification beside the observer (None when :func:`identify_unavailable`)."""
+    if identify_unavailable(cfg):
+        return None
+    ident = PayloadIdentifier(model, identified_values(cfg), [cfg['Ka']], [cfg['Kb']],
+                              cfg['friction_v_eps'], cfg['max_gap'], identify_params(cfg),
+                              monitor_params(cfg))
+    ident.set_continuous(cfg['identify_continuous'])
+    return ident
+
+
+def build_cycle(cfg: Config, identify: bool = False) -> ObserverCycle:
+    """The observer's per-sample cycle from a validated configuration: one model, the
+    observer, the collision detector (``expected_timeout``, ``collision_drift_rate``) and,
+    with ``identify``, the payload identification (the node's; the offline paths run
+    without it)."""
+    model = build_model(cfg)
+    contact = contact_params(cfg)
+    observer = MomentumObserver(model, observer_params(cfg), contact)
+    collision = CollisionDetector(len(cfg['joint_names']), contact, cfg['expected_timeout'],
+                                  cfg['collision_drift_rate'])
+    return ObserverCycle(observer, collision, payload_identifier(cfg, model) if identify
+                         else None)
 
 
 def validate(cfg: Config) -> List[str]:

@@ -10,4 +10,6 @@ beside it on each joint-state sample. Imports ``core.dynamics``, numpy and the s
 * :mod:`.collision`: collision detection: the estimate against what the controller expects
 * :mod:`.identification`: payload and friction identification (RLS)
 * :mod:`.payload`: the identification online beside the observer, the model-error check
+* :mod:`.cycle`: the whole per-sample path (observer, identification, contact, collision),
+  ``ObserverCycle``, that the node, the bag replay and the offline loop share
 """
