@@ -13,7 +13,6 @@
 * ``scenarios/``: the demo's scenarios, runner, scoring and report
 * ``sweep/``: the force law over its envelope
 * ``bench/``: the benchmarks
-* ``tuning.py``: the force law's tuning harness (the shipped defaults were chosen with it)
 * ``demo.py``: the ``demo`` command
 * ``bag_command.py``: the ``bag`` command
 """

@@ -2,7 +2,8 @@
 
 Owns the estimation, the control law and the simulation; imports only ``core/``, numpy and the
 standard library. Within it: ``observer`` and ``sim`` use ``dynamics``; ``law`` uses neither
-the observer nor the simulation (it gets their outputs as arrays).
+the observer nor the simulation (it gets their outputs as arrays); ``closed_loop`` alone uses
+all three.
 
 * :mod:`.dynamics`: rigid-body link models M(q), C(q, q'), G(q)
 * :mod:`.metrics`: scores of force-tracking and observer runs
@@ -11,4 +12,6 @@ the observer nor the simulation (it gets their outputs as arrays).
   identification), one per-sample cycle
 * :mod:`.law`: the variable impedance force law and the controller's per-cycle rules
 * :mod:`.sim`: the simulated flexible joint, its environment and time profiles
+* :mod:`.closed_loop`: the one closed-loop stepper: plant, observer cycle and controller cycle
+  in lockstep (the sweep's loop)
 """

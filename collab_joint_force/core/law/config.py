@@ -30,8 +30,9 @@ import numpy as np
 class ImpedanceConfig:
     """Parameters of ``ImpedanceController`` (SI units, joint space unless noted).
 
-    The defaults are the shipped tuning (``collab_joint_force/tuning.py``): the same gains on
-    every surface.  ``M``, ``B`` are the paper's (Table 1) taken as joint-space admittance.
+    The defaults are the shipped tuning (checked over the envelope by the sweep,
+    ``python -m collab_joint_force.sweep``): the same gains on every surface.  ``M``, ``B``
+    are the paper's (Table 1) taken as joint-space admittance.
     """
 
     law: str = 'adaptive'          # 'adaptive' (shipped) or 'constant' (baseline)

@@ -1,9 +1,12 @@
-"""The impedance controller's input rules, shared by the live node and the offline replay.
+"""The impedance controller's per-cycle path around the law, shared by the live node, the
+offline replay and the closed loop.
 
 No rclpy: the node (:mod:`collab_joint_force.nodes.impedance_controller`) and the bag's
-controller stage (:mod:`collab_joint_force.replay.controller_stage`) decode their messages, then
-hand the values to one :class:`ControlCycle`, so the two cannot drift apart. These rules are
-written here once; the node and the stage point to this list:
+controller stage (:mod:`collab_joint_force.replay.controller_stage`) decode their messages (with
+one decoder, ``schemas.impedance_controller.ControllerInputs``), then hand the values to one
+:class:`ControlCycle`, and the closed-loop stepper (:mod:`collab_joint_force.core.closed_loop`,
+the sweep's loop) calls it with plain arrays, so none can drift from the others. These rules
+are written here once; the node, the stage and the loop point to this list:
 
 * one cycle per (``joint_states``, ``external_torque``) pair with the same stamp, taken when the
   second of the two arrives (the last 8 of each are kept); a stamp not after the previous
@@ -28,8 +31,9 @@ written here once; the node and the stage point to this list:
   through the envelope (``core.command``); :meth:`ControlCycle.reset` (the node's
   ``~/reset``) returns to free motion at the last command from any state.
 
-Outputs go through ``publish(q_cmd, status, stamp_ns)`` (one per cycle or hold); rejections
-through ``reject(reason)``; hold / resume transitions and the reactions' messages through
+Outputs go through ``publish(q_cmd, status, stamp_ns)`` (one per cycle or hold; the
+``~/status`` values of a status are :meth:`ControlCycle.status_table`); rejections through
+``reject(reason)``; hold / resume transitions and the reactions' messages through
 ``transition(level, text)`` (level ``info``, ``warning`` or ``error``). The cycle uses the
 controller core only through :class:`ControllerCore`.
 """
