@@ -119,8 +119,9 @@ def observer_cost(ctx: Any, cycles: int, t0_ns: int) -> Dict[str, float]:
 def controller_cost(ctx: Any, cycles: int, t0_ns: int) -> Dict[str, float]:
     """The joint state and the estimate of one stamp: ``decode`` (both), ``arrays`` (both),
     ``core`` (the law), ``publish``; ``node``: the rest (pairing, watchdog, serializing)."""
-    from collab_joint_force.nodes import impedance_controller as mod
-    ctrl = mod.ImpedanceControllerNode(context=ctx)
+    from collab_joint_force.nodes import impedance_controller as node
+    from collab_joint_force.schemas import impedance_controller as mod   # its decoder's home
+    ctrl = node.ImpedanceControllerNode(context=ctx)
     parts = Parts(['decode', 'arrays', 'core', 'publish'])
     saved = _patch(mod, ['decode_joint_state', 'joint_state_arrays', 'estimate_array'], parts)
     try:

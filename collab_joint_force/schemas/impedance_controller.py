@@ -19,7 +19,7 @@ from typing import Any, Callable, List, Optional, Sequence
 
 import numpy as np
 
-from collab_joint_force import cdr
+from collab_joint_force.cdr import decode_bool, decode_float64_array, decode_joint_state
 from collab_joint_force.conversions import (collision_arrays, estimate_array, float_array,
                                             JointMatcher, joint_state_arrays, MessageError,
                                             stamp_key)
@@ -195,7 +195,7 @@ class ControllerInputs:
         """A ``joint_states`` message; True when it was valid (and went to the cycle)."""
         try:
             if isinstance(msg, bytes):
-                msg = cdr.decode_joint_state(msg)
+                msg = decode_joint_state(msg)
             t, q, qd, _ = joint_state_arrays(msg, self.matcher, need=('position',))
         except MessageError as exc:
             self.reject(f'joint_states: {exc}')
@@ -207,7 +207,7 @@ class ControllerInputs:
         """An ``external_torque`` message (the observer's estimate)."""
         try:
             if isinstance(msg, bytes):
-                msg = cdr.decode_joint_state(msg)
+                msg = decode_joint_state(msg)
             tau = estimate_array(msg, self.et_matcher)
         except MessageError as exc:
             self.reject(f'external_torque: {exc}')
@@ -218,7 +218,7 @@ class ControllerInputs:
         """A ``contact`` message (the observer's flag, applied to every joint)."""
         if isinstance(msg, bytes):
             try:
-                flag = cdr.decode_bool(msg)
+                flag = decode_bool(msg)
             except ValueError as exc:
                 self.reject(f'contact: {exc}')
                 return
@@ -243,7 +243,7 @@ class ControllerInputs:
         ``<joint>/residual`` of each controlled joint (others ignored)."""
         try:
             if isinstance(msg, bytes):
-                msg = cdr.decode_joint_state(msg)
+                msg = decode_joint_state(msg)
             active, residual = collision_arrays(msg, self.joints)
         except MessageError as exc:
             self.reject(f'collision: {exc}')
@@ -253,7 +253,7 @@ class ControllerInputs:
     def _floats(self, msg: Any, what: str) -> Optional[np.ndarray]:
         try:
             if isinstance(msg, bytes):
-                msg = cdr.decode_float64_array(msg)
+                msg = decode_float64_array(msg)
             return float_array(msg, self.n, what)
         except ValueError as exc:    # MessageError is one, and so are malformed bytes
             self.reject(str(exc))
