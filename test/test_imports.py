@@ -44,7 +44,7 @@ LAYERS: Tuple[Tuple[Tuple[str, ...], bool], ...] = (
     (('nodes',), False),                                    # the ROS 2 nodes
     (('scenarios',), False),                                # the demo's runs and scores
     (('sweep', 'bench'), False),                            # the envelope; the benchmarks
-    (('demo', 'bag_command', 'tuning'), False),             # the commands
+    (('demo', 'bag_command'), False),                       # the commands
 )
 LAYER_OF = {unit: i for i, (units, _) in enumerate(LAYERS) for unit in units}
 
@@ -238,10 +238,13 @@ def _local_imports(name: str) -> List[Tuple[str, int]]:
 
 def _folder(name: str) -> str:
     """The folder of a module: its package ('' for the top), each top-level module one of its
-    own (``params``, ``demo``, ...), a package's ``__init__`` its package."""
+    own (``params``, ``demo``, ...), a package's ``__init__`` its package. The modules at the
+    root of ``core/`` are each a unit of :data:`LAYERS` (the ground below the observer, the law
+    and the plant; the closed-loop stepper above them), so each is a folder of its own too."""
     if '.' not in name or (name in MODULES and _is_package(name)):
         return name
-    return name.rpartition('.')[0]
+    parent = name.rpartition('.')[0]
+    return name if parent == 'core' else parent
 
 
 def _path(folder: str) -> str:
