@@ -183,3 +183,29 @@ def test_stamps_zero_repeated_backwards_and_jumps(context: object, executor: obj
     assert node._resets == 1 and math.isfinite(feed.out[-1].effort[0])
     _run(executor, feed, 1.0, 50)
     assert abs(feed.out[-1].effort[0] - settled) < 0.02
+
+
+def test_start_up_builds_one_model_and_one_cycle(context: object, monkeypatch: object) -> None:
+    """The parameter path goes straight down: the node builds its cycle once from the
+    validated values (one model, shared by the observer and the identification)."""
+    from collab_joint_force.nodes import observer as node_mod
+    from collab_joint_force.schemas import observer as schema
+    calls: list = []
+    real = schema.build_model
+    monkeypatch.setattr(schema, 'build_model', lambda cfg: calls.append(cfg) or real(cfg))
+    monkeypatch.setattr(node_mod, 'build_model', schema.build_model)
+    node = _observer(context, load_mass=0.4)
+    try:
+        assert len(calls) == 1
+        assert node.core is node.cyc.observer and node.ident.core is node.cyc.identifier
+        assert node.collision.core is node.cyc.collision
+        assert node.core.model.mass == 0.4
+        node.set_parameters([_param('load_mass', 0.5)])       # a change builds one more
+        assert len(calls) == 2
+    finally:
+        node.destroy_node()
+
+
+def _param(name: str, value: object) -> object:
+    from rclpy.parameter import Parameter
+    return Parameter(name, value=value)

@@ -1,7 +1,8 @@
 """The fast offline path gives exactly what the slow one gives (speed: ``bench.bag_bench``).
 
-* ``MomentumObserver.run`` == N calls of ``step``, bit for bit (statuses, estimate, flags,
-  onsets, final state) on random and edge-case inputs;
+* the observer stage runs :class:`ObserverCycle` sample by sample on both paths (there is no
+  batch recursion of the observer any more: ``test_observer_cycle``), with the expectations
+  interleaved; its ``collision`` is the live node's, byte for byte, in the closed loop below;
 * the batch CDR decoders / encoders == the per-message ones; ``read_runs`` == ``Bag.messages``;
   ``write_rows`` == ``BagWriter.write`` (byte-identical files);
 * ``reprocess`` (batch) == ``reprocess(batch=False)`` (message by message), byte for byte;
@@ -12,7 +13,6 @@
 
 from __future__ import annotations
 
-import collections
 import filecmp
 import itertools
 import math
@@ -30,129 +30,11 @@ from collab_joint_force.replay.reprocess import ObserverStage, reprocess, stage_
 from collab_joint_force.bag.storage import Bag, BagWriter
 from collab_joint_force.replay.tool import main as tool_main
 from collab_joint_force.cdr import decode_joint_state
-from collab_joint_force.core.observer.contact import ContactParams
-from collab_joint_force.core.dynamics import SingleJoint, TwoLinkPlanar
-from collab_joint_force.core.observer.momentum import MomentumObserver, ObserverParams, STATUSES
+from collab_joint_force.core.dynamics import SingleJoint
 from conftest import ALL_ROSBAG2
 
 T0 = 1_797_285_062_589_468_135
 JS = 'sensor_msgs/msg/JointState'
-
-
-# ====================================================================== observer: run == step
-def _same(a: Any, b: Any) -> bool:
-    """Equal values, NaN where NaN, and the same sign of zero."""
-    a, b = np.asarray(a), np.asarray(b)
-    return (a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
-            and np.array_equal(np.signbit(a), np.signbit(b)))
-
-
-def _random_inputs(n: int, N: int, seed: int) -> tuple:
-    """Noisy samples with repeated / reordered stamps, gaps, NaN and inf everywhere."""
-    rng = np.random.default_rng(seed)
-    steps = rng.choice([0.002, 0.001, 0.0, -0.001, 0.1, -0.2, 0.0020000001], N,
-                       p=[.7, .1, .05, .04, .03, .03, .05])
-    t = 100.0 + np.cumsum(steps)
-    q = rng.uniform(-1, 1, (N, n))
-    qd = rng.normal(0, 1, (N, n))
-    tau = rng.normal(0, 3, (N, n))
-    tau[N // 3:] += 4.0
-    for arr in (q, qd, tau):
-        bad = rng.random((N, n)) < 0.01
-        arr[bad] = rng.choice([np.nan, np.inf, -np.inf], bad.sum())
-    t[rng.random(N) < 0.01] = np.nan
-    qd[rng.random(N) < 0.02] = -0.0
-    return t, q, qd, tau
-
-
-def _contact_inputs(model: Any, N: int, seed: int) -> tuple:
-    """A link held still with external-torque pulses: onsets, releases, hysteresis, bias."""
-    rng = np.random.default_rng(seed)
-    n = model.n
-    t = 10.0 + np.arange(N) * 0.002 + rng.uniform(-2e-5, 2e-5, N)
-    q = np.full((N, n), 0.3) + 1e-4 * rng.standard_normal((N, n))
-    qd = 1e-3 * rng.standard_normal((N, n))
-    ext = np.zeros((N, n))
-    for start in range(50, N, 400):
-        ext[start:start + 150] = rng.uniform(0.2, 2.0, n) * rng.choice([-1, 1], n)
-    g = np.array([model.gravity(q[k]) for k in range(N)])
-    tau = g - ext + 0.05 * rng.standard_normal((N, n))
-    t[N // 2] = t[N // 2 - 1]           # a repeated stamp
-    t[N // 2 + 10:] += 0.2              # a gap: reset
-    return t, q, qd, tau
-
-
-def _check_run(make: Callable[[], MomentumObserver], inputs: tuple,
-               splits: Sequence[int] = ()) -> collections.Counter:
-    t, q, qd, tau = inputs
-    a, b = make(), make()
-    ref = [a.step(*x) for x in zip(t, q, qd, tau)]
-    bounds = [0] + sorted(set(splits)) + [len(t)]
-    res = [b.run(t[lo:hi], q[lo:hi], qd[lo:hi], tau[lo:hi]) for lo, hi in zip(bounds, bounds[1:])]
-    cat = {f: np.concatenate([getattr(x, f) for x in res]) for f in res[0]._fields}
-    assert [STATUSES[c] for c in cat['status']] == [x.status for x in ref]
-    for field in ('r', 'contact', 'onset', 'stamp', 'dt'):
-        assert _same(cat[field], [getattr(x, field) for x in ref]), field
-    for x, y in zip(a.state(), b.state()):
-        assert (y is None) if x is None else _same(x, y)
-    la, lb = a.last, b.last
-    assert (la.status, la.note, la.dt) == (lb.status, lb.note, lb.dt)
-    assert _same(la.r, lb.r) and _same(la.contact, lb.contact) and _same(la.onset, lb.onset)
-    da, db = a.detector, b.detector
-    assert all(_same(x, y) for x, y in zip(da.events(), db.events()))
-    assert _same(da.busy, db.busy)
-    # and both go on identically with step
-    more = [x[-5:] for x in inputs]
-    for x in zip(*more):
-        assert _same(a.step(*x).r, b.step(*x).r)
-    return collections.Counter(x.status for x in ref)
-
-
-CONTACT = ContactParams(threshold=0.5, min_duration=0.004, release_duration=0.003)
-CONFIGS = {
-    'default': (SingleJoint(), ObserverParams(), ContactParams()),
-    'first_order_zero_left': (SingleJoint(), ObserverParams(order=1, reset_mode='zero',
-                                                            torque_average='left'), CONTACT),
-    'friction_bias': (SingleJoint(), ObserverParams(friction_fc=0.3, friction_fv=0.1,
-                                                    bias_time_constant=0.5), CONTACT),
-    'two_link_nonuniform': (TwoLinkPlanar(), ObserverParams(Ka=[2000.0, 3000.0],
-                                                            Kb=[0.045, 0.04],
-                                                            bias_time_constant=0.2),
-                            ContactParams(threshold=[0.5, 1.0], min_duration=0.0)),
-    'two_link_first_order': (TwoLinkPlanar(), ObserverParams(order=1, K1=[50.0, 80.0]),
-                             CONTACT),
-}
-
-
-@pytest.mark.parametrize('name', sorted(CONFIGS))
-def test_run_equals_step_on_random_and_contact_inputs(name: str) -> None:
-    model, params, contact = CONFIGS[name]
-
-    def make() -> MomentumObserver:
-        return MomentumObserver(model, params, contact)
-    seen = _check_run(make, _random_inputs(model.n, 3000, seed=len(name)), splits=(1, 7, 999))
-    assert {'init', 'ok', 'held', 'reset', 'rejected'} <= set(seen)
-    seen = _check_run(make, _contact_inputs(model, 3000, seed=1), splits=(1500,))
-    assert seen['held'] >= 1 and seen['reset'] >= 1
-    flags = make().run(*_contact_inputs(model, 3000, seed=1)).contact.any(axis=1)
-    assert 5 <= np.count_nonzero(np.diff(flags.astype(int))) <= 40   # onsets and releases
-
-
-def test_run_edge_cases() -> None:
-    obs = MomentumObserver(SingleJoint())
-    empty = obs.run([], np.zeros((0, 1)), np.zeros((0, 1)), np.zeros((0, 1)))
-    assert empty.r.shape == (0, 1) and obs.last.status == 'init'
-    # model output overflows (M q' = inf) with finite inputs: rejected as step rejects it
-    heavy = SingleJoint(mass=100.0, length=5.0)
-    t = 1.0 + 0.002 * np.arange(6)
-    qd = np.array([[0.0], [1e307], [0.0], [0.0], [1e307], [0.0]])
-    inputs = (t, np.full((6, 1), 0.1), qd, np.zeros((6, 1)))
-    with np.errstate(over='ignore'):
-        assert _check_run(lambda: MomentumObserver(heavy), inputs)['rejected'] == 2
-    # all-valid fast path right after a reset / a held tail
-    t2 = np.concatenate([[5.0, 5.0, 5.002], 5.004 + 0.002 * np.arange(20)])
-    inputs = (t2, np.full((23, 1), 0.3), np.zeros((23, 1)), np.full((23, 1), 3.0))
-    _check_run(lambda: MomentumObserver(SingleJoint()), inputs, splits=(1, 2, 3))
 
 
 # ====================================================================== CDR batches
@@ -306,12 +188,14 @@ def test_write_rows_writes_the_same_file_as_write(tmp_path: pathlib.Path) -> Non
 
 # ====================================================================== reprocess: fast == slow
 def _messy_joint_states(uri: pathlib.Path, n: int = 3000) -> None:
-    """Joint states a real bag may hold: noise, contact, and every kind of bad message."""
+    """Joint states a real bag may hold: noise, contact, and every kind of bad message; and
+    the controller's expected_torque after most of them (some bad, some missing: stale)."""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     rng = np.random.default_rng(5)
     w = BagWriter(str(uri), chunk_size=16384)
     tid = w.create_topic('/joint_states', JS, offered_qos_profiles=[qos_dict()])
+    eid = w.create_topic('/expected_torque', JS, offered_qos_profiles=[qos_dict()])
     g = float(SingleJoint().gravity(0.3))
     t = T0
     for k in range(n):
@@ -341,6 +225,16 @@ def _messy_joint_states(uri: pathlib.Path, n: int = 3000) -> None:
             data = cdr.encode_joint_state(stamp, names, pos, vel, eff,
                                           frame_id='base' if kind == 8 else '')
         w.write(tid, t, data)
+        if 1000 <= k < 1400:
+            continue                                           # the controller is gone
+        expected = [-ext if k % 600 < 450 else -2.0 * ext]     # sometimes more than expected
+        e_names = ['joint1']
+        if k % 41 == 1:
+            expected = [math.inf]
+        elif k % 41 == 2:
+            e_names = ['other']
+        w.write(eid, t + 100_000, data if k % 41 == 3 else cdr.encode_joint_state(
+            stamp, e_names, effort=expected))
     w.close()
 
 
@@ -360,6 +254,8 @@ def test_fast_reprocess_writes_what_message_by_message_writes(tmp_path: pathlib.
         assert filecmp.cmp(tmp_path / 'fast' / 'out' / f, tmp_path / 'slow' / 'out' / f,
                            shallow=False)
     assert reps[0].outputs['/contact'] > 20
+    assert reps[0].outputs['/collision'] > 20
+    assert st['expectations'] > 1000 and st['expected_rejected'] > 50
 
 
 def test_recomputed_estimates_take_the_live_places(tmp_path: pathlib.Path) -> None:
@@ -507,12 +403,17 @@ def test_controller_stage_equals_the_live_closed_loop(context: object, executor:
                                                       closed_loop: Any,
                                                       tmp_path: pathlib.Path) -> None:
     """Bridge (lockstep) + observer + controller recorded in-process, desired force lost
-    for a while (timeout): offline commands and status == live, byte for byte."""
+    for a while (timeout): offline commands and status == live, byte for byte; the observer
+    stage's collision (the detector against the recorded expected_torque) == live."""
     from conftest import spin_until
     ns = f'/reprocess_{os.getpid()}_{next(_N)}'
     ctl_params = dict(Kv=2000.0, desired_force_timeout=0.1)
-    loop = closed_loop(namespace=ns, controller=ctl_params, spin=False)
-    rec, *_ = _sim_recorder(context, executor, ns, tmp_path / 'live', CONTROLLER_TOPICS, 7,
+    obs_params = dict(collision_threshold=0.08)
+    push = '{type: steps, times: [0.1, 0.2], values: [-1.0, 0.0], initial: 0.0}'   # a hand
+    loop = closed_loop(namespace=ns, controller=ctl_params, observer=obs_params, spin=False,
+                       bridge=dict(disturbance=push))
+    topics = CONTROLLER_TOPICS + ['expected_torque', 'collision']
+    rec, *_ = _sim_recorder(context, executor, ns, tmp_path / 'live', topics, len(topics),
                             (loop.obs, loop.ctl, loop.driver))
     assert spin_until(executor, lambda: loop.bridge.js_pub.get_subscription_count() >= 3, 5.0)
     loop.start()                       # starts stepping once everything listens
@@ -526,9 +427,31 @@ def test_controller_stage_equals_the_live_closed_loop(context: object, executor:
     fd_eff = [s.position[2] for s in status if 1.35 < s.header.stamp.nanosec * 1e-9 +
               s.header.stamp.sec < 1.5]
     assert fd_eff and min(fd_eff) < 1.0          # the timeout replaced Fd by zero
-    _offline_equals_live(tmp_path / 'live', tmp_path, ns,
-                         {f'impedance_controller.{k}': v for k, v in ctl_params.items()},
+    params = {**{f'impedance_controller.{k}': v for k, v in ctl_params.items()},
+              **{f'observer.{k}': v for k, v in obs_params.items()}}
+    _offline_equals_live(tmp_path / 'live', tmp_path, ns, params,
                          (['controller'], ['observer', 'controller']))
+    live = _changes(_messages(tmp_path / 'live', f'{ns}/collision'))
+    assert len(live) >= 2 and decode_joint_state(live[0]).position[0] == 1.0
+    for fast in (True, False):
+        reprocess(str(tmp_path / 'live'), str(tmp_path / f'col_{fast}'), params, ['observer'],
+                  namespace=ns, batch=fast)
+        got = _messages(tmp_path / f'col_{fast}', f'{ns}/collision')
+        assert _changes(got) == live, fast
+
+
+def _changes(collision: List[bytes]) -> List[bytes]:
+    """The ``collision`` messages published on a change of the flags (the node's rate
+    messages in between repeat the last values on its steady timer: wall time, which a
+    lockstep run does not follow, and the replay's are in bag time)."""
+    out, last = [], None
+    for d in collision:
+        v = decode_joint_state(d)
+        active = v.position[0::4]
+        if active != last:
+            out.append(d)
+        last = active
+    return out
 
 
 def test_controller_stage_follows_the_node_rules(context: object, executor: object,

@@ -54,7 +54,8 @@ from typing import Iterable, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-ArrayLike = Union[np.ndarray, Sequence[float]]
+from collab_joint_force.core.arrays import ArrayLike
+
 Window = Optional[Tuple[float, float]]
 
 __all__ = ['band', 'contact_lost', 'crossing_time', 'detection_latency', 'edge_count',

@@ -9,9 +9,12 @@ controller's ``expected_torque``, which it subscribes: :mod:`.observer_collision
 (std_srvs/Trigger): payload and friction identification from the last free motion, applied
 through the parameters (:mod:`.observer_identify`).
 
-The math is :mod:`collab_joint_force.core.observer.momentum` (paper eqs. 3-7), the parameters
-:mod:`collab_joint_force.schemas.observer`; this node only declares them, converts messages and
-publishes.
+The per-sample path is :class:`collab_joint_force.core.observer.cycle.ObserverCycle` (the
+observer of paper eqs. 3-7, the identification, the contact flag, the collision detector),
+built once by :func:`collab_joint_force.schemas.observer.build_cycle` from the validated
+parameters; this node only declares them, converts messages, calls the cycle and publishes what
+it returns. Parameter path: node -> ``schemas.observer`` (config -> core parameters) -> the
+cycle's cores (``_apply``: ``set_model`` / ``set_gains`` / ``reconfigure``).
 """
 
 from __future__ import annotations
@@ -22,7 +25,6 @@ import time
 from typing import Any, Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
-import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -32,13 +34,14 @@ from std_srvs.srv import Trigger
 from collab_joint_force import qos
 from collab_joint_force.conversions import JointMatcher, MessageError, joint_state_arrays
 from collab_joint_force.cdr import DECODERS, decode_joint_state
+from collab_joint_force.core.observer.cycle import ObserverCycle
 from collab_joint_force.core.observer.momentum import MomentumObserver
 from collab_joint_force.nodes.observer_collision import NodeCollision
 from collab_joint_force.nodes.observer_identify import NodeIdentifier
 from collab_joint_force.nodes.runtime import diagnostic_array, LOG_WINDOW, Recurring, run, Throttle
 from collab_joint_force.params import Config, NodeParameters
-from collab_joint_force.schemas.observer import (build_model, contact_params, observer_params,
-                                                 SCHEMA, validate)
+from collab_joint_force.schemas.observer import (build_cycle, build_model, contact_params,
+                                                 observer_params, SCHEMA, validate)
 
 
 class ObserverNode(Node):
@@ -49,15 +52,16 @@ class ObserverNode(Node):
         if decode not in DECODERS:
             raise ValueError(f'decode must be one of {DECODERS}, got {decode!r}')
         super().__init__(node_name, **node_kwargs)
-        self.core: Optional[MomentumObserver] = None
-        self.ident: Optional[NodeIdentifier] = None
+        self.cyc: Optional[ObserverCycle] = None     # _apply has nothing to apply before it
         self.params = NodeParameters(self, SCHEMA, validate, self._apply)
         cfg = self.params.values
+        self.cyc = build_cycle(cfg, identify=True)
+        self.core: MomentumObserver = self.cyc.observer
+        self.ident = NodeIdentifier(self, self.cyc, cfg)
         self.matcher = JointMatcher(cfg['joint_names'])
         self._out = JointState()
         self._out.name = list(cfg['joint_names'])
         self._contact_msg = Bool()
-        self._last_contact: Optional[bool] = None
         self._bad = Throttle(1.0)
         self._reset_log = Recurring(LOG_WINDOW)   # the first in full, then a summary line
         self._resets = 0
@@ -72,8 +76,7 @@ class ObserverNode(Node):
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
                                  qos.CONTROL_SUB, raw=decode == 'cdr')
         self.create_service(Trigger, '~/identify', self.ident.on_identify)
-        self.collision = NodeCollision(self, cfg['joint_names'], contact_params(cfg),
-                                       cfg['expected_timeout'], cfg['collision_drift_rate'],
+        self.collision = NodeCollision(self, cfg['joint_names'], self.cyc, contact_params(cfg),
                                        raw=decode == 'cdr')
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / cfg['contact_rate'], self._on_state_timer, clock=steady)
@@ -82,11 +85,8 @@ class ObserverNode(Node):
     def _apply(self, cfg: Config, changed: Dict[str, Any]) -> None:
         gains = {'Ka', 'Kb', 'K1', 'order'}
         rest = set(changed) - {'load_mass'}
-        if self.core is None:
-            self.core = MomentumObserver(build_model(cfg), observer_params(cfg),
-                                         contact_params(cfg))
-            self.ident = NodeIdentifier(self, build_model(cfg), cfg)
-            return
+        if self.cyc is None:
+            return          # start-up: the constructor builds the cycle from these values
         if 'load_mass' in changed:
             self.core.set_model(build_model(cfg))     # bumpless, at the next sample
         if rest and rest <= gains:
@@ -109,34 +109,32 @@ class ObserverNode(Node):
         except MessageError as exc:
             self._reject(str(exc))
             return
-        res = self.core.step(t, q, qd, tau)
-        if res.status == 'rejected':
-            self._reject(res.note)
+        s = self.cyc.sample(t, q, qd, tau)
+        if s.status == 'rejected':
+            self._reject(s.note)
             return
-        if res.status == 'held':
+        if s.status == 'held':
             self._held += 1
             return
-        if res.status == 'reset':
+        if s.status == 'reset':
             self._resets += 1
             # gated here: an rclpy log call costs 0.3-1.6 ms even when it throttles itself
             first = self._reset_log.occur(time.monotonic())
             if math.isfinite(self._last_stamp):
                 self._reset_log.length(abs(t - self._last_stamp))
             if first:
-                self.get_logger().warning(f'observer reset: {res.note}')
+                self.get_logger().warning(f'observer reset: {s.note}')
         self._last_stamp = t
-        self.ident.step(t, np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
-                        np.asarray(tau, dtype=float), bool(res.contact.any()), res.r)
+        if s.proposal is not None:        # continuous identification, through the parameters
+            self.ident.apply_continuous(s.proposal)
         out = self._out
         stamp, ostamp = msg.header.stamp, out.header.stamp
         ostamp.sec, ostamp.nanosec = stamp.sec, stamp.nanosec
-        out.effort = res.r.tolist()
+        out.effort = s.r.tolist()
         self.pub.publish(out)
-        contact = bool(res.contact.any())
-        if contact != self._last_contact:
-            self._last_contact = contact
+        if s.contact_changed:
             self._publish_contact()
-        self.collision.update(t, stamp, res.r)
+        self.collision.show(stamp, s.collision)
 
     def _reject(self, reason: str) -> None:
         self._last_note = reason
@@ -150,9 +148,10 @@ class ObserverNode(Node):
         self.collision.on_timer()
 
     def _publish_contact(self) -> None:
-        if self._last_contact is None:
+        contact = self.cyc.last_contact
+        if contact is None:
             return
-        self._contact_msg.data = self._last_contact
+        self._contact_msg.data = contact
         self.contact_pub.publish(self._contact_msg)
 
     def _publish_diagnostics(self) -> None:

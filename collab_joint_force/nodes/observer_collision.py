@@ -1,17 +1,20 @@
 """The observer node's collision flags: ``expected_torque`` in, ``collision`` out.
 
 The rule is :mod:`collab_joint_force.core.observer.collision` (residual ``estimate - expected``
-against
-``collision_threshold``, with the contact flag's hysteresis and minimum duration); this part of
-the observer node subscribes ``expected_torque`` (sensor_msgs/JointState, ``effort`` = the
-external torque the controller expects, stamped with the joint state of its cycle) and publishes
-``collision`` (sensor_msgs/JointState as a named vector, the package's ``~/status`` convention):
+against ``collision_threshold``, with the contact flag's hysteresis and minimum duration), run
+by the node's :class:`~collab_joint_force.core.observer.cycle.ObserverCycle` on each estimate;
+this part of the observer node hands the cycle its expectations: it subscribes
+``expected_torque`` (sensor_msgs/JointState, ``effort`` = the external torque the controller
+expects, stamped with the joint state of its cycle) and publishes ``collision``
+(sensor_msgs/JointState as a named vector, the package's ``~/status`` convention):
 ``name`` = for each joint ``<joint>/active``, ``<joint>/residual``, ``<joint>/threshold``,
 ``<joint>/expected``; ``position`` their values (1.0 / 0.0, Nm; ``expected`` the expectation
 the residual was taken against: the controller's plus the drift the detector followed, see
 ``collision_drift_rate``); ``header.stamp`` = the stamp of
 the joint state whose estimate gave these values (on a change: the one that changed the state).
-Published on every change of a joint's flag and at ``contact_rate`` while any is active.
+Published on every change of a joint's flag and at ``contact_rate`` while any is active
+(the bag replay's observer stage emits the same messages on the same rule, bag time for the
+rate).
 """
 
 from __future__ import annotations
@@ -24,33 +27,23 @@ from sensor_msgs.msg import JointState
 from collab_joint_force import qos
 from collab_joint_force.conversions import JointMatcher, MessageError, estimate_array, stamp_key
 from collab_joint_force.cdr import decode_joint_state
-from collab_joint_force.core.observer.collision import CollisionDetector, CollisionResult
+from collab_joint_force.core.observer.collision import CollisionResult
 from collab_joint_force.core.observer.contact import ContactParams
-
-#: per-joint fields of the ``collision`` message, in order
-COLLISION_FIELDS = ('active', 'residual', 'threshold', 'expected')
-
-
-def collision_names(joints: Any) -> list:
-    """The ``collision`` message's names for ``joints``."""
-    return [f'{j}/{f}' for j in joints for f in COLLISION_FIELDS]
-
-
-def collision_values(res: CollisionResult, threshold: np.ndarray) -> list:
-    """The ``collision`` message's values, joint-major in :data:`COLLISION_FIELDS` order."""
-    return np.column_stack((res.active.astype(float), res.residual, threshold,
-                            res.expected)).ravel().tolist()
+from collab_joint_force.core.observer.cycle import ObserverCycle
+from collab_joint_force.schemas.observer import collision_names, collision_values, thresholds
 
 
 class NodeCollision:
-    """The collision part of the observer ``node`` (publisher, subscription, state)."""
+    """The collision part of the observer ``node`` (publisher, subscription, message state);
+    the detector is the ``cycle``'s, ``params`` its contact parameters (the thresholds)."""
 
-    def __init__(self, node: Any, joints: Any, params: ContactParams, timeout: float,
-                 drift_rate: float, raw: bool) -> None:
+    def __init__(self, node: Any, joints: Any, cycle: ObserverCycle, params: ContactParams,
+                 raw: bool) -> None:
         self.node = node
-        self.core = CollisionDetector(len(joints), params, timeout, drift_rate)
+        self.cycle = cycle
+        self.core = cycle.collision
         self.matcher = JointMatcher(list(joints))
-        self._thr = self._threshold(params)
+        self._thr = thresholds(params, self.core.n)
         self._msg = JointState()
         self._msg.name = collision_names(joints)
         self._last: CollisionResult | None = None
@@ -61,14 +54,10 @@ class NodeCollision:
         node.create_subscription(JointState, 'expected_torque', self._on_expected,
                                  qos.CONTROL_SUB, raw=raw)
 
-    def _threshold(self, params: ContactParams) -> np.ndarray:
-        return np.broadcast_to(np.asarray(params.threshold, dtype=float),
-                               (self.core.n,)).copy()
-
     def reconfigure(self, params: ContactParams, timeout: float, drift_rate: float) -> None:
         """New detector parameters (validated by the node), the state kept."""
         self.core.set_params(params, timeout, drift_rate)
-        self._thr = self._threshold(params)
+        self._thr = thresholds(params, self.core.n)
 
     def _on_expected(self, msg: Any) -> None:
         try:
@@ -79,11 +68,10 @@ class NodeCollision:
             self.rejected += 1
             self.last_reason = f'expected_torque: {exc}'
             return
-        self.core.expect(stamp_key(msg.header.stamp) * 1e-9, e)
+        self.cycle.expect(stamp_key(msg.header.stamp) * 1e-9, e)
 
-    def update(self, t: float, stamp: Any, r: np.ndarray) -> None:
-        """The estimate ``r`` of the joint state stamped ``stamp`` (``t`` [s])."""
-        res = self.core.update(t, r)
+    def show(self, stamp: Any, res: CollisionResult) -> None:
+        """The cycle's result for the estimate of the joint state stamped ``stamp``."""
         self._had_expectation |= not res.stale
         self._last = res
         m = self._msg.header.stamp

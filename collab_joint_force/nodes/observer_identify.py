@@ -1,71 +1,52 @@
 """The observer node's payload identification: ``~/identify``, continuous mode, diagnostics.
 
-The math is :mod:`collab_joint_force.core.observer.payload` (RLS on the observer's own regressor).
-This
-module only wires it to the node: every accepted joint state goes to the identifier with the
-contact flag; ``~/identify`` (std_srvs/Trigger) identifies from the last ``identify_window``
-seconds and applies ``load_mass``, ``friction_coulomb`` and ``friction_viscous`` through the
-node's own parameters (``set_parameters_atomically``: the schema's checks, the observer's
-bumpless swap, a ``/parameter_events`` message a bag records, ``ros2 param get`` shows it);
-``identify_continuous`` applies the continuous estimate the same way every
-:data:`CONTINUOUS_PERIOD` seconds of stamps while it moves.
+The math is :mod:`collab_joint_force.core.observer.payload` (RLS on the observer's own
+regressor), run on every accepted joint state with the contact flag by the node's
+:class:`~collab_joint_force.core.observer.cycle.ObserverCycle` (which also keeps the free-motion
+noise floor). This module only wires it to the node: ``~/identify`` (std_srvs/Trigger)
+identifies from the last ``identify_window`` seconds and applies ``load_mass``,
+``friction_coulomb`` and ``friction_viscous`` through the node's own parameters
+(``set_parameters_atomically``: the schema's checks, the observer's bumpless swap, a
+``/parameter_events`` message a bag records, ``ros2 param get`` shows it);
+``identify_continuous`` applies the continuous estimate the cycle proposes (at most every
+``cycle.CONTINUOUS_PERIOD`` seconds of stamps) the same way.
 """
 
 from __future__ import annotations
 
-from collections import deque
-import math
-from typing import Any, Deque, Dict, Optional, Tuple
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 from rclpy.parameter import Parameter
 
-from collab_joint_force.core.dynamics import RigidBodyModel
+from collab_joint_force.core.observer.cycle import ObserverCycle
 from collab_joint_force.core.observer.identification import Identification
 from collab_joint_force.core.observer.limits import proposed_threshold
 from collab_joint_force.core.observer.payload import PayloadIdentifier
 from collab_joint_force.params import Config
-from collab_joint_force.schemas.observer import identify_params, monitor_params
+from collab_joint_force.schemas.observer import (IDENTIFIED as NAMES, identified_values,
+                                                 identify_params, identify_unavailable,
+                                                 monitor_params)
 
-#: the identified parameters, in the identifier's order (shared friction)
-NAMES = ('load_mass', 'friction_coulomb', 'friction_viscous')
-#: the continuous mode applies its estimate at most this often [s of stamps]
-CONTINUOUS_PERIOD = 0.5
 #: an identification must leave at most this fraction of the threshold as rms residual
 MAX_RMS_OF_THRESHOLD = 0.5
-#: the free-motion noise floor: peak |estimate| without a flag over this many 1 s buckets
-FLOOR_BUCKETS = 60
 IDENTIFY_KEYS = {'identify_window', 'identify_min_time', 'identify_min_range',
                  'identify_time_constant', 'model_error_hold'}
 
 
-def theta_of(cfg: Config) -> np.ndarray:
-    """The identified parameters' current values."""
-    return np.array([float(cfg[n]) for n in NAMES])
-
-
 class NodeIdentifier:
-    """Identification side of the observer node (``node``: the ObserverNode)."""
+    """Identification side of the observer node (``node``: the ObserverNode, ``cycle`` its
+    per-sample cycle: the identifier is ``cycle.identifier``, None when unavailable)."""
 
-    def __init__(self, node: Any, model: RigidBodyModel, cfg: Config) -> None:
+    def __init__(self, node: Any, cycle: ObserverCycle, cfg: Config) -> None:
         self.node = node
-        self.core: Optional[PayloadIdentifier] = None
-        self.unavailable = ''
-        if cfg['model'] != 'single_joint':
-            self.unavailable = ('identification in the node needs model single_joint (the '
-                                f"core also fits two_link), got {cfg['model']}")
-        else:
-            self.core = PayloadIdentifier(model, theta_of(cfg), [cfg['Ka']], [cfg['Kb']],
-                                          cfg['friction_v_eps'], cfg['max_gap'],
-                                          identify_params(cfg), monitor_params(cfg))
-            self.core.set_continuous(cfg['identify_continuous'])
+        self.core: Optional[PayloadIdentifier] = cycle.identifier
+        self.floor = cycle.floor
+        self.unavailable = identify_unavailable(cfg)
         self.last: Optional[Identification] = None
         self.applied = 0
         self.continuous_applied = 0
         self._from_continuous = False
-        self._next_apply = -math.inf
-        self._floor: Deque[float] = deque(maxlen=FLOOR_BUCKETS)   # per-second peaks
-        self._bucket_end = -math.inf
 
     # ------------------------------------------------------------------ parameters
     def reconfigure(self, cfg: Config, changed: Dict[str, Any]) -> None:
@@ -74,7 +55,7 @@ class NodeIdentifier:
         if c is None:
             return
         if set(changed) & set(NAMES):
-            c.set_theta(theta_of(cfg), restart=not self._from_continuous)
+            c.set_theta(identified_values(cfg), restart=not self._from_continuous)
         if set(changed) & {'Ka', 'Kb'}:
             # every row stays a valid equation y = Phi theta: both sides went through the
             # same filter; only the rows' scale changes with the gains
@@ -93,25 +74,10 @@ class NodeIdentifier:
             c.set_continuous(cfg['identify_continuous'])
 
     # ------------------------------------------------------------------ samples
-    def step(self, stamp: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
-             flagged: bool, r: np.ndarray) -> None:
-        """One accepted joint state, the observer's flag and estimate after it."""
-        if not flagged:
-            peak = float(np.max(np.abs(r)))
-            if stamp >= self._bucket_end or not self._floor:
-                self._floor.append(peak)
-                self._bucket_end = stamp + 1.0
-            elif peak > self._floor[-1]:
-                self._floor[-1] = peak
-        c = self.core
-        if c is None:
-            return
-        c.step(stamp, q, qd, tau, flagged)
-        if c.continuous and stamp >= self._next_apply:
-            self._next_apply = stamp + CONTINUOUS_PERIOD
-            new = c.proposal()
-            if new is not None and self._apply(new, continuous=True):
-                self.continuous_applied += 1
+    def apply_continuous(self, theta: np.ndarray) -> None:
+        """The cycle's continuous proposal, through the node's parameters."""
+        if self._apply(theta, continuous=True)[0]:
+            self.continuous_applied += 1
 
     def _apply(self, theta: np.ndarray, continuous: bool = False) -> Tuple[bool, str]:
         params = [Parameter(n, value=float(v)) for n, v in zip(NAMES, theta)]
@@ -150,12 +116,12 @@ class NodeIdentifier:
         values: Dict[str, Any] = {n: f'{cfg[n]:.6g}' for n in NAMES}
         values['torque_resolution'] = f"{cfg['torque_resolution']:.4g}"
         values['collision_threshold_min'] = f"{proposed_threshold(cfg['torque_resolution']):.4g}"
-        floor = max(self._floor) if self._floor else math.nan
+        floor = self.floor.peak
         values['free_residual_peak'] = f'{floor:.4g}'    # measured, no flag, last 60 s
         level, message = self._verdict(cfg, values)
         if not level and floor > 0.5 * cfg['collision_threshold']:
             level, message = 1, (f'noise floor: the estimate without a contact reached '
-                                 f'{floor:.3g} Nm in the last {len(self._floor)} s, above half '
+                                 f'{floor:.3g} Nm in the last {len(self.floor)} s, above half '
                                  f"the collision_threshold {cfg['collision_threshold']:g} Nm: "
                                  'false contacts are likely (identify, or raise it)')
         return level, message, values

@@ -8,12 +8,15 @@ Stages (:data:`STAGES`): ``observer`` (:class:`ObserverStage`) and ``controller`
 (:class:`~.controller_stage.ControllerStage`), each the message path of its live node without
 the node: the node's schema, validation and core construction, the same conversions and
 rules, the same output messages. Fed the same messages they give the live outputs to the last
-bit. Stages run in the order given, each seeing the messages of the bag *and* the outputs of
-the stages before it; a topic a stage produces is not fed from the bag: ``--stages observer
-controller`` recomputes ``external_torque`` and ``contact`` and the controller uses those,
-each recomputed estimate taking the place of the live one with the same stamp in the bag
-(:class:`_Retimer`), so that with the live gains the controller sees what the live one saw, in
-the same order, and gives the live commands to the bit.
+bit. The observer stage replays the collision detector too: it reads the bag's
+``expected_torque`` (the live controller's; a controller stage runs after it and cannot feed
+it) and emits ``collision`` as the node publishes it. Stages run in the order given, each
+seeing the messages of the bag *and* the outputs of the stages before it; a topic a stage
+produces is not fed from the bag: ``--stages observer controller`` recomputes
+``external_torque``, ``contact`` and ``collision`` and the controller uses those, each
+recomputed estimate (with what its joint state also gave) taking the place of the live one
+with the same stamp in the bag (:class:`_Retimer`), so that with the live gains the controller
+sees what the live one saw, in the same order, and gives the live commands to the bit.
 
 Parameters: ``NAME`` applies to every stage whose node has it (an error if none has), and
 ``STAGE.NAME`` (``observer.Ka``, ``impedance_controller.M``; ``controller.M`` also works) to
@@ -26,11 +29,10 @@ Stage interface: ``name``, ``inputs`` (topics), ``outputs`` (topic -> (type, off
 (:class:`~.batch.Rows`, outputs carrying the ``origin`` of their input), which must emit what
 ``process`` would. Speed: the bag is read a chunk at a time into columns
 (:func:`~.batch.read_runs`), joint states are decoded and the estimates encoded with numpy
-over runs of one layout (:mod:`.cdr`), and the observer runs as
-:meth:`~collab_joint_force.core.observer.momentum.MomentumObserver.run` (plain floats,
-bit-identical to
-``step``); ``batch=False`` takes the message-by-message path (``Bag.messages``, ``process``),
-which the tests hold the fast one to.
+over runs of one layout (:mod:`.cdr`); the observer itself is
+:class:`~collab_joint_force.core.observer.cycle.ObserverCycle` sample by sample, as live
+(there is no batch recursion of it); ``batch=False`` takes the message-by-message path
+(``Bag.messages``, ``process``), which the tests hold the fast one to.
 """
 
 from __future__ import annotations
@@ -207,6 +209,81 @@ def _sync(writer: BagWriter) -> None:
             os.close(fd)
 
 
+def _topics(bag: Bag, chain: List[Any]) -> Tuple[List[str], List[str]]:
+    """``(wanted, live)``: the bag topics the chain reads from the bag, and those a stage
+    recomputes for a later one while the bag holds the live JointState messages of them
+    (put where the live ones were: :class:`_Retimer`)."""
+    made_by = {t: i for i, st in enumerate(chain) for t in st.outputs}
+    wanted = sorted({t for st in chain for t in st.inputs
+                     if t in bag.topics and t not in made_by})
+    live = sorted({t for i, st in enumerate(chain) for t in st.inputs
+                   if made_by.get(t, i) < i and t in bag.topics
+                   and bag.topics[t].type == 'sensor_msgs/msg/JointState'})
+    return wanted, live
+
+
+def _open(out_dir: str, bag: Bag, chain: List[Any], wanted: List[str],
+          copy_inputs: bool) -> Tuple[BagWriter, Dict[str, int]]:
+    """The output bag and its topic ids: the copied inputs (bag order), then the outputs."""
+    writer = BagWriter(out_dir, fsync=False)     # one fsync at the end, not one per chunk
+    ids: Dict[str, int] = {}
+    if copy_inputs:
+        for t in wanted:
+            info = bag.topics[t]
+            ids[t] = writer.create_topic(t, info.type, info.serialization_format,
+                                         info.offered_qos_profiles, info.type_description_hash)
+    for st in chain:
+        for topic, (type_name, offers) in st.outputs.items():
+            ids.setdefault(topic, writer.create_topic(topic, type_name, 'cdr', offers))
+    return writer, ids
+
+
+@dataclass
+class _Run:
+    """One reprocess run's chain and its fixed choices."""
+
+    chain: List[Any]
+    batch: bool
+    copy_inputs: bool
+    retimer: Optional[_Retimer]
+    retimed: set
+    counts: Counter = field(default_factory=Counter)
+    inputs: int = 0
+
+    def feed(self, rows: Rows, end: bool) -> Rows:
+        """One run of bag rows through the chain -> everything to write, in order."""
+        anchors: List[Tuple[int, int, int]] = []
+        if self.retimer is not None:
+            rows, anchors = self.retimer.split(rows)
+        parts = [rows] if self.copy_inputs else []
+        pending = rows
+        for level, st in enumerate(self.chain):
+            take = [i for i, t in enumerate(pending.topic) if t in st.inputs]
+            out = Rows.empty()
+            if take:
+                sub = pending if len(take) == len(pending) else pending.take(take)
+                run = getattr(st, 'process_rows', None) if self.batch else None
+                out = run(sub) if run is not None else _per_message(st, sub)
+            if level in self.retimed:
+                out = self.retimer.place(out, anchors, end)
+            if len(out):
+                self.counts.update(out.topic)
+                parts.append(out)
+                if level + 1 < len(self.chain):
+                    pending = Rows.concat([pending, out]).by_origin()
+        self.inputs += len(rows)
+        return Rows.concat(parts).by_origin() if len(parts) > 1 else (
+            parts[0] if parts else Rows.empty())
+
+
+def _write(writer: BagWriter, ids: Dict[str, int], done: Rows, batch: bool) -> None:
+    if batch:
+        write_rows(writer, ids, done)
+        return
+    for topic, when, data, pub in zip(done.topic, done.log_time, done.data, done.publish_time):
+        writer.write(ids[topic], when, data, pub)
+
+
 def reprocess(bag_path: str, out_dir: str, params: Optional[Dict[str, Any]] = None,
               stages: Sequence[str] = ('observer',), copy_inputs: bool = True,
               namespace: str = '', batch: bool = True) -> Report:
@@ -223,34 +300,20 @@ def reprocess(bag_path: str, out_dir: str, params: Optional[Dict[str, Any]] = No
     bag = Bag(bag_path)
     chain = [STAGES[s](p, namespace) for s, p in zip(stages, stage_params(params or {},
                                                                           stages))]
+    wanted, live = _topics(bag, chain)
     made_by = {t: i for i, st in enumerate(chain) for t in st.outputs}
-    wanted = sorted({t for st in chain for t in st.inputs
-                     if t in bag.topics and t not in made_by})
-    live = sorted({t for i, st in enumerate(chain) for t in st.inputs
-                   if made_by.get(t, i) < i and t in bag.topics
-                   and bag.topics[t].type == 'sensor_msgs/msg/JointState'})
-    retimer = _Retimer(live) if live else None
-    retimed = {made_by[t] for t in live}
+    run = _Run(chain, batch, copy_inputs, _Retimer(live) if live else None,
+               {made_by[t] for t in live})
     report = Report(out_dir=out_dir)
-    writer = BagWriter(out_dir, fsync=False)     # one fsync at the end, not one per chunk
-    ids: Dict[str, int] = {}
-    if copy_inputs:
-        for t in wanted:
-            info = bag.topics[t]
-            ids[t] = writer.create_topic(t, info.type, info.serialization_format,
-                                         info.offered_qos_profiles, info.type_description_hash)
-    for st in chain:
-        for topic, (type_name, offers) in st.outputs.items():
-            ids.setdefault(topic, writer.create_topic(topic, type_name, 'cdr', offers))
+    writer, ids = _open(out_dir, bag, chain, wanted, copy_inputs)
     first = last = None
-    counts: Counter = Counter()
     runs = read_runs(bag, wanted + live) if batch else _single_runs(bag, wanted + live)
     t0 = time.perf_counter()
     try:
         for rows in itertools.chain(runs, [None]):
             end = rows is None
             if end:
-                if retimer is None or not retimer.held:
+                if run.retimer is None or not run.retimer.held:
                     break
                 rows = Rows.empty()
             elif not len(rows):
@@ -258,39 +321,13 @@ def reprocess(bag_path: str, out_dir: str, params: Optional[Dict[str, Any]] = No
             else:
                 first = rows.log_time[0] if first is None else first
                 last = rows.log_time[-1]
-            anchors: List[Tuple[int, int, int]] = []
-            if retimer is not None:
-                rows, anchors = retimer.split(rows)
-            report.inputs += len(rows)
-            parts = [rows] if copy_inputs else []
-            pending = rows
-            for level, st in enumerate(chain):
-                take = [i for i, t in enumerate(pending.topic) if t in st.inputs]
-                out = Rows.empty()
-                if take:
-                    sub = pending if len(take) == len(pending) else pending.take(take)
-                    run = getattr(st, 'process_rows', None) if batch else None
-                    out = run(sub) if run is not None else _per_message(st, sub)
-                if level in retimed:
-                    out = retimer.place(out, anchors, end)
-                if len(out):
-                    counts.update(out.topic)
-                    parts.append(out)
-                    if level + 1 < len(chain):
-                        pending = Rows.concat([pending, out]).by_origin()
-            done = Rows.concat(parts).by_origin() if len(parts) > 1 else (
-                parts[0] if parts else Rows.empty())
-            if batch:
-                write_rows(writer, ids, done)
-            else:
-                for topic, when, data, pub in zip(done.topic, done.log_time, done.data,
-                                                  done.publish_time):
-                    writer.write(ids[topic], when, data, pub)
+            _write(writer, ids, run.feed(rows, end), batch)
     finally:
         writer.close()
         _sync(writer)
     report.wall_time = time.perf_counter() - t0
-    report.outputs = dict(counts)
+    report.inputs = run.inputs
+    report.outputs = dict(run.counts)
     report.bag_duration = 0.0 if first is None else (last - first) * 1e-9
     report.stages = {st.name: st.summary() for st in chain}
     return report

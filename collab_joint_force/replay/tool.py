@@ -11,10 +11,11 @@
   ``ros2 bag reindex`` / ``mcap recover``; originals are kept as ``*.mcap.orig``.
 * ``reprocess <bag> <out_dir> [--stages observer [controller]] [-p [STAGE.]NAME:=VALUE ...]
   [--params-file F] [--namespace NS] [--no-copy] [--json]``: the offline path
-  (:mod:`.reprocess`): the observer (``external_torque``, ``contact``) and / or the impedance
-  controller (``position_command``, ``impedance_controller/status``) with the given parameters
-  over the bag's joint_states (and desired_force, reference_position; ``--stages controller``
-  alone uses the recorded external_torque and contact), written to a new bag. ``-p Ka:=3000``
+  (:mod:`.reprocess`): the observer (``external_torque``, ``contact``, ``collision``) and / or
+  the impedance controller (``position_command``, ``impedance_controller/status``) with the
+  given parameters over the bag's joint_states and expected_torque (and desired_force,
+  reference_position; ``--stages controller`` alone uses the recorded external_torque,
+  contact and collision), written to a new bag. ``-p Ka:=3000``
   sets a parameter on every stage that has it, ``-p observer.Ka:=3000`` /
   ``-p impedance_controller.M:=1.5`` on one; ``--params-file`` reads a ROS params file's
   ``observer:`` and ``impedance_controller:`` sections (and ``/**`` for both; names a node

@@ -11,12 +11,12 @@ table here. Each parameter the core reads takes its default from the core's data
 
 from __future__ import annotations
 
-from typing import List, Optional
+from typing import List, Optional, Sequence
 
 import numpy as np
 
-from collab_joint_force.core.observer.collision import (CollisionDetector, DEFAULT_DRIFT,
-                                                        DEFAULT_TIMEOUT)
+from collab_joint_force.core.observer.collision import (CollisionDetector, CollisionResult,
+                                                        DEFAULT_DRIFT, DEFAULT_TIMEOUT)
 from collab_joint_force.core.observer.contact import check_contact_params, ContactParams
 from collab_joint_force.core.dynamics import RigidBodyModel, SingleJoint, TwoLinkPlanar
 from collab_joint_force.core.observer.identification import check_identify_params, IdentifyParams
@@ -174,6 +174,26 @@ def build_cycle(cfg: Config, identify: bool = False) -> ObserverCycle:
                                   cfg['collision_drift_rate'])
     return ObserverCycle(observer, collision, payload_identifier(cfg, model) if identify
                          else None)
+
+
+#: per-joint fields of the observer's ``collision`` message (a named JointState), in order
+COLLISION_FIELDS = ('active', 'residual', 'threshold', 'expected')
+
+
+def collision_names(joints: Sequence[str]) -> List[str]:
+    """The ``collision`` message's names for ``joints``: ``<joint>/<field>``."""
+    return [f'{j}/{f}' for j in joints for f in COLLISION_FIELDS]
+
+
+def collision_values(res: CollisionResult, threshold: np.ndarray) -> List[float]:
+    """The ``collision`` message's values, joint-major in :data:`COLLISION_FIELDS` order."""
+    return np.column_stack((res.active.astype(float), res.residual, threshold,
+                            res.expected)).ravel().tolist()
+
+
+def thresholds(params: ContactParams, n: int) -> np.ndarray:
+    """The per-joint collision thresholds the ``collision`` message carries, (n,) [Nm]."""
+    return np.broadcast_to(np.asarray(params.threshold, dtype=float), (n,)).copy()
 
 
 def validate(cfg: Config) -> List[str]:

@@ -4,7 +4,6 @@ beside it on each joint-state sample. Imports ``core.dynamics``, numpy and the s
 * :mod:`.momentum`: the momentum observers (first and second order), ``MomentumObserver``
 * :mod:`.discrete`: their exact discretization and the gain region
 * :mod:`.state`: the observers' state and result records (their state interface)
-* :mod:`.batch`: batch stepping over a whole recording
 * :mod:`.limits`: the bias re-zero's and the sensor resolution's limits
 * :mod:`.contact`: contact detection on the estimate
 * :mod:`.collision`: collision detection: the estimate against what the controller expects

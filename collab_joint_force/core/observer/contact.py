@@ -20,11 +20,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import NamedTuple, Sequence, Tuple, Union
+from typing import NamedTuple, Tuple
 
 import numpy as np
 
-ArrayLike = Union[float, Sequence[float], np.ndarray]
+from collab_joint_force.core.arrays import ArrayLike
+
 _EPS_T = 1e-9  # stamp comparison slack [s] (float stamps from sec + nanosec)
 
 

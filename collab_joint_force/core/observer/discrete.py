@@ -11,21 +11,24 @@ import math
 
 import numpy as np
 
-from .contact import ArrayLike
+from collab_joint_force.core.arrays import ArrayLike
 
 WN_DT_MAX = 1.0        # accuracy limit on wn * dt_nominal (second order)
 K1_DT_MAX = 1.0        # accuracy limit on K1 * dt_nominal (first order)
 ZETA_MIN = 0.5         # below: > 16 % overshoot, the paper claims none
 ZETA_MAX = 20.0        # above: slow pole ~ wn / (2 zeta), the estimate crawls
 _SERIES_W = 1e-3       # |delta dt^2| below which the expm uses its Taylor series
-_CACHE_SIZE = 16
+#: transitions :meth:`MomentumObserver.transition` keeps, one per dt (oldest dropped first)
+CACHE_SIZE = 16
 
 
-def _arr(x: ArrayLike, n: int) -> np.ndarray:
+def per_joint(x: ArrayLike, n: int) -> np.ndarray:
+    """``x`` (a scalar or n values) as a fresh (n,) float array."""
     return np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy()
 
 
-def _fmt(x: ArrayLike) -> str:
+def format_values(x: ArrayLike) -> str:
+    """``x`` for a message: one number when all values are equal, else the array."""
     a = np.atleast_1d(np.asarray(x, dtype=float))
     return f'{a[0]:g}' if a.size == 1 or np.all(a == a[0]) else np.array2string(a)
 
@@ -46,27 +49,28 @@ def check_gains(Ka: ArrayLike, Kb: ArrayLike, K1: ArrayLike, order: int = 2,
     for name, val in (('Ka', Ka), ('Kb', Kb), ('K1', K1)):
         a = np.asarray(val, dtype=float)
         if not np.all(np.isfinite(a)):
-            reasons.append(f'{name} must be finite, got {_fmt(a)}')
+            reasons.append(f'{name} must be finite, got {format_values(a)}')
         elif np.any(a <= 0.0):
-            reasons.append(f'{name} must be > 0, got {_fmt(a)}')
+            reasons.append(f'{name} must be > 0, got {format_values(a)}')
     if reasons:
         return reasons
     if order == 1:
         k1 = np.asarray(K1, dtype=float)
         if np.any(k1 * dt > K1_DT_MAX):
-            reasons.append(f'K1 * dt = {_fmt(k1 * dt)} exceeds the accuracy limit {K1_DT_MAX:g}'
-                           f' (K1 <= {K1_DT_MAX / dt:g} 1/s at dt {dt:g} s)')
+            reasons.append(f'K1 * dt = {format_values(k1 * dt)} exceeds the accuracy limit '
+                           f'{K1_DT_MAX:g} (K1 <= {K1_DT_MAX / dt:g} 1/s at dt {dt:g} s)')
         return reasons
     ka = np.asarray(Ka, dtype=float)
     wn = np.sqrt(ka)
     if np.any(wn * dt > WN_DT_MAX):
-        reasons.append(f'wn * dt = sqrt(Ka) * dt = {_fmt(wn * dt)} exceeds the accuracy limit '
-                       f'{WN_DT_MAX:g} (Ka <= {(WN_DT_MAX / dt) ** 2:g} at dt {dt:g} s)')
+        reasons.append(f'wn * dt = sqrt(Ka) * dt = {format_values(wn * dt)} exceeds the '
+                       f'accuracy limit {WN_DT_MAX:g} (Ka <= {(WN_DT_MAX / dt) ** 2:g} at dt '
+                       f'{dt:g} s)')
     zeta = np.asarray(Kb, dtype=float) * wn / 2.0
     if np.any(zeta < ZETA_MIN) or np.any(zeta > ZETA_MAX):
-        reasons.append(f'damping zeta = Kb sqrt(Ka) / 2 = {_fmt(zeta)} is outside '
-                       f'[{ZETA_MIN:g}, {ZETA_MAX:g}] (Kb in [{_fmt(2 * ZETA_MIN / wn)}, '
-                       f'{_fmt(2 * ZETA_MAX / wn)}] s for Ka = {_fmt(ka)})')
+        reasons.append(f'damping zeta = Kb sqrt(Ka) / 2 = {format_values(zeta)} is outside '
+                       f'[{ZETA_MIN:g}, {ZETA_MAX:g}] (Kb in [{format_values(2 * ZETA_MIN / wn)}, '
+                       f'{format_values(2 * ZETA_MAX / wn)}] s for Ka = {format_values(ka)})')
     return reasons
 
 

@@ -66,10 +66,11 @@ from typing import Optional
 
 import numpy as np
 
-from .contact import ArrayLike, ContactDetector, ContactParams, check_contact_params
+from collab_joint_force.core.arrays import ArrayLike
+from .contact import ContactDetector, ContactParams, check_contact_params
 from collab_joint_force.core.dynamics import RigidBodyModel
-from .batch import BatchResult, run_batch
-from .discrete import (_CACHE_SIZE, _arr, _fmt, check_gains, K1_DT_MAX,  # noqa: F401
+from .discrete import (CACHE_SIZE, check_gains, format_values, K1_DT_MAX,  # noqa: F401
+                       per_joint,
                        second_order_transition, second_order_transition_scalar, WN_DT_MAX,
                        ZETA_MAX, ZETA_MIN)
 from .state import ObserverResult, ObserverState, STATUSES  # noqa: F401
@@ -114,10 +115,10 @@ def _param_reasons(p: ObserverParams) -> list[str]:
     for name in ('friction_fc', 'friction_fv'):
         v = np.asarray(getattr(p, name), dtype=float)
         if not np.all(np.isfinite(v)) or np.any(v < 0.0):
-            reasons.append(f'{name} must be finite and >= 0, got {_fmt(v)}')
+            reasons.append(f'{name} must be finite and >= 0, got {format_values(v)}')
     v = np.asarray(p.friction_v_eps, dtype=float)
     if not np.all(np.isfinite(v)) or np.any(v <= 0.0):
-        reasons.append(f'friction_v_eps must be finite and > 0 rad/s, got {_fmt(v)}')
+        reasons.append(f'friction_v_eps must be finite and > 0 rad/s, got {format_values(v)}')
     tb = float(p.bias_time_constant)
     if not (math.isfinite(tb) and tb >= 0.0):
         reasons.append(f'bias_time_constant must be finite and >= 0 s (0 = off), got {tb}')
@@ -128,10 +129,11 @@ class MomentumObserver:
     """Estimator with an explicit step, ``step(stamp, q, qd, tau) -> ObserverResult``.
 
     The stamps drive everything (dt = stamp - last accepted stamp); no clock is read.
-    State interface (:mod:`.observer_state`): :meth:`state` and :attr:`last` export all that
-    one step hands the next, :meth:`load_state` puts it back; :meth:`run` (the batch path)
-    goes through them. The derived configuration the batch path needs is read-only:
-    :attr:`kb`, :attr:`uniform_gains`, :attr:`friction_on`, :meth:`transition`.
+    State interface (:mod:`.state`): :meth:`state` and :attr:`last` export all that one step
+    hands the next, :meth:`load_state` puts it back. Read-only derived configuration:
+    :attr:`kb`, :attr:`uniform_gains`, :attr:`friction_on`, :meth:`transition`. A whole
+    recording is ``step`` in a loop (the offline paths run it through
+    :class:`~.cycle.ObserverCycle`); there is no second, batch recursion.
     """
 
     def __init__(self, model: RigidBodyModel, params: ObserverParams = ObserverParams(),
@@ -149,9 +151,9 @@ class MomentumObserver:
     def _load(self, params: ObserverParams) -> None:
         n = self.n
         self.params = params
-        self._fc = _arr(params.friction_fc, n)
-        self._fv = _arr(params.friction_fv, n)
-        self._veps = _arr(params.friction_v_eps, n)
+        self._fc = per_joint(params.friction_fc, n)
+        self._fv = per_joint(params.friction_fv, n)
+        self._veps = per_joint(params.friction_v_eps, n)
         self._friction = bool(np.any(self._fc > 0.0) or np.any(self._fv > 0.0))
         self._left = params.torque_average == 'left'
         self._set_gain_arrays(params)
@@ -187,8 +189,8 @@ class MomentumObserver:
     # ------------------------------------------------------------------ configuration
     def _set_gain_arrays(self, p: ObserverParams) -> None:
         self._order = int(p.order)
-        self._ka, self._kb, self._k1 = (_arr(p.Ka, self.n), _arr(p.Kb, self.n),
-                                        _arr(p.K1, self.n))
+        self._ka, self._kb, self._k1 = (per_joint(p.Ka, self.n), per_joint(p.Kb, self.n),
+                                        per_joint(p.K1, self.n))
         gains = self._ka, self._kb, self._k1
         self._uniform = all(bool(np.all(g == g[0])) for g in gains)  # scalar transition
         self._cache: dict = {}
@@ -300,7 +302,7 @@ class MomentumObserver:
                 phi = second_order_transition_scalar(float(self._ka[0]), float(self._kb[0]), dt)
             else:
                 phi = second_order_transition(self._ka, self._kb, dt)
-            if len(self._cache) >= _CACHE_SIZE:
+            if len(self._cache) >= CACHE_SIZE:
                 del self._cache[next(iter(self._cache))]
             self._cache[dt] = phi
         return phi
@@ -327,33 +329,6 @@ class MomentumObserver:
             u = u - self.friction(qd)
         if np.isfinite(np.concatenate((p, u))).all():
             self.model, self._p, self._u = m, p, u
-
-    def run(self, stamps: ArrayLike, q: ArrayLike, qd: ArrayLike,
-            tau: ArrayLike) -> BatchResult:
-        """``step`` over N samples at once (stamps (N,), q, qd, tau (N, n)), as arrays.
-
-        Sample for sample the same results as N ``step`` calls, bit for bit, statuses
-        included (codes into ``STATUSES``), and the same state afterwards (``last``, ``state``,
-        contact flags); about 30x faster (plain floats per joint, see :mod:`.observer_batch`).
-        """
-        if self._next_model is None:
-            return self._run_batch(stamps, q, qd, tau)
-        t = np.asarray(stamps, dtype=float).reshape(-1)
-        if not len(t):
-            return self._run_batch(t, q, qd, tau)
-        qa, qda, ta = (np.asarray(x, dtype=float).reshape(len(t), self.n) for x in (q, qd, tau))
-        first = self.step(t[0], qa[0], qda[0], ta[0])   # a pending model swaps in here
-        rest = self._run_batch(t[1:], qa[1:], qda[1:], ta[1:])
-        head = (np.array([first.stamp]), first.r[None], first.contact[None],
-                first.onset[None], np.array([STATUSES.index(first.status)], dtype=np.uint8),
-                np.array([first.dt]))
-        return BatchResult(*(np.concatenate((h, x)) for h, x in zip(head, rest)))
-
-    def _run_batch(self, stamps: ArrayLike, q: ArrayLike, qd: ArrayLike,
-                   tau: ArrayLike) -> BatchResult:
-        res, state, last = run_batch(self, stamps, q, qd, tau)
-        self.load_state(state, last)
-        return res
 
     def step(self, stamp: float, q: ArrayLike, qd: ArrayLike,
              tau: ArrayLike) -> ObserverResult:

@@ -1,11 +1,10 @@
-"""What a :class:`~.observer.MomentumObserver` carries from one sample to the next.
+"""What a :class:`~.momentum.MomentumObserver` carries from one sample to the next.
 
 The observer's explicit state interface: ``obs.state()`` exports an :class:`ObserverState`
 (copies), ``obs.last`` the last :class:`ObserverResult`, and ``obs.load_state(state, last)``
-puts both back, so that the next ``step`` continues exactly as it would have. The offline
-batch path (:mod:`.observer_batch`) reads a run's starting point through ``state()`` and
-leaves the observer where N ``step`` calls would through ``load_state``; nothing else of the
-observer's is written from outside. Configuration (gains, friction, bias, contact thresholds)
+puts both back, so that the next ``step`` continues exactly as it would have (a checkpoint,
+or a second observer continuing the first); nothing else of the observer's is written from
+outside. Configuration (gains, friction, bias, contact thresholds)
 is not state: it comes from the observer's parameters.
 """
 
@@ -15,9 +14,8 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
-#: The statuses of a step, in the order of their batch codes (accepted: code < HELD).
+#: The statuses a step reports (:attr:`ObserverResult.status`).
 STATUSES = ('init', 'ok', 'reset', 'held', 'rejected')
-INIT, OK, RESET, HELD, REJECTED = range(5)
 
 
 class ObserverResult(NamedTuple):
