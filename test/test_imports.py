@@ -170,11 +170,11 @@ def _show(graph: Dict[str, Dict[str, int]], cycle: List[str]) -> str:
 def test_the_walk_sees_the_package() -> None:
     """The walk finds the modules and the kinds of import the other tests rely on."""
     graph = _graph()
-    assert {'core.observer.momentum', 'core.observer.batch', 'replay.reprocess',
+    assert {'core.observer.momentum', 'core.observer.discrete', 'replay.reprocess',
             'nodes.observer'} <= set(graph)
-    assert 'core.observer.batch' in graph['core.observer.momentum']   # module level, relative
+    assert 'core.observer.discrete' in graph['core.observer.momentum']  # module level, relative
     assert 'cdr' in graph['replay.observer_stage']                    # absolute
-    assert 'core.observer.momentum' in graph['replay.observer_stage']  # inside a function
+    assert 'conversions' in graph['replay.observer_stage']            # inside a function
     assert 'replay.batch' in graph['replay.observer_stage']            # ``from .batch import``
     assert _cycles({'a': {'b': 1}, 'b': {'c': 2}, 'c': {'a': 3}, 'd': {'a': 4}}) == \
         [['a', 'b', 'c', 'a']]

@@ -2,7 +2,7 @@
 
 * :mod:`.batch`: runs of messages as columns
 * :mod:`.reprocess`: the offline path over a bag
-* :mod:`.stage_base`: what the stages share
+* :mod:`.stage_base`: what the stages share: the stage interface, the emitted messages
 * :mod:`.observer_stage`: its observer stage
 * :mod:`.controller_stage`: its controller stage
 * :mod:`.tool`: ``bag info|recover|reprocess`` (``bag score``: ``bag_command.py``)

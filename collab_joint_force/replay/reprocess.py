@@ -23,11 +23,11 @@ Parameters: ``NAME`` applies to every stage whose node has it (an error if none 
 that stage only; a prefix naming a stage that is not run is ignored, so one set of
 parameters serves several runs.
 
-Stage interface: ``name``, ``inputs`` (topics), ``outputs`` (topic -> (type, offered QoS)),
-``process(topic, log_time, data) -> [(topic, log_time, data), ...]`` for one message, and
-``summary()``; optionally ``process_rows(rows) -> rows`` for a run of messages at once
-(:class:`~.batch.Rows`, outputs carrying the ``origin`` of their input), which must emit what
-``process`` would. Speed: the bag is read a chunk at a time into columns
+Stage interface (:class:`~.stage_base.Stage`): ``name``, ``inputs`` (topics), ``outputs``
+(topic -> (type, offered QoS)), ``process(topic, log_time, data) -> [(topic, log_time, data),
+...]`` for one message, and ``summary()``; optionally ``process_rows(rows) -> rows`` for a run
+of messages at once (:class:`~.batch.Rows`, outputs carrying the ``origin`` of their input),
+which must emit what ``process`` would. Speed: the bag is read a chunk at a time into columns
 (:func:`~.batch.read_runs`), joint states are decoded and the estimates encoded with numpy
 over runs of one layout (:mod:`.cdr`); the observer itself is
 :class:`~collab_joint_force.core.observer.cycle.ObserverCycle` sample by sample, as live
@@ -50,6 +50,7 @@ from collab_joint_force.cdr import decode_joint_state
 from .batch import read_runs, Rows, write_rows
 from .controller_stage import ControllerStage
 from .observer_stage import ObserverStage
+from .stage_base import Stage
 from collab_joint_force.bag.storage import Bag, BagWriter
 
 #: Stage name -> class(params, namespace), with ``schema()`` and ``node`` (its node's name).
@@ -98,7 +99,7 @@ class Report:
         return self.bag_duration / self.wall_time if self.wall_time > 0 else float('inf')
 
 
-def _per_message(stage: Any, rows: Rows) -> Rows:
+def _per_message(stage: Stage, rows: Rows) -> Rows:
     """``process`` over every row: the reference path, and stages without ``process_rows``."""
     out = Rows.empty()
     for topic, when, data, origin in zip(rows.topic, rows.log_time, rows.data, rows.origin):
@@ -209,7 +210,7 @@ def _sync(writer: BagWriter) -> None:
             os.close(fd)
 
 
-def _topics(bag: Bag, chain: List[Any]) -> Tuple[List[str], List[str]]:
+def _topics(bag: Bag, chain: List[Stage]) -> Tuple[List[str], List[str]]:
     """``(wanted, live)``: the bag topics the chain reads from the bag, and those a stage
     recomputes for a later one while the bag holds the live JointState messages of them
     (put where the live ones were: :class:`_Retimer`)."""
@@ -222,7 +223,7 @@ def _topics(bag: Bag, chain: List[Any]) -> Tuple[List[str], List[str]]:
     return wanted, live
 
 
-def _open(out_dir: str, bag: Bag, chain: List[Any], wanted: List[str],
+def _open(out_dir: str, bag: Bag, chain: List[Stage], wanted: List[str],
           copy_inputs: bool) -> Tuple[BagWriter, Dict[str, int]]:
     """The output bag and its topic ids: the copied inputs (bag order), then the outputs."""
     writer = BagWriter(out_dir, fsync=False)     # one fsync at the end, not one per chunk
@@ -242,7 +243,7 @@ def _open(out_dir: str, bag: Bag, chain: List[Any], wanted: List[str],
 class _Run:
     """One reprocess run's chain and its fixed choices."""
 
-    chain: List[Any]
+    chain: List[Stage]
     batch: bool
     copy_inputs: bool
     retimer: Optional[_Retimer]
