@@ -85,3 +85,59 @@ def test_drive_bridge_latches_its_resolution(context: Any, executor: Any, source
             bridge.destroy_node()
         sim.close()
         net.disconnect()
+
+
+def _observer_with_bridge(context: Any, executor: Any, threshold: float) -> Any:
+    from collab_joint_force.nodes.observer import ObserverNode
+    from collab_joint_force.nodes.sim_bridge import SimBridge
+    observer = ObserverNode(context=context, parameter_overrides=ros_params(
+        {'collision_threshold': threshold}))
+    executor.add_node(observer)
+    bridge = SimBridge(context=context, parameter_overrides=ros_params({'mode': 'lockstep'}))
+    executor.add_node(bridge)
+    stated = bridge.get_parameter('torque_resolution').value
+    assert spin_until(executor, lambda: observer.resolution.received > 0, 5.0), \
+        "the observer never got the bridge's torque_resolution"
+    return observer, stated
+
+
+def test_observer_refuses_a_threshold_finer_than_the_bridge_states(context: Any,
+                                                                   executor: Any) -> None:
+    """A plain start (torque_resolution parameter 0): a runtime set below 2 x the bridge's
+    resolution is refused with both numbers; the default threshold is left as it is."""
+    from rclpy.parameter import Parameter
+    observer, stated = _observer_with_bridge(context, executor, 0.2)
+    assert observer.resolution.value == pytest.approx(stated) and stated > 0.01
+    res = observer.set_parameters([Parameter('collision_threshold', value=0.01)])[0]
+    assert not res.successful
+    assert 'collision_threshold 0.01 Nm' in res.reason and f'{stated:.4g} Nm' in res.reason, \
+        res.reason
+    assert "the bridge's" in res.reason, res.reason
+    assert observer.get_parameter('collision_threshold').value == 0.2
+    ok = observer.set_parameters([Parameter('collision_threshold', value=2.0 * stated)])[0]
+    assert ok.successful, ok.reason
+    assert observer.resolution.raised == 0
+
+
+def test_observer_raises_a_too_fine_startup_threshold_when_the_bridge_speaks(
+        context: Any, executor: Any) -> None:
+    """``-p collision_threshold:=0.01`` at start-up, before any bridge: accepted then (nothing
+    is known), raised to 2 x the resolution once the bridge states it, through the
+    parameters, so the detector never runs on a threshold quantization alone would cross."""
+    observer, stated = _observer_with_bridge(context, executor, 0.01)
+    assert spin_until(executor, lambda: observer.resolution.raised == 1, 2.0)
+    value = observer.get_parameter('collision_threshold').value
+    assert value == pytest.approx(2.0 * stated)
+    assert observer.params.values['collision_threshold'] == pytest.approx(2.0 * stated)
+
+
+def test_use_bridge_resolution_false_leaves_the_bridges_value_out(
+        context: Any, executor: Any) -> None:
+    from rclpy.parameter import Parameter
+    observer, stated = _observer_with_bridge(context, executor, 0.2)
+    off = observer.set_parameters([Parameter('use_bridge_resolution', value=False)])[0]
+    assert off.successful, off.reason
+    res = observer.set_parameters([Parameter('collision_threshold', value=0.01)])[0]
+    assert res.successful, res.reason
+    back = observer.set_parameters([Parameter('use_bridge_resolution', value=True)])[0]
+    assert not back.successful and f'{stated:.4g} Nm' in back.reason, back.reason

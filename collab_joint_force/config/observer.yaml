@@ -40,8 +40,10 @@ observer:
     bias_contact_rate: 5.0
     # most the bias re-zero may delay the detection of a bias_contact_rate ramp [s] [0.0001, 1]
     bias_max_delay: 0.015
-    # step of the effort reading, as the bridge states it; collision_threshold must be at least 2 x this (0 = unknown, not checked) [Nm] [0, 100]
+    # step of the effort reading; the bridges also state theirs on the torque_resolution topic, and the larger of the two counts: collision_threshold must be at least 2 x it (0 = take the bridge's) [Nm] [0, 100]
     torque_resolution: 0.0
+    # take the bridge's torque_resolution topic into the resolution check (false: only the torque_resolution parameter counts, to measure what quantization does)
+    use_bridge_resolution: true
     # free motion kept for ~/identify [s] [0.5, 60]
     identify_window: 5.0
     # ~/identify needs this much motion in the window [s] [0.1, 60]

@@ -10,6 +10,7 @@ May import: ``replay/`` and every layer below it (``schemas/``, ``bag/``, ``driv
 * :mod:`.observer`: joint states in, external torque and contact out
 * :mod:`.observer_identify`: the observer's ``~/identify`` and continuous identification
 * :mod:`.observer_collision`: the observer's collision flags (``expected_torque`` in)
+* :mod:`.observer_resolution`: the observer's resolution check (``torque_resolution`` in)
 * :mod:`.impedance_controller`: desired force and estimate in, position command out
 * :mod:`.recorder`: topics into a bag
 * :mod:`.player`: a bag onto topics

@@ -5,7 +5,8 @@ Subscribes ``joint_states`` (sensor_msgs/JointState). Publishes ``external_torqu
 each joint [Nm], the convention franka_ros2 uses), ``contact`` (std_msgs/Bool: any joint in
 contact, on every change and at ``contact_rate``), ``collision`` (the residual against the
 controller's ``expected_torque``, which it subscribes: :mod:`.observer_collision`) and
-``/diagnostics``. Service ``~/identify``
+``/diagnostics``; subscribes the bridge's ``torque_resolution`` for the resolution check
+(:mod:`.observer_resolution`). Service ``~/identify``
 (std_srvs/Trigger): payload and friction identification from the last free motion, applied
 through the parameters (:mod:`.observer_identify`).
 
@@ -38,6 +39,7 @@ from collab_joint_force.core.observer.cycle import ObserverCycle
 from collab_joint_force.core.observer.momentum import MomentumObserver
 from collab_joint_force.nodes.observer_collision import NodeCollision
 from collab_joint_force.nodes.observer_identify import NodeIdentifier
+from collab_joint_force.nodes.observer_resolution import BridgeResolution
 from collab_joint_force.nodes.runtime import diagnostic_array, LOG_WINDOW, Recurring, run, Throttle
 from collab_joint_force.params import Config, NodeParameters
 from collab_joint_force.schemas.observer import (build_cycle, build_model, contact_params,
@@ -53,7 +55,9 @@ class ObserverNode(Node):
             raise ValueError(f'decode must be one of {DECODERS}, got {decode!r}')
         super().__init__(node_name, **node_kwargs)
         self.cyc: Optional[ObserverCycle] = None     # _apply has nothing to apply before it
-        self.params = NodeParameters(self, SCHEMA, validate, self._apply)
+        self.resolution = BridgeResolution()         # the bridge's, in every check
+        self.params = NodeParameters(self, SCHEMA, self.resolution.validator(validate),
+                                     self._apply)
         cfg = self.params.values
         self.cyc = build_cycle(cfg, identify=True)
         self.core: MomentumObserver = self.cyc.observer
@@ -76,6 +80,7 @@ class ObserverNode(Node):
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
                                  qos.CONTROL_SUB, raw=decode == 'cdr')
         self.create_service(Trigger, '~/identify', self.ident.on_identify)
+        self.resolution.subscribe(self)
         self.collision = NodeCollision(self, cfg['joint_names'], self.cyc, contact_params(cfg),
                                        raw=decode == 'cdr')
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -172,7 +177,9 @@ class ObserverNode(Node):
                   'longest_reset_gap_s': f'{self._reset_log.longest:.6f}',
                   'last_stamp': f'{self._last_stamp:.6f}',
                   'last_dt': f'{last.dt:.6f}', 'estimate': list(last.r.round(4)),
-                  'contact': list(last.contact), **c_values, **id_values}
+                  'contact': list(last.contact),
+                  'bridge_torque_resolution': f'{self.resolution.value:.4g}',
+                  **c_values, **id_values}
         self.diag_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(), f'{self.get_name()}: observer',
             'collab_joint_force', level, msg, values))

@@ -67,9 +67,13 @@ SCHEMA = [
           '(the 5 Nm/s ramp of paper eq. 15)', 'Nm/s', 1e-3, 1e4),
     Param('bias_max_delay', 0.015, 'most the bias re-zero may delay the detection of a '
           'bias_contact_rate ramp', 's', 1e-4, 1.0),
-    Param('torque_resolution', 0.0, 'step of the effort reading, as the bridge states it; '
-          'collision_threshold must be at least 2 x this (0 = unknown, not checked)', 'Nm',
+    Param('torque_resolution', 0.0, 'step of the effort reading; the bridges also state '
+          'theirs on the torque_resolution topic, and the larger of the two counts: '
+          "collision_threshold must be at least 2 x it (0 = take the bridge's)", 'Nm',
           0.0, 100.0),
+    Param('use_bridge_resolution', True, "take the bridge's torque_resolution topic into the "
+          'resolution check (false: only the torque_resolution parameter counts, to measure '
+          'what quantization does)'),
     Param('identify_window', _IDENT.window, 'free motion kept for ~/identify', 's', 0.5, 60.0),
     Param('identify_min_time', _IDENT.min_time, '~/identify needs this much motion in the '
           'window', 's', 0.1, 60.0),
@@ -196,8 +200,16 @@ def thresholds(params: ContactParams, n: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(params.threshold, dtype=float), (n,)).copy()
 
 
-def validate(cfg: Config) -> List[str]:
-    """Whole-configuration check: the core's gain region and detector limits."""
+#: where the resolution check's value comes from when the bridge's is the coarser one
+BRIDGE_RESOLUTION = "the bridge's, on its torque_resolution topic"
+
+
+def validate(cfg: Config, bridge_resolution: float = 0.0) -> List[str]:
+    """Whole-configuration check: the core's gain region and detector limits.
+
+    ``bridge_resolution`` [Nm]: the effort's step the bridge states (``torque_resolution``
+    topic; 0 = none yet); the resolution check takes the larger of it and the
+    ``torque_resolution`` parameter."""
     reasons = check_gains(cfg['Ka'], cfg['Kb'], cfg['K1'], cfg['order'], cfg['expected_period'])
     reasons += check_contact_params(contact_params(cfg))
     if cfg['model'] == 'two_link' and len(cfg['joint_names']) != 2:
@@ -209,6 +221,9 @@ def validate(cfg: Config) -> List[str]:
                                 cfg['bias_contact_rate'], cfg['bias_max_delay'],
                                 ObserverDynamics(cfg['order'], cfg['Ka'], cfg['Kb'], cfg['K1'],
                                                  cfg['expected_period']))
-    reasons += resolution_reasons(cfg['collision_threshold'], cfg['torque_resolution'])
+    own = cfg['torque_resolution']
+    reasons += resolution_reasons(cfg['collision_threshold'], max(own, bridge_resolution),
+                                  'torque_resolution' if own >= bridge_resolution
+                                  else BRIDGE_RESOLUTION)
     reasons += check_identify_params(identify_params(cfg))
     return reasons

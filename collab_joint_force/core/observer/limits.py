@@ -120,10 +120,12 @@ def proposed_threshold(resolution: float) -> float:
     return RESOLUTION_MULTIPLE * resolution
 
 
-def resolution_reasons(threshold: float, resolution: float) -> List[str]:
-    """Why ``threshold`` [Nm] is too fine for a sensor of ``resolution`` [Nm] (0 = unknown)."""
+def resolution_reasons(threshold: float, resolution: float,
+                       source: str = 'torque_resolution') -> List[str]:
+    """Why ``threshold`` [Nm] is too fine for a sensor of ``resolution`` [Nm] (0 = unknown);
+    ``source`` says where the resolution comes from."""
     if resolution <= 0.0 or threshold >= proposed_threshold(resolution) * (1.0 - 1e-9):
         return []
     return [f'collision_threshold {threshold:g} Nm is below {RESOLUTION_MULTIPLE:g} x the '
-            f'torque resolution {resolution:.4g} Nm (torque_resolution): quantization alone '
+            f'torque resolution {resolution:.4g} Nm ({source}): quantization alone '
             f'would flag contacts; use >= {proposed_threshold(resolution):.4g} Nm']

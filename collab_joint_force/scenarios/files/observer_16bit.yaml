@@ -17,10 +17,12 @@ sensor:
 # The scenario hands the observer the bridge's torque_resolution (scenarios/spec.py), so the
 # controller scenarios' 0.08 Nm is refused here: "collision_threshold 0.08 Nm is below 2 x the
 # torque resolution 0.9587 Nm (torque_resolution): ...; use >= 1.917 Nm". Ours runs at that
-# proposal; the baseline is main's observer, told nothing of the resolution, at 0.08 Nm.
+# proposal; the baseline is the observer told nothing of the resolution (neither the parameter
+# nor the bridge's torque_resolution topic), at 0.08 Nm.
 variants:
   proposed: {observer: {collision_threshold: 1.9175}}
-  unchecked: {observer: {collision_threshold: 0.08, torque_resolution: 0.0}}
+  unchecked: {observer: {collision_threshold: 0.08, torque_resolution: 0.0,
+                         use_bridge_resolution: false}}
 ours: proposed
 baseline: unchecked
 metrics:
