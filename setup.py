@@ -42,16 +42,16 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'sim_bridge = collab_joint_force.nodes.sim_bridge:main',
-            'observer = collab_joint_force.nodes.observer:main',
-            'impedance_controller = collab_joint_force.nodes.impedance_controller:main',
-            'recorder = collab_joint_force.nodes.recorder:main',
-            'player = collab_joint_force.nodes.player:main',
-            'drive_bridge = collab_joint_force.nodes.drive_bridge:main',
+            'sim_bridge = collab_joint_force.console:sim_bridge',
+            'observer = collab_joint_force.console:observer',
+            'impedance_controller = collab_joint_force.console:impedance_controller',
+            'recorder = collab_joint_force.console:recorder',
+            'player = collab_joint_force.console:player',
+            'drive_bridge = collab_joint_force.console:drive_bridge',
             'drive_sim = collab_joint_force.drive.sim_drive:main',
             'bag = collab_joint_force.bag_command:main',
             'demo = collab_joint_force.demo:main',
-            'stack = collab_joint_force.nodes.stack:main',
+            'stack = collab_joint_force.console:stack',
         ],
     },
 )

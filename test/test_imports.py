@@ -44,7 +44,7 @@ LAYERS: Tuple[Tuple[Tuple[str, ...], bool], ...] = (
     (('nodes',), False),                                    # the ROS 2 nodes
     (('scenarios',), False),                                # the demo's runs and scores
     (('sweep', 'bench'), False),                            # the envelope; the benchmarks
-    (('demo', 'bag_command', 'tuning'), False),             # the commands
+    (('demo', 'bag_command', 'tuning', 'console'), False),  # the commands
 )
 LAYER_OF = {unit: i for i, (units, _) in enumerate(LAYERS) for unit in units}
 
