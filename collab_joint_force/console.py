@@ -18,7 +18,11 @@ from typing import Any, Callable
 
 
 def _exit_quietly(signum: int, frame: Any) -> None:
-    """Nothing has started yet: nothing to clean up."""
+    """Nothing has started yet: nothing to clean up. Further signals are ignored: Python puts
+    SIG_DFL back for the signals it handles when it finalizes, and launch's own SIGINT, which
+    follows a terminal's, then killed the process there (exit code -2, no traceback)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
     raise SystemExit(0)
 
 

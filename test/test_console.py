@@ -4,7 +4,9 @@ Each console script of a node (``collab_joint_force.console``) runs as a process
 of ``rclpy`` (inside the node module, before ``main()`` reaches ``runtime.run``) sends the
 signal to the process itself: deterministically the window ``ros2 launch`` hit 1-2 s after a
 start on a loaded machine (README, "Launch files"). Without ``guard_startup`` SIGINT raises
-KeyboardInterrupt inside the import (a traceback, exit code -2) and SIGTERM kills (-15).
+KeyboardInterrupt inside the import (a traceback, exit code -2) and SIGTERM kills (-15); with a
+guard that does not ignore the later signals, the burst kills the process while Python
+finalizes (it puts SIG_DFL back then): -2 or -15, no traceback.
 """
 
 from __future__ import annotations
@@ -25,12 +27,17 @@ import os, signal, sys
 
 
 class Interrupt:
-    """On the first import of rclpy, the signal: the node module is half imported."""
+    """On the first import of rclpy (the node module half imported) a shell sends the signal
+    every 3 ms (a terminal's, then launch's), on into the interpreter's finalization."""
 
     def find_spec(self, name, path=None, target=None):
         if name == 'rclpy':
             sys.meta_path.remove(self)
-            os.kill(os.getpid(), signal.{sig})
+            import subprocess, time
+            burst = 'for i in $(seq 200); do kill -{sig} {{0}} || exit; sleep 0.003; done'
+            subprocess.Popen(['sh', '-c', burst.format(os.getpid())], stdin=subprocess.DEVNULL,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            time.sleep(10.0)
         return None
 
 
@@ -43,7 +50,7 @@ sys.exit(getattr(console, '{node}')())
 @pytest.mark.parametrize('sig', ['SIGINT', 'SIGTERM'])
 def test_signal_during_the_imports_exits_0(sig: str) -> None:
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    procs = {node: subprocess.Popen([sys.executable, '-c', CHILD.format(sig=sig, node=node)],
+    procs = {node: subprocess.Popen([sys.executable, '-c', CHILD.format(sig=sig[3:], node=node)],
                                     env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     text=True, start_new_session=True)
              for node in console.NODE_SCRIPTS}
