@@ -16,13 +16,14 @@
 * ``tuning.py``: the force law's tuning harness (the shipped defaults were chosen with it)
 * ``demo.py``: the ``demo`` command
 * ``bag_command.py``: the ``bag`` command
+* ``console.py``: the node executables' console scripts (a Ctrl-C during start-up exits 0)
 
 The layers, lowest first; a module imports only its own layer or lower ones and no two folders
 import each other (the README's layout section draws them; ``test/test_imports.py`` holds the
 same table and checks every import): ``core/`` (numpy and the standard library only) ->
 ``params``, ``conversions``, ``cdr``, ``qos`` -> ``drive/``, ``bag/`` -> ``schemas/`` ->
 ``replay/`` -> ``nodes/`` -> ``scenarios/`` -> ``sweep/``, ``bench/`` -> ``demo``,
-``bag_command``, ``tuning``. This ``__init__`` holds the name and the version.
+``bag_command``, ``tuning``, ``console``. This ``__init__`` holds the name and the version.
 
 May import: nothing of the package.
 """
