@@ -21,7 +21,10 @@ P = 2_000_000                 # 2 ms
 #: never act), the rules' own stated; q limits narrowed to see the clipping
 PARAMS = dict({p.name: p.default for p in SCHEMA},
               **{'watchdog_timeout': 0.01, 'desired_force_timeout': 2.0, 'fd_max': 20.0,
-                 'q_min': -1.0, 'q_max': 1.0, 'restart_gap': 0.1, 'resume_settle': 0.3})
+                 'q_min': -1.0, 'q_max': 1.0, 'restart_gap': 0.1, 'resume_settle': 0.3,
+                 # the final safety stage's envelope (test_safety.py) wide open: the fake
+                 # core's commands say which inputs reached it, in steps of up to 0.2 rad
+                 'step_max': 1.0, 'v_max': 100.0})
 
 
 class FakeCore:
@@ -49,6 +52,11 @@ class FakeCore:
     def hold(self, reason: str) -> Tuple[np.ndarray, str]:
         self.calls.append(('hold', reason))
         return self.q_out.copy(), 'held'
+
+    def adopt(self, q: np.ndarray, reason: str) -> Tuple[np.ndarray, str]:
+        self.calls.append(('adopt', reason))
+        self.q_out = q.copy()
+        return self.q_out.copy(), 'adopted'
 
     def steps(self) -> List[Tuple[Any, ...]]:
         return [c for c in self.calls if c[0] == 'step']

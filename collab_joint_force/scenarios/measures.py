@@ -54,6 +54,13 @@ collision_detect_ms latency [ms] from the disturbance ``onset`` [s] the scenario
                     the first collision flag (rising edge) at or after it  onset
 false_collisions    collision events (rising edges of the flag) in ``windows`` (default all):
                     every scenario where no collision is intended          windows
+above_force_max_s   time [s] the contact force ``F`` spent above ``force_max`` (default: the
+                    controller's) in ``windows`` (default all); issue 24     force_max, windows
+held_above_max_s    of that time, the time with the command not yielding (``side dq_cmd >=
+                    0``: not moving away from the load), from ``grace`` (0.06 s: the
+                    observer's lag, 2 / 44.7 s, and 10 ms) into each stretch above [s]
+                                                                          force_max, side,
+                                                                          grace, windows
 collision_residual_ the detector's input at its peak, ``max z`` over ``windows`` (default all),
 peak                the detector replayed on the estimate and the controller's expectation
                     (:func:`~collab_joint_force.core.observer.collision.replay`, the scenario's
@@ -94,6 +101,8 @@ METRIC_TYPES: Dict[str, tuple] = {
     'retreat': ('at', 'side', 'window'), 'cmd_step': ('window',),
     'collision_detect_ms': ('onset',), 'false_collisions': ('windows',),
     'collision_residual_peak': ('windows',),
+    'above_force_max_s': ('force_max', 'windows'),
+    'held_above_max_s': ('force_max', 'side', 'grace', 'windows'),
 }
 #: types that need the collision flag (and the expectation) of the run
 NEEDS_COLLISION = ('collision_detect_ms', 'false_collisions', 'collision_residual_peak')
@@ -223,6 +232,8 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
         return float(np.max(steps)) if len(steps) else math.nan
     if mtype in ('reaction_s', 'reactions', 'force_below_s', 'retreat'):
         return _reaction_metric(s, mtype, p)
+    if mtype in ('above_force_max_s', 'held_above_max_s'):
+        return _above_force_max(s, mtype, p)
     thr = float(p.get('threshold', threshold))
     tau = s.tau_true
     if mtype == 'overshoot_ratio':
@@ -262,6 +273,28 @@ def _collision_metric(s: Series, mtype: str, p: Mapping[str, Any], threshold: fl
     _, z = replay(s.t, s.est, s.expected, ContactParams(threshold=threshold))
     sel = cm.masks(s.t, _windows(p)) & np.isfinite(z)
     return float(np.max(z[sel])) if np.any(sel) else math.nan
+
+
+def _above_force_max(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
+    """``above_force_max_s``, ``held_above_max_s`` (module docstring): sample-and-hold sums
+    over the samples' periods."""
+    f_max = float(p.get('force_max', 25.0))
+    dt = np.diff(s.t, append=s.t[-1])
+    above = np.nan_to_num(s.force, nan=0.0) > f_max
+    sel = cm.masks(s.t, _windows(p))
+    if mtype == 'above_force_max_s':
+        return float(np.sum(dt[above & sel]))
+    # the command of sample i acts until i + 1: yielding when it moved away from the load
+    step = float(p.get('side', 1)) * np.diff(s.q_cmd, append=s.q_cmd[-1])
+    held = ~(step < 0.0)
+    start = -math.inf
+    since = np.zeros(len(s.t))
+    for i in range(len(s.t)):       # time into the current stretch above force_max
+        if above[i] and (i == 0 or not above[i - 1]):
+            start = s.t[i]
+        since[i] = s.t[i] - start
+    late = since >= float(p.get('grace', 0.06))
+    return float(np.sum(dt[above & held & late & sel]))
 
 
 def _resume(s: Series) -> float:

@@ -64,7 +64,11 @@ _OWNED = {'mode', 'seed', 'q0', 'surface_position', 'surface_motion', 'surface_s
 #: metrics every scenario with a controller has (declared ones replace them): no collision is
 #: intended in a run unless the scenario says where (``false_collisions: {windows: ...}``)
 IMPLICIT_METRICS: Dict[str, Dict[str, Any]] = {
-    'false_collisions': {}, 'collision_residual_peak': {}}
+    'false_collisions': {}, 'collision_residual_peak': {},
+    # issue 24: never pressed above force_max, never held there (force_max, side: the run's)
+    'above_force_max_s': {}, 'held_above_max_s': {}}
+#: implicit metrics whose target is 0 unless the scenario declares the metric itself
+IMPLICIT_ZERO = ('false_collisions', 'above_force_max_s', 'held_above_max_s')
 
 
 class ScenarioError(ValueError):
@@ -348,16 +352,16 @@ def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Sc
     if controller:
         # every run with the controller is scored for collisions (issue 16), declared or not
         for m, spec in IMPLICIT_METRICS.items():
-            metrics.setdefault(m, dict(spec))
+            metrics.setdefault(m, _implicit(m, spec, nodes, env))
     for m, tgt in _mapping(doc.get('targets'), f'{where}: targets').items():
         tgt = _mapping(tgt, f'{where}: targets.{m}')
         if m not in metrics:
             raise _err(where, f'targets.{m}: no such metric; metrics: {sorted(metrics)}')
         _check_keys(tgt, TARGET_KEYS, f'{where}: targets.{m}')
         targets[str(m)] = {k: _number(tgt, k, f'{where}: targets.{m}') for k in tgt}
-    if controller and 'false_collisions' not in targets and \
-            metrics['false_collisions'] == IMPLICIT_METRICS['false_collisions']:
-        targets['false_collisions'] = {'max': 0.0}
+    for m in IMPLICIT_ZERO if controller else ():
+        if m not in targets and metrics[m] == _implicit(m, IMPLICIT_METRICS[m], nodes, env):
+            targets[m] = {'max': 0.0}
     claims = {str(k): str(v) for k, v in _mapping(doc.get('claims'),
                                                   f'{where}: claims').items()}
     sc = Scenario(
@@ -372,6 +376,20 @@ def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Sc
         raw=copy.deepcopy(dict(doc)))
     _check_bridge(sc, sch['sim_bridge'], where)
     return sc
+
+
+def _implicit(name: str, spec: Mapping[str, Any], nodes: Mapping[str, Any],
+              env: Mapping[str, Any]) -> Dict[str, Any]:
+    """An implicit metric's parameters: the force metrics take the controller's
+    ``force_max`` (the scenario's, else the node's default) and the surface side."""
+    out = dict(spec)
+    if name in ('above_force_max_s', 'held_above_max_s'):
+        ctrl = nodes.get('impedance_controller', {})
+        dflt = {p.name: p.default for p in schemas()['impedance_controller']}
+        out['force_max'] = float(ctrl.get('force_max', dflt['force_max']))
+        if name == 'held_above_max_s':
+            out['side'] = int(env.get('side', 1))
+    return out
 
 
 def _stiffness(env_doc: Mapping[str, Any], where: str) -> Any:

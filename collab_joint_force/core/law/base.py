@@ -150,6 +150,17 @@ class ImpedanceBase:
             held=np.ones(self.n, bool), rejected=(reason,), clamped=flags, phase=st.phase)
         return q_out.copy(), self.last_status
 
+    def adopt(self, q_cmd: np.ndarray, reason: str) -> tuple[np.ndarray, ImpedanceStatus]:
+        """The command sent was ``q_cmd``, not the law's (the final safety stage,
+        ``core.law.safety``, changed it): the law continues from it at rest (``vc = 0``);
+        ``held`` where it differs, ``rejected = (reason,)``. Returns ``(q_cmd, status)``."""
+        st = self.state
+        q = np.array(q_cmd, dtype=float)
+        held = q != st.q_out
+        st.q_out, st.vc = q, np.zeros(self.n)
+        self.last_status = self.last_status._replace(held=held, rejected=(reason,))
+        return q.copy(), self.last_status
+
     def _hold_all(self, reason: str) -> tuple[np.ndarray, ImpedanceStatus]:
         st = self.state
         st.vc = np.zeros(self.n)

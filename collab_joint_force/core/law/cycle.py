@@ -41,7 +41,9 @@ from typing import Any, Callable, Dict, Mapping, Optional, Protocol, Tuple
 
 import numpy as np
 
-from .reactions import COMMAND, Reactions
+from .reactions import COLLIDED, COMMAND, Reactions
+from .status import PHASE_CONTACT, PHASE_HOLD, PHASE_ONSET
+from .safety import SafetyStage, safety_config   # issue 24: the final safety stage
 from collab_joint_force.schemas.impedance_controller import reaction_config
 
 Publish = Callable[[np.ndarray, Any, Optional[int]], None]
@@ -67,6 +69,9 @@ class ControllerCore(Protocol):
 
     def command(self, dt: float, target: np.ndarray, reason: str) -> Tuple[np.ndarray, Any]:
         """Send ``target`` through the envelope instead of the law (a reaction)."""
+
+    def adopt(self, q_cmd: np.ndarray, reason: str) -> Tuple[np.ndarray, Any]:
+        """The command sent was ``q_cmd`` (the safety stage changed it): continue from it."""
 
 
 def _quiet(*_args: Any) -> None:
@@ -102,21 +107,31 @@ class ControlCycle:
         self.holds = 0
         self.reactions = Reactions(reaction_config(params), self.n, params['surface_side'])
         self.collision_ns = -1
+        # ---- issue 24: the final safety stage, its inputs when the estimate is stale ----
+        self.safety = SafetyStage(self.n)
+        self._sent_ns: Optional[int] = None
+        self._tau_ok = np.zeros(self.n)       # the last estimate a cycle used
+        self._eff_ok: Optional[np.ndarray] = None   # the joint torque of that cycle
+        self._js_last: Optional[tuple] = None      # (q, qd, effort) of the newest joint state
 
     def configure(self) -> list[str]:
         """Re-read the reaction parameters (after a runtime change; bumpless)."""
         return self.reactions.set_config(reaction_config(self.params))
 
     # ---------------------------------------------------------------- inputs
-    def joint_state(self, key: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
-        """A valid joint state stamped ``key`` [ns] (``t`` [s])."""
+    def joint_state(self, key: int, t: float, q: np.ndarray, qd: np.ndarray,
+                    effort: Optional[np.ndarray] = None) -> None:
+        """A valid joint state stamped ``key`` [ns] (``t`` [s]); ``effort`` its joint torque
+        [Nm] (None: not measured), the safety stage's load when the estimate is stale."""
         if not self.started:
             # the core starts where the joint is, even when a reference came first
             self.started = True
             self.core.reset(q)
+            self.safety.reset(self.core.q_out)
             if self.q_ref is None:
                 self.q_ref = q.copy()
-        self._js[key] = (t, q, qd)
+        self._js[key] = (t, q, qd, effort)
+        self._js_last = (q, qd, effort)
         if len(self._js) > 8:
             del self._js[next(iter(self._js))]
         if key in self._et:
@@ -154,6 +169,7 @@ class ControlCycle:
         was = self.reactions.reset()
         q = self.core.q_out.copy()
         self.core.reset(q)
+        self.safety.reset(q)
         self.q_ref = q.copy()
         self.transition('info', f'reset from {was}: free motion at the last command')
         return was
@@ -191,7 +207,7 @@ class ControlCycle:
 
     # ---------------------------------------------------------------- the cycle
     def _cycle(self, key: int) -> None:
-        t, q, qd = self._js.pop(key)
+        t, q, qd, eff = self._js.pop(key)
         tau = self._et.pop(key)
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         if self._t_prev is not None and dt <= 0.0:
@@ -219,6 +235,30 @@ class ControlCycle:
         else:
             q_cmd, status = self._react(dt, q, qd, tau, fd)
         self.cycles += 1
+        self._tau_ok, self._eff_ok = tau, eff
+        self._send(key, q_cmd, status, tau, qd, q, fd, self.reactions.state == COLLIDED)
+
+    # ---- issue 24: the single publishing point; every command passes the safety stage ----
+    def _load(self, effort: Optional[np.ndarray]) -> np.ndarray:
+        """The external torque a hold is judged by: the last estimate, moved by the joint
+        torque's change since (``tau_ext = G - tau_j`` at rest) when it is measured."""
+        if effort is None or self._eff_ok is None:
+            return self._tau_ok
+        return self._tau_ok - (effort - self._eff_ok)
+
+    def _send(self, key: Optional[int], q_cmd: np.ndarray, status: Any, tau: np.ndarray,
+              qd: Any, q: np.ndarray, fd: np.ndarray, latched: bool) -> None:
+        dt = (self.params['expected_period'] if key is None or self._sent_ns is None
+              else max(key - self._sent_ns, 0) * 1e-9)
+        phase = np.asarray(getattr(status, 'phase', -1))
+        contact = self.contact_flags | (phase == PHASE_ONSET) | (phase == PHASE_CONTACT)
+        latched = latched or bool(np.count_nonzero(phase == PHASE_HOLD))
+        safe = self.safety.apply(safety_config(self.params), dt, q_cmd, tau, qd, q, contact,
+                                 fd, latched)
+        if np.count_nonzero(safe != q_cmd):
+            q_cmd, status = self.core.adopt(safe, 'safety: ' + ', '.join(self.safety.fired))
+        if key is not None:
+            self._sent_ns = key if self._sent_ns is None else max(key, self._sent_ns)
         self.publish(q_cmd, status, key)
 
     def _react(self, dt: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
@@ -252,7 +292,10 @@ class ControlCycle:
         self.inputs_stale(reason)
         self.holds += 1
         q_cmd, status = self.core.hold(reason)
-        self.publish(q_cmd, status, key)
+        q, qd, eff = self._js_last if self._js_last is not None else (q_cmd, None, None)
+        fd = self.fd if self.now() - self._fd_time <= self.params['desired_force_timeout'] \
+            else np.zeros(self.n)
+        self._send(key, q_cmd, status, self._load(eff), qd, q, fd, True)
 
 
 def status_table(status: Any, stale: bool, n: int,
