@@ -14,7 +14,7 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONUNBUFFERED := 1
 
-.PHONY: demo test test-slow bench sweep lint setup clean
+.PHONY: demo test test-slow fuzz bench sweep lint setup clean
 
 $(STAMP): requirements.txt constraints.txt
 	@tools/check_platform.sh $(PYTHON)
@@ -33,6 +33,10 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	@command -v nft >/dev/null || { apt-get update -qq && apt-get install -y -qq nftables; }
 	$(PY) -m pytest -m slow $(PYTEST_ARGS)
+
+# the safety invariants over random scenarios with fresh seeds (issue 24): ARGS='--minutes 30'
+fuzz: $(STAMP)
+	$(PY) tools/fuzz_safety.py $(ARGS)
 
 bench: $(STAMP)
 	$(PY) -m collab_joint_force.bench $(ARGS)

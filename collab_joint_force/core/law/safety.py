@@ -93,7 +93,8 @@ class SafetyStage:
     """The rules of the module docstring for ``n`` joints; ``reset(q)`` starts at ``q``.
 
     ``x_touch`` the touched surface per joint (``x = s q``; nan: none), ``since_touch`` the
-    time since [s], ``fired`` the rules that changed the last command (names).
+    time since [s], ``fired`` the rules that changed the last command (names), ``load`` and
+    ``speed`` the external torque [Nm] and link speed [rad/s] it was judged by.
     """
 
     def __init__(self, n: int) -> None:
@@ -102,6 +103,8 @@ class SafetyStage:
         self.x_touch = np.full(self.n, math.nan)
         self.since_touch = np.full(self.n, math.inf)
         self.fired: Tuple[str, ...] = ()
+        self.load = np.zeros(self.n)      # the external torque the last command was judged by
+        self.speed: Optional[np.ndarray] = None     # ... and the link speed (None: unknown)
 
     def reset(self, q: np.ndarray) -> None:
         """The last command is ``q`` (the law restarted there); the surface memory stays."""
@@ -124,6 +127,7 @@ class SafetyStage:
         s = _vec(c.side, n)
         dt = min(max(float(dt), 0.0), c.dt_max) if math.isfinite(dt) else 0.0
         tau = np.where(np.isfinite(tau), tau, 0.0)
+        self.load, self.speed = tau, qd
         fired = []
         out = np.where(np.isfinite(prop), prop, ql)
         if np.count_nonzero(out != prop):

@@ -1,0 +1,73 @@
+"""The safety invariants (docs/safety.md) over random whole scenarios (issue 24).
+
+Hypothesis draws scenarios (:func:`safety_harness.scenarios`: stiffness steps x10 up and
+down and ramps, surface motion with an abrupt start and any phase, pushes and pulls, Fd steps,
+sines and zero, a desired-force publisher that stops, runtime changes of the reaction and of
+the limits, ``~/reset`` at random times, dropped, late and repeated messages, sample gaps),
+runs each through the nodes' cores without DDS (:func:`safety_harness.run`) and checks every
+invariant on every cycle (:func:`safety_harness.check`).  Here a bounded, derandomized set;
+``make fuzz ARGS='--minutes 30'`` runs fresh seeds.  Each failure found becomes a case of
+``REGRESSIONS``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from hypothesis import given, HealthCheck, Phase, settings, strategies as st
+import numpy as np
+import pytest
+
+from collab_joint_force.core.law import safety
+from safety_harness import Case, check, run, scenarios
+
+#: the issue's first case: a surface stiffening x25 under the link while it moves
+STIFFENING = Case(duration=4.0, stiffness={'type': 'steps', 'times': [1.2],
+                                           'values': [50000.0], 'initial': 2000.0},
+                  motion={'type': 'sine', 'amplitude': 0.005236, 'freq_hz': 0.5, 'start': 1.0},
+                  fd=1.0, reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296,
+                                     'slope': 0.01, 'end': 1.4})
+#: the issue's third case: the desired force stops with the reference beyond the surface
+FD_GONE = Case(duration=5.0, fd=2.0, fd_stop=1.0, reference=0.35)
+
+REGRESSIONS = [STIFFENING, FD_GONE]
+
+
+@pytest.mark.parametrize('case', REGRESSIONS, ids=['stiffening_moving', 'fd_gone'])
+def test_regression_cases_keep_every_invariant(case: Case) -> None:
+    assert check(run(case)) == []
+
+
+def test_without_the_final_stage_the_invariants_fail(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The checks can fail: with the stage passing every command through unchanged the
+    issue's two cases violate them (held above force_max; pressing again with Fd = 0)."""
+    def passthrough(self, c, dt, q_cmd, *args, **kw):
+        self.q_last = np.array(q_cmd, dtype=float)
+        self.fired = ()
+        return self.q_last.copy()
+    monkeypatch.setattr(safety.SafetyStage, 'apply', passthrough)
+    held = check(run(STIFFENING))
+    assert any('force_max' in b for b in held), held
+    impacts = check(run(FD_GONE))
+    assert any('pressing again' in b for b in impacts), impacts
+
+
+#: ``make test``: a fixed set (derandomized), not shrunk (a shrink takes minutes of 2-3 s
+#: runs: ``make fuzz`` shrinks); the failing case is printed as a ``Case(...)`` literal
+BOUNDED = settings(max_examples=int(os.environ.get('CJF_SAFETY_EXAMPLES', '12')),
+                   derandomize=True, deadline=None, database=None,
+                   phases=(Phase.explicit, Phase.generate),
+                   suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+
+@BOUNDED
+@given(scenarios(st))
+def test_invariants_hold_in_random_scenarios(case: Case) -> None:
+    bad = check(run(case))
+    assert not bad, f'{case.literal()}: {bad}'
+
+
+def test_case_literal_is_python() -> None:
+    c = Case(fd_stop=math.inf, drops=[3])
+    assert eval(c.literal(), {'Case': Case, 'math': math}) == c
