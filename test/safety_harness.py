@@ -85,6 +85,7 @@ class Trace:
     fd: np.ndarray = None       # type: ignore[assignment]  # the desired force in force
     still: bool = True          # no surface motion, no disturbance
     approach: np.ndarray = None  # type: ignore[assignment]  # approach_speed then [rad/s]
+    f_max: np.ndarray = None     # type: ignore[assignment]  # force_max then [Nm]
 
 
 def _in(t: float, spans: List[Tuple[float, float]]) -> bool:
@@ -132,13 +133,14 @@ def run(case: Case) -> Trace:
                      'contact': bool(cy.contact_flags[0]) or
                      bool(np.any(np.isin(status.phase, (1, 2)))),
                      'step': min(cc['step_max'], cc['v_max'] * min(dt, 0.02)),
+                     'f_max': cc['force_max'],
                      'qd': math.nan if cy.safety.speed is None else float(cy.safety.speed[0])})
         out.append((q.copy(), status, key))
     cyc = ControlCycle(core, 1, cc, lambda: clock[0], publish)
     held[0] = cyc
     fd_p, ref_p = Profile.from_spec(case.fd), Profile.from_spec(case.reference)
     n = int(math.floor(case.duration / PERIOD + 1e-9)) + 1
-    rows = np.full((n, 9), math.nan)
+    rows = np.full((n, 10), math.nan)
     fd_end = case.fd_stop + cc['desired_force_timeout']
     q_cmd = case.q0
     resets, changes = sorted(case.resets), sorted(case.changes, key=lambda c: c[0])
@@ -152,7 +154,7 @@ def run(case: Case) -> Trace:
         m, g = plant.measure(), plant.truth()
         rows[i] = (t, g.contact_force, g.tau_ext, float(g.in_contact), g.qd, pos.derivative(t),
                    q_cmd, fd_p(min(t, case.fd_stop)) if t <= fd_end else 0.0,
-                   cc['approach_speed'])
+                   cc['approach_speed'], cc['force_max'])
         clock[0] = t
         while resets and resets[0] <= t:
             resets.pop(0)
@@ -193,18 +195,18 @@ def run(case: Case) -> Trace:
             col.expect(t, out[-1][1].expected)
     cols = rows.T
     return Trace(cols[0], cols[1], cols[2], cols[3] > 0.5, cols[4], cols[5], cols[6], sent, cc,
-                 cols[7], case.motion is None and not case.disturbance, cols[8])
+                 cols[7], case.motion is None and not case.disturbance, cols[8], cols[9])
 
 
 def check(tr: Trace) -> List[str]:
     """The invariants of ``docs/safety.md`` on a run; the violations found (empty: none)."""
     c = tr.cfg
     bad: List[str] = []
-    f_max, rs, csm = c['force_max'], c['retract_speed'], c['contact_speed_max']
+    rs, csm = c['retract_speed'], c['contact_speed_max']
     prev = None
     for r in tr.sent:
-        t, x, tau, dt, latched, contact, qd, step = (r[k] for k in (
-            't', 'q', 'tau', 'dt', 'latched', 'contact', 'qd', 'step'))
+        t, x, tau, dt, latched, contact, qd, step, f_max = (r[k] for k in (
+            't', 'q', 'tau', 'dt', 'latched', 'contact', 'qd', 'step', 'f_max'))
         if not math.isfinite(x) or not c['q_min'] <= x <= c['q_max']:
             bad.append(f'{t:.3f}: command {x!r} not finite or outside [q_min, q_max]')
         if prev is not None:
@@ -221,18 +223,18 @@ def check(tr: Trace) -> List[str]:
         prev = x
         if len(bad) > 5:
             break
-    bad += _truth_checks(tr, f_max)
+    bad += _truth_checks(tr)
     return bad
 
 
-def _truth_checks(tr: Trace, f_max: float) -> List[str]:
+def _truth_checks(tr: Trace) -> List[str]:
     """Ground truth: never held above force_max (``held_above_max_s`` = 0, with the same
     0.06 s grace); a surface left for 0.2 s or more (the link free: no external torque) is
     touched again with the command advancing at most at ``approach_speed`` (over the last
     10 ms: the servo's lag); with
     Fd gone after a release (no surface motion, no push), it is not pressed again."""
     bad = []
-    above = np.abs(tr.tau) > f_max
+    above = np.abs(tr.tau) > tr.f_max
     step = np.diff(tr.q_cmd, append=tr.q_cmd[-1])
     since = -math.inf
     for i in range(len(tr.t)):
@@ -287,13 +289,13 @@ def scenarios(st: Any) -> Any:
         st.floats(0.001, 0.01), st.floats(0.2, 1.0), st.floats(0.0, 6.28), times).map(
         lambda a: {'type': 'sine', 'amplitude': a[0], 'freq_hz': a[1], 'phase': a[2],
                    'start': a[3]}))                              # abrupt start, any phase
-    push = st.tuples(times, st.floats(-10.0, 10.0))
+    push = st.tuples(times, st.one_of(st.floats(-10.0, 10.0), st.floats(-35.0, 35.0)))
     dist = st.one_of(st.none(), st.lists(push, min_size=1, max_size=3).map(
         lambda ps: {'type': 'steps', 'times': sorted({p[0] for p in ps}),
                     'values': [p[1] for p in sorted({p[0]: p for p in ps}.values())],
                     'initial': 0.0}))
     fd = st.one_of(
-        st.sampled_from([0.0, 0.5, 1.0, 2.9, 5.0]),
+        st.sampled_from([0.0, 0.5, 1.0, 2.9, 5.0, 15.0]),
         st.tuples(times, st.floats(0.0, 5.0), st.floats(0.0, 5.0)).map(
             lambda a: {'type': 'steps', 'times': [a[0]], 'values': [a[2]], 'initial': a[1]}),
         st.tuples(st.floats(1.0, 4.0), st.floats(0.1, 2.0)).map(
@@ -304,7 +306,8 @@ def scenarios(st: Any) -> Any:
     change = st.tuples(times, st.one_of(
         st.sampled_from(REACTIONS).map(lambda r: {'collision_reaction': r}),
         st.sampled_from([0.005, 0.02]).map(lambda v: {'approach_speed': v}),
-        st.sampled_from([0.002, 0.004]).map(lambda v: {'step_max': v})))
+        st.sampled_from([0.002, 0.004]).map(lambda v: {'step_max': v}),
+        st.sampled_from([5.0, 10.0]).map(lambda v: {'force_max': v})))
     cycles = st.lists(st.integers(0, 1500), max_size=8)
     spans = st.lists(st.tuples(times, st.floats(0.004, 0.3)), max_size=2)
     return st.builds(

@@ -133,12 +133,14 @@ class ImpedanceControllerNode(Node):
         try:
             if isinstance(msg, bytes):
                 msg = decode_joint_state(msg)
-            t, q, qd, _ = joint_state_arrays(msg, self.matcher, need=('position',))
+            t, q, qd, eff = joint_state_arrays(msg, self.matcher, need=('position',))
         except MessageError as exc:
             self._reject(f'joint_states: {exc}')
             return
         self._js_wall = time.monotonic()   # only good joint states keep the watchdog quiet
-        self.cyc.joint_state(stamp_key(msg.header.stamp), t, q, qd)
+        # issue 24: the joint torque judges a hold on a stale estimate (None: not measured)
+        self.cyc.joint_state(stamp_key(msg.header.stamp), t, q, qd,
+                             eff if len(msg.effort) else None)
 
     def _on_estimate(self, msg: JointState) -> None:
         try:

@@ -93,11 +93,13 @@ class ControllerStage:
         from collab_joint_force.conversions import joint_state_arrays, MessageError, stamp_key
         try:
             msg = decode_joint_state(data)
-            t, q, qd, _ = joint_state_arrays(msg, self.matcher, need=('position',))
+            t, q, qd, eff = joint_state_arrays(msg, self.matcher, need=('position',))
         except MessageError:
             self.rejected += 1
             return
-        self.cyc.joint_state(stamp_key(msg.header.stamp), t, q, qd)
+        # issue 24: the joint torque judges a hold on a stale estimate (None: not measured)
+        self.cyc.joint_state(stamp_key(msg.header.stamp), t, q, qd,
+                             eff if len(msg.effort) else None)
 
     def _on_estimate(self, data: bytes) -> None:
         from collab_joint_force.conversions import estimate_array, MessageError, stamp_key

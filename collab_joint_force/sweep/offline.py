@@ -114,7 +114,7 @@ def run_offline(sc: Scenario, variant: str) -> OfflineRun:
         clock[0] = t
         fd, ref = sc.desired_force(t), sc.reference(t)
         a = np.array(((m.position,), (m.velocity,), (m.effort,)), dtype=float)
-        cyc.joint_state(ns, t, a[0], a[1])
+        cyc.joint_state(ns, t, a[0], a[1], a[2])   # issue 24: effort, for holds
         cyc.desired_force(np.array([fd], dtype=float))
         cyc.reference(np.array([ref], dtype=float))
         cols['fd'][i], cols['ref'][i] = fd, ref

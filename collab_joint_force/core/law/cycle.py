@@ -43,7 +43,7 @@ import numpy as np
 
 from .reactions import COLLIDED, COMMAND, Reactions
 from .status import PHASE_CONTACT, PHASE_HOLD, PHASE_ONSET
-from .safety import SafetyStage, safety_config   # issue 24: the final safety stage
+from .safety import PARAMS as SAFETY_PARAMS, SafetyStage, safety_config   # issue 24
 from collab_joint_force.schemas.impedance_controller import reaction_config
 
 Publish = Callable[[np.ndarray, Any, Optional[int]], None]
@@ -109,6 +109,8 @@ class ControlCycle:
         self.collision_ns = -1
         # ---- issue 24: the final safety stage, its inputs when the estimate is stale ----
         self.safety = SafetyStage(self.n)
+        self._safety_key: Optional[tuple] = None
+        self._safety_cfg: Any = None
         self._sent_ns: Optional[int] = None
         self._tau_ok = np.zeros(self.n)       # the last estimate a cycle used
         self._eff_ok: Optional[np.ndarray] = None   # the joint torque of that cycle
@@ -253,8 +255,11 @@ class ControlCycle:
         phase = np.asarray(getattr(status, 'phase', -1))
         contact = self.contact_flags | (phase == PHASE_ONSET) | (phase == PHASE_CONTACT)
         latched = latched or bool(np.count_nonzero(phase == PHASE_HOLD))
-        safe = self.safety.apply(safety_config(self.params), dt, q_cmd, tau, qd, q, contact,
-                                 fd, latched)
+        key_p = tuple(self.params[k] for k in SAFETY_PARAMS)   # read at use, built on change
+        if key_p != self._safety_key:
+            self._safety_key, self._safety_cfg = key_p, safety_config(self.params)
+        safe = self.safety.apply(self._safety_cfg, dt, q_cmd, tau, qd, q, contact, fd,
+                                 latched)
         if np.count_nonzero(safe != q_cmd):
             q_cmd, status = self.core.adopt(safe, 'safety: ' + ', '.join(self.safety.fired))
         if key is not None:

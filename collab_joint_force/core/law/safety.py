@@ -105,10 +105,18 @@ class SafetyStage:
         self.fired: Tuple[str, ...] = ()
         self.load = np.zeros(self.n)      # the external torque the last command was judged by
         self.speed: Optional[np.ndarray] = None     # ... and the link speed (None: unknown)
+        self._cfg: Optional[SafetyConfig] = None
+        self._arrays: tuple = ()
 
     def reset(self, q: np.ndarray) -> None:
         """The last command is ``q`` (the law restarted there); the surface memory stays."""
         self.q_last = _vec(q, self.n)
+
+    def _limits(self, c: SafetyConfig) -> tuple:
+        if c is not self._cfg:          # per configuration: side and range as (n,) arrays
+            self._cfg = c
+            self._arrays = (_vec(c.side, self.n), _vec(c.q_min, self.n), _vec(c.q_max, self.n))
+        return self._arrays
 
     def apply(self, c: SafetyConfig, dt: float, q_cmd: np.ndarray, tau: np.ndarray,
               qd: Optional[np.ndarray], q: np.ndarray, contact: np.ndarray, fd: np.ndarray,
@@ -118,38 +126,42 @@ class SafetyStage:
         ``tau`` the external torque [Nm] the rules judge the load by, ``qd`` link velocity
         (None: unknown), ``q`` link angle, ``contact`` per-joint contact (flag or phase),
         ``fd`` the desired force in force now, ``latched`` a state that must not press.
+        (The common case, no rule firing, takes about 20 numpy operations.)
         """
         n = self.n
         prop = _vec(q_cmd, n)
         if self.q_last is None:
             self.q_last = _vec(q, n)
         ql = self.q_last
-        s = _vec(c.side, n)
+        s, q_min, q_max = self._limits(c)
         dt = min(max(float(dt), 0.0), c.dt_max) if math.isfinite(dt) else 0.0
-        tau = np.where(np.isfinite(tau), tau, 0.0)
+        tau = np.asarray(tau, dtype=float)
+        if not np.isfinite(tau).all():
+            tau = np.where(np.isfinite(tau), tau, 0.0)
         self.load, self.speed = tau, qd
         fired = []
-        out = np.where(np.isfinite(prop), prop, ql)
-        if np.count_nonzero(out != prop):
+        out = prop
+        if not np.isfinite(prop).all():
+            out = np.where(np.isfinite(prop), prop, ql)
             fired.append('finite')
         out = self._known_surface(c, dt, out, s, tau, q, contact, fd, fired)
-        F = -s * tau
         if latched:
-            lim = ql + s * np.where(F > np.asarray(fd) + c.hold_band,
+            lim = ql + s * np.where(-s * tau > np.asarray(fd) + c.hold_band,
                                     -c.backoff_speed * dt, 0.0)
             over = s * (out - lim) > 0.0
             if np.count_nonzero(over):
                 out = np.where(over, lim, out)
                 fired.append('latched')
-        load = np.sign(tau) * (np.abs(tau) > c.touch_force)
-        if qd is not None:
+        if qd is not None and (qd.max() > c.contact_speed_max or
+                               qd.min() < -c.contact_speed_max):
+            load = np.sign(tau) * (np.abs(tau) > c.touch_force)
             fast = np.asarray(contact, bool) & (np.abs(qd) > c.contact_speed_max)
             stop = fast & ~(load * (out - ql) > 0.0)
             if np.count_nonzero(stop & (out != ql)):
                 out = np.where(stop, ql, out)
                 fired.append('speed')
-        above = np.abs(tau) > c.force_max
-        if np.count_nonzero(above):
+        if tau.max() > c.force_max or tau.min() < -c.force_max:
+            above = np.abs(tau) > c.force_max
             y = np.sign(tau)
             need = c.retract_speed * dt
             short = above & (y * (out - ql) < need)
@@ -157,22 +169,28 @@ class SafetyStage:
                 out = np.where(short, ql + y * need, out)
                 fired.append('force')
         step = min(c.step_max, c.v_max * dt)
-        env = np.minimum(np.maximum(np.minimum(np.maximum(out, ql - step), ql + step),
-                                    _vec(c.q_min, n)), _vec(c.q_max, n))
-        if np.count_nonzero(env != out):
+        d = out - ql
+        if d.max() > step or d.min() < -step or np.count_nonzero(out < q_min) or \
+                np.count_nonzero(out > q_max):
+            out = np.minimum(np.maximum(ql + np.minimum(np.maximum(d, -step), step), q_min),
+                             q_max)
             fired.append('envelope')
         self.fired = tuple(fired)
-        self.q_last = env
-        return env.copy()
+        self.q_last = out.copy()
+        return out.copy()
 
     def _known_surface(self, c: SafetyConfig, dt: float, out: np.ndarray, s: np.ndarray,
                        tau: np.ndarray, q: np.ndarray, contact: np.ndarray, fd: np.ndarray,
                        fired: list) -> np.ndarray:
         """Rule 2: remember the surface; approach it slowly, or not at all with ``Fd = 0``."""
-        x = s * _vec(q, self.n)
         touching = -s * tau > c.touch_force
-        self.x_touch = np.where(touching, x, self.x_touch)
-        self.since_touch = np.where(touching, 0.0, self.since_touch + dt)
+        if np.count_nonzero(touching):
+            self.x_touch = np.where(touching, s * np.asarray(q, dtype=float), self.x_touch)
+            self.since_touch = np.where(touching, 0.0, self.since_touch + dt)
+        else:
+            self.since_touch = self.since_touch + dt
+        if self.since_touch.min() >= c.touch_memory:
+            return out                  # nothing touched lately (or every joint touching)
         known = ~touching & ~np.asarray(contact, bool) & (self.since_touch < c.touch_memory)
         if not np.count_nonzero(known):
             return out
