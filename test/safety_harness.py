@@ -36,6 +36,7 @@ from collab_joint_force.schemas.observer import build_model, contact_params, obs
 from collab_joint_force.schemas.sim_bridge import plant_config
 
 PERIOD = 0.002
+GRACE = 0.1        # s: the observer's step response to 1 / 1.1 (87 ms) and a cycle or two
 SURFACE = 0.3      # rad (the scenarios' default)
 
 
@@ -228,20 +229,22 @@ def check(tr: Trace) -> List[str]:
 
 
 def _truth_checks(tr: Trace) -> List[str]:
-    """Ground truth: never held above force_max (``held_above_max_s`` = 0, with the same
-    0.06 s grace); a surface left for 0.2 s or more (the link free: no external torque) is
+    """Ground truth: never held 10 % above force_max for longer than ``GRACE`` (the
+    observer's lag); a surface left for 0.2 s or more (the link free: no external torque) is
     touched again with the command advancing at most at ``approach_speed`` (over the last
     10 ms: the servo's lag); with
     Fd gone after a release (no surface motion, no push), it is not pressed again."""
     bad = []
-    above = np.abs(tr.tau) > tr.f_max
+    # the observer's step response (2nd order, critically damped, wn = 44.7 rad/s) reaches
+    # 1 / 1.1 of a step in 87 ms: a true torque 10 % above force_max shows within 0.1 s
+    above = np.abs(tr.tau) > 1.1 * tr.f_max
     step = np.diff(tr.q_cmd, append=tr.q_cmd[-1])
     since = -math.inf
     for i in range(len(tr.t)):
         if above[i] and (i == 0 or not above[i - 1]):
             since = tr.t[i]
         yielding = np.sign(tr.tau[i]) * step[i] > 0.0
-        if above[i] and tr.t[i] - since >= 0.06 and not yielding:
+        if above[i] and tr.t[i] - since >= GRACE and not yielding:
             bad.append(f'{tr.t[i]:.3f}: true |tau_ext| {abs(tr.tau[i]):.2f} > force_max held')
             break
     onsets = np.nonzero(tr.in_contact[1:] & ~tr.in_contact[:-1])[0] + 1

@@ -31,10 +31,17 @@ STIFFENING = Case(duration=4.0, stiffness={'type': 'steps', 'times': [1.2],
 #: the issue's third case: the desired force stops with the reference beyond the surface
 FD_GONE = Case(duration=5.0, fd=2.0, fd_stop=1.0, reference=0.35)
 
-REGRESSIONS = [STIFFENING, FD_GONE]
+#: make fuzz, seed 2680174736: a push just above force_max in free motion with Fd = 0 (the
+#: estimate crosses 25 Nm 0.12 s after the step; the check allows the observer's lag)
+PUSH_26NM = Case(stiffness=1000.0, disturbance={'type': 'steps', 'times': [2.0],
+                                                'values': [26.0], 'initial': 0.0}, fd=0.0,
+                 reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01,
+                            'end': 1.4})
+
+REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM]
 
 
-@pytest.mark.parametrize('case', REGRESSIONS, ids=['stiffening_moving', 'fd_gone'])
+@pytest.mark.parametrize('case', REGRESSIONS, ids=['stiffening_moving', 'fd_gone', 'push_26nm'])
 def test_regression_cases_keep_every_invariant(case: Case) -> None:
     assert check(run(case)) == []
 

@@ -57,8 +57,9 @@ false_collisions    collision events (rising edges of the flag) in ``windows`` (
 above_force_max_s   time [s] the contact force ``F`` spent above ``force_max`` (default: the
                     controller's) in ``windows`` (default all); issue 24     force_max, windows
 held_above_max_s    of that time, the time with the command not yielding (``side dq_cmd >=
-                    0``: not moving away from the load), from ``grace`` (0.06 s: the
-                    observer's lag, 2 / 44.7 s, and 10 ms) into each stretch above [s]
+                    0``: not moving away from the load), from ``grace`` (0.1 s: the
+                    observer's step response, 87 ms to 1 / 1.1 of a step, and 10 ms) into
+                    each stretch above [s]
                                                                           force_max, side,
                                                                           grace, windows
 collision_residual_ the detector's input at its peak, ``max z`` over ``windows`` (default all),
@@ -293,7 +294,7 @@ def _above_force_max(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
         if above[i] and (i == 0 or not above[i - 1]):
             start = s.t[i]
         since[i] = s.t[i] - start
-    late = since >= float(p.get('grace', 0.06))
+    late = since >= float(p.get('grace', 0.1))
     return float(np.sum(dt[above & held & late & sel]))
 
 
