@@ -12,5 +12,9 @@ nodes:
     Kv: 10000.0
 metrics:
   peak_force: {window: [1.2, 6.0]}
+  # (above_force_max_s and held_above_max_s: implicit, target 0.) The x25 step is no
+  # collision but the detector flags it: declared without a target here, that is issue 24's
+  # item 3 (the expectation's own uncertainty), not this scenario's point
+  false_collisions: {windows: [[0.0, 6.0]]}
 targets:
   peak_force: {max: 25.0}      # force_max: the step itself stays below it, the hold must too
