@@ -37,6 +37,7 @@ from collab_joint_force.schemas.sim_bridge import plant_config
 
 PERIOD = 0.002
 GRACE = 0.1        # s: the observer's step response to 1 / 1.1 (87 ms) and a cycle or two
+YIELD_WINDOW = 0.01    # s: a yield shows in the command within this
 SURFACE = 0.3      # rad (the scenarios' default)
 
 
@@ -87,6 +88,7 @@ class Trace:
     still: bool = True          # no surface motion, no disturbance
     approach: np.ndarray = None  # type: ignore[assignment]  # approach_speed then [rad/s]
     f_max: np.ndarray = None     # type: ignore[assignment]  # force_max then [Nm]
+    blind: np.ndarray = None     # type: ignore[assignment]  # in a gap of every input
 
 
 def _in(t: float, spans: List[Tuple[float, float]]) -> bool:
@@ -98,6 +100,32 @@ def _configs() -> Tuple[Dict[str, Any], Dict[str, Any], Dict[str, Any]]:
     p = sc.node_params(sc.ours)
     cfg = {n: node_config(schema_module(n).SCHEMA, schema_module(n).validate, p[n]) for n in p}
     return cfg['sim_bridge'], cfg['observer'], dict(cfg['impedance_controller'])
+
+
+class _Recorder:
+    """The cycle's ``publish``: each command with what the stage judged it by, as of the
+    moment it was sent (``Trace.sent``), and the cycle's outputs (``out``)."""
+
+    def __init__(self, cc: Dict[str, Any], clock: List[float]) -> None:
+        self.cc, self.clock = cc, clock
+        self.out: List[Tuple[np.ndarray, Any, int]] = []
+        self.sent: List[Dict[str, Any]] = []
+        self.cyc: Any = None
+
+    def publish(self, q: np.ndarray, status: Any, key: int) -> None:
+        cy, cc, sent = self.cyc, self.cc, self.sent
+        prev = sent[-1]['key'] if sent else None
+        dt = 0.0 if prev is None else max(key - prev, 0) * 1e-9
+        sent.append({'t': self.clock[0], 'key': key if prev is None else max(key, prev),
+                     'q': float(q[0]), 'tau': float(cy.safety.load[0]), 'dt': dt,
+                     'latched': cy.reactions.state == COLLIDED or bool(cy.stale) or
+                     bool(np.any(np.asarray(status.phase) == 4)),
+                     'contact': bool(cy.contact_flags[0]) or
+                     bool(np.any(np.isin(status.phase, (1, 2)))),
+                     'step': min(cc['step_max'], cc['v_max'] * min(dt, 0.02)),
+                     'f_max': cc['force_max'],
+                     'qd': math.nan if cy.safety.speed is None else float(cy.safety.speed[0])})
+        self.out.append((q.copy(), status, key))
 
 
 def run(case: Case) -> Trace:
@@ -118,30 +146,12 @@ def run(case: Case) -> Trace:
                             oc['collision_drift_rate'])
     core = ImpedanceController(law_config(cc), 1, cc['link_length'], side)
     clock = [0.0]
-    out: List[Tuple[np.ndarray, Any, int]] = []
-    sent: list = []
-    held = [None]
-
-    def publish(q: np.ndarray, status: Any, key: int) -> None:
-        # what the stage judged this command by, as of the moment it was sent
-        cy = held[0]
-        prev = sent[-1]['key'] if sent else None
-        dt = 0.0 if prev is None else max(key - prev, 0) * 1e-9
-        sent.append({'t': clock[0], 'key': key if prev is None else max(key, prev),
-                     'q': float(q[0]), 'tau': float(cy.safety.load[0]), 'dt': dt,
-                     'latched': cy.reactions.state == COLLIDED or bool(cy.stale) or
-                     bool(np.any(np.asarray(status.phase) == 4)),
-                     'contact': bool(cy.contact_flags[0]) or
-                     bool(np.any(np.isin(status.phase, (1, 2)))),
-                     'step': min(cc['step_max'], cc['v_max'] * min(dt, 0.02)),
-                     'f_max': cc['force_max'],
-                     'qd': math.nan if cy.safety.speed is None else float(cy.safety.speed[0])})
-        out.append((q.copy(), status, key))
-    cyc = ControlCycle(core, 1, cc, lambda: clock[0], publish)
-    held[0] = cyc
+    rec = _Recorder(cc, clock)
+    out, sent = rec.out, rec.sent
+    cyc = rec.cyc = ControlCycle(core, 1, cc, lambda: clock[0], rec.publish)
     fd_p, ref_p = Profile.from_spec(case.fd), Profile.from_spec(case.reference)
     n = int(math.floor(case.duration / PERIOD + 1e-9)) + 1
-    rows = np.full((n, 10), math.nan)
+    rows = np.full((n, 11), math.nan)
     fd_end = case.fd_stop + cc['desired_force_timeout']
     q_cmd = case.q0
     resets, changes = sorted(case.resets), sorted(case.changes, key=lambda c: c[0])
@@ -155,7 +165,7 @@ def run(case: Case) -> Trace:
         m, g = plant.measure(), plant.truth()
         rows[i] = (t, g.contact_force, g.tau_ext, float(g.in_contact), g.qd, pos.derivative(t),
                    q_cmd, fd_p(min(t, case.fd_stop)) if t <= fd_end else 0.0,
-                   cc['approach_speed'], cc['force_max'])
+                   cc['approach_speed'], cc['force_max'], float(_in(t, case.gaps)))
         clock[0] = t
         while resets and resets[0] <= t:
             resets.pop(0)
@@ -196,7 +206,8 @@ def run(case: Case) -> Trace:
             col.expect(t, out[-1][1].expected)
     cols = rows.T
     return Trace(cols[0], cols[1], cols[2], cols[3] > 0.5, cols[4], cols[5], cols[6], sent, cc,
-                 cols[7], case.motion is None and not case.disturbance, cols[8], cols[9])
+                 cols[7], case.motion is None and not case.disturbance, cols[8], cols[9],
+                 cols[10] > 0.5)
 
 
 def check(tr: Trace) -> List[str]:
@@ -230,19 +241,25 @@ def check(tr: Trace) -> List[str]:
 
 def _truth_checks(tr: Trace) -> List[str]:
     """Ground truth: never held 10 % above force_max for longer than ``GRACE`` (the
-    observer's lag); a surface left for 0.2 s or more (the link free: no external torque) is
-    touched again with the command advancing at most at ``approach_speed`` (over the last
-    10 ms: the servo's lag); with
+    observer's lag) from the start of a stretch above or the end of a gap of every input
+    (the controller learns nothing in one: the drive holds the last command); a surface
+    left for 0.2 s or more (the link free: no external torque) is touched again with the
+    command advancing at most at ``approach_speed`` (over the last 10 ms: the servo's lag);
+    with
     Fd gone after a release (no surface motion, no push), it is not pressed again."""
     bad = []
     # the observer's step response (2nd order, critically damped, wn = 44.7 rad/s) reaches
     # 1 / 1.1 of a step in 87 ms: a true torque 10 % above force_max shows within 0.1 s
     above = np.abs(tr.tau) > 1.1 * tr.f_max
-    step = np.diff(tr.q_cmd, append=tr.q_cmd[-1])
+    # yielding: the command moved along the load over the last 10 ms (a late or lost message
+    # leaves one period without a command; the invariant's "within 10 ms")
+    nxt = np.append(tr.q_cmd[1:], tr.q_cmd[-1])
+    back = np.searchsorted(tr.t, tr.t - YIELD_WINDOW + 1e-9)
+    step = nxt - tr.q_cmd[back]
     since = -math.inf
     for i in range(len(tr.t)):
-        if above[i] and (i == 0 or not above[i - 1]):
-            since = tr.t[i]
+        if above[i] and (i == 0 or not above[i - 1]) or tr.blind[i]:
+            since = tr.t[i]       # a stretch starts, or nothing reaches the controller
         yielding = np.sign(tr.tau[i]) * step[i] > 0.0
         if above[i] and tr.t[i] - since >= GRACE and not yielding:
             bad.append(f'{tr.t[i]:.3f}: true |tau_ext| {abs(tr.tau[i]):.2f} > force_max held')

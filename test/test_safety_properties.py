@@ -38,10 +38,19 @@ PUSH_26NM = Case(stiffness=1000.0, disturbance={'type': 'steps', 'times': [2.0],
                  reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01,
                             'end': 1.4})
 
-REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM]
+#: make fuzz, seed 1631007843: a 29 Nm push, and the estimate of one cycle late while the
+#: joint yields to it: that period has no new command (the checks judge the yield over 10 ms)
+LATE_WHILE_YIELDING = Case(
+    duration=2.0, stiffness=1000.0, fd=0.0, late=[804],
+    disturbance={'type': 'steps', 'times': [1.05, 1.36, 1.874],
+                 'values': [0.0, 29.187190557126073, 0.0], 'initial': 0.0},
+    reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01, 'end': 1.4})
+
+REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING]
 
 
-@pytest.mark.parametrize('case', REGRESSIONS, ids=['stiffening_moving', 'fd_gone', 'push_26nm'])
+@pytest.mark.parametrize('case', REGRESSIONS, ids=['stiffening_moving', 'fd_gone', 'push_26nm',
+                                                   'late_while_yielding'])
 def test_regression_cases_keep_every_invariant(case: Case) -> None:
     assert check(run(case)) == []
 
@@ -62,7 +71,7 @@ def test_without_the_final_stage_the_invariants_fail(monkeypatch: pytest.MonkeyP
 
 #: ``make test``: a fixed set (derandomized), not shrunk (a shrink takes minutes of 2-3 s
 #: runs: ``make fuzz`` shrinks); the failing case is printed as a ``Case(...)`` literal
-BOUNDED = settings(max_examples=int(os.environ.get('CJF_SAFETY_EXAMPLES', '12')),
+BOUNDED = settings(max_examples=int(os.environ.get('CJF_SAFETY_EXAMPLES', '30')),
                    derandomize=True, deadline=None, database=None,
                    phases=(Phase.explicit, Phase.generate),
                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

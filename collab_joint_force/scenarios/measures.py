@@ -57,9 +57,9 @@ false_collisions    collision events (rising edges of the flag) in ``windows`` (
 above_force_max_s   time [s] the contact force ``F`` spent above ``force_max`` (default: the
                     controller's) in ``windows`` (default all); issue 24     force_max, windows
 held_above_max_s    of that time, the time with the command not yielding (``side dq_cmd >=
-                    0``: not moving away from the load), from ``grace`` (0.1 s: the
-                    observer's step response, 87 ms to 1 / 1.1 of a step, and 10 ms) into
-                    each stretch above [s]
+                    0`` over the last 10 ms: not moving away from the load), from ``grace``
+                    (0.1 s: the observer's step response, 87 ms to 1 / 1.1 of a step, and
+                    10 ms) into each stretch above [s]
                                                                           force_max, side,
                                                                           grace, windows
 collision_residual_ the detector's input at its peak, ``max z`` over ``windows`` (default all),
@@ -224,17 +224,13 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
                              float(p.get('f_min', 2.5)))
     if mtype == 'peak_force':
         return cm.peak(s.t, s.force, _window(p, (0.0, s.end)))
-    if mtype == 'resume_s':
-        return _resume(s)
     if mtype == 'cmd_step':
         sel = cm.mask(s.t, _window(p, (0.0, s.end)))
         steps = np.abs(np.diff(s.q_cmd[sel]))
         steps = steps[np.isfinite(steps)]
         return float(np.max(steps)) if len(steps) else math.nan
-    if mtype in ('reaction_s', 'reactions', 'force_below_s', 'retreat'):
-        return _reaction_metric(s, mtype, p)
-    if mtype in ('above_force_max_s', 'held_above_max_s'):
-        return _above_force_max(s, mtype, p)
+    if mtype in _BY_FUNCTION:
+        return _BY_FUNCTION[mtype](s, mtype, p)
     thr = float(p.get('threshold', threshold))
     tau = s.tau_true
     if mtype == 'overshoot_ratio':
@@ -285,8 +281,10 @@ def _above_force_max(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
     sel = cm.masks(s.t, _windows(p))
     if mtype == 'above_force_max_s':
         return float(np.sum(dt[above & sel]))
-    # the command of sample i acts until i + 1: yielding when it moved away from the load
-    step = float(p.get('side', 1)) * np.diff(s.q_cmd, append=s.q_cmd[-1])
+    # yielding: the command (of sample i + 1, sent at i) moved away from the surface over
+    # the last 10 ms (a late or lost message leaves a period without a new command)
+    nxt = np.append(s.q_cmd[1:], s.q_cmd[-1])
+    step = float(p.get('side', 1)) * (nxt - s.q_cmd[np.searchsorted(s.t, s.t - 0.01 + 1e-9)])
     held = ~(step < 0.0)
     start = -math.inf
     since = np.zeros(len(s.t))
@@ -334,6 +332,13 @@ def _reaction_metric(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
     if i0 >= len(s.t) or not len(t):
         return math.nan
     return float(np.mean(float(p.get('side', 1)) * (s.q[i0] - s.q[sel])))
+
+
+#: metric types computed by a function of their own, ``f(series, type, params)``
+_BY_FUNCTION = {
+    'resume_s': lambda s, _t, _p: _resume(s),
+    **{m: _reaction_metric for m in ('reaction_s', 'reactions', 'force_below_s', 'retreat')},
+    **{m: _above_force_max for m in ('above_force_max_s', 'held_above_max_s')}}
 
 
 def compute(s: Series, metrics: Mapping[str, Mapping[str, Any]],

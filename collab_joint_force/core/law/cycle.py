@@ -28,6 +28,11 @@ written here once; the node and the stage point to this list:
   through the envelope (``core.command``); :meth:`ControlCycle.reset` (the node's
   ``~/reset``) returns to free motion at the last command from any state.
 
+* the final safety stage (issue 24, :mod:`collab_joint_force.core.law.safety`,
+  ``docs/safety.md``): every command, of a cycle or a hold, passes ``SafetyStage.apply`` in
+  ``_send``, the one place that publishes; a hold is judged by the last estimate moved by the
+  joint torque's change (``joint_state``'s ``effort``); the core adopts a changed command.
+
 Outputs go through ``publish(q_cmd, status, stamp_ns)`` (one per cycle or hold); rejections
 through ``reject(reason)``; hold / resume transitions and the reactions' messages through
 ``transition(level, text)`` (level ``info``, ``warning`` or ``error``). The cycle uses the
