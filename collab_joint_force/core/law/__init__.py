@@ -12,4 +12,5 @@ per-cycle rules. Imports only ``core/law``, numpy and the standard library.
 * :mod:`.expect`: the law's expectation of the observer's estimate
 * :mod:`.reactions`: graded reactions to a collision and the hard limits
 * :mod:`.cycle`: the controller's input rules (shared by node, replay and sweep)
+* :mod:`.safety`: the final safety stage every command passes (issue 24, ``docs/safety.md``)
 """
