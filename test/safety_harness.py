@@ -38,6 +38,7 @@ from collab_joint_force.schemas.sim_bridge import plant_config
 PERIOD = 0.002
 GRACE = 0.1        # s: the observer's step response to 1 / 1.1 (87 ms) and a cycle or two
 YIELD_WINDOW = 0.01    # s: a yield shows in the command within this
+WATCHDOG = 0.01        # s: the impedance_controller node's default watchdog_timeout
 SURFACE = 0.3      # rad (the scenarios' default)
 
 
@@ -132,6 +133,9 @@ def run(case: Case) -> Trace:
     """Run ``case`` through the nodes' cores (module docstring)."""
     bc, oc, cc = _configs()
     cc['collision_reaction'] = case.reaction
+    # the node's own watchdog (the scenarios' 1 s is for sim time on a loaded machine; here
+    # nothing stalls): an estimate 10 ms older than the joint state holds
+    cc['watchdog_timeout'] = WATCHDOG
     side = 1
     surface = Surface(position=({'type': 'sum', 'terms': [SURFACE, case.motion]}
                                 if case.motion is not None else SURFACE),

@@ -46,11 +46,21 @@ LATE_WHILE_YIELDING = Case(
                  'values': [0.0, 29.187190557126073, 0.0], 'initial': 0.0},
     reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01, 'end': 1.4})
 
-REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING]
+#: make fuzz, seed 641091671: a 32 Nm push 5 ms before the estimates stop: the hold judged
+#: the load by the last estimate moved by the raw joint torque's change, which had seen the
+#: push before the estimate (11 Nm); now against the joint torque through the observer's lag
+PUSH_THEN_OBSERVER_GONE = Case(
+    duration=2.0, stiffness=1000.0, fd=0.0, et_gaps=[(0.333, 0.28054683338706643)],
+    disturbance={'type': 'steps', 'times': [0.328], 'values': [32.01624942128878],
+                 'initial': 0.0},
+    reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01, 'end': 1.4})
+
+REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING, PUSH_THEN_OBSERVER_GONE]
 
 
 @pytest.mark.parametrize('case', REGRESSIONS, ids=['stiffening_moving', 'fd_gone', 'push_26nm',
-                                                   'late_while_yielding'])
+                                                   'late_while_yielding',
+                                                   'push_then_observer_gone'])
 def test_regression_cases_keep_every_invariant(case: Case) -> None:
     assert check(run(case)) == []
 

@@ -47,6 +47,7 @@ from typing import Any, Callable, Dict, Mapping, Optional, Protocol, Tuple
 import numpy as np
 
 from .reactions import COLLIDED, COMMAND, Reactions
+from .estimator import Lag2
 from .status import PHASE_CONTACT, PHASE_HOLD, PHASE_ONSET
 from .safety import PARAMS as SAFETY_PARAMS, SafetyStage, safety_config   # issue 24
 from collab_joint_force.schemas.impedance_controller import reaction_config
@@ -118,7 +119,9 @@ class ControlCycle:
         self._safety_cfg: Any = None
         self._sent_ns: Optional[int] = None
         self._tau_ok = np.zeros(self.n)       # the last estimate a cycle used
-        self._eff_ok: Optional[np.ndarray] = None   # the joint torque of that cycle
+        self._eff_ok: Optional[np.ndarray] = None   # the lagged joint torque of that cycle
+        self._eff_lag: Optional[Lag2] = None
+        self._eff_t = 0.0
         self._js_last: Optional[tuple] = None      # (q, qd, effort) of the newest joint state
 
     def configure(self) -> list[str]:
@@ -137,6 +140,16 @@ class ControlCycle:
             self.safety.reset(self.core.q_out)
             if self.q_ref is None:
                 self.q_ref = q.copy()
+        if effort is not None:
+            # the joint torque through the observer's lag model (obs_wn, obs_zeta): at the
+            # last estimate it is what the estimate had seen of it (_load)
+            if self._eff_lag is None:
+                self._eff_lag = Lag2(effort.shape, self.params['obs_wn'], 1.0)
+                self._eff_lag.y = np.array(effort, dtype=float)
+                self._eff_t = t
+            self._eff_lag.update(effort, min(max(t - self._eff_t, 0.0), 0.02))
+            self._eff_t = t
+            effort = (effort, self._eff_lag.y.copy())
         self._js[key] = (t, q, qd, effort)
         self._js_last = (q, qd, effort)
         if len(self._js) > 8:
@@ -242,16 +255,18 @@ class ControlCycle:
         else:
             q_cmd, status = self._react(dt, q, qd, tau, fd)
         self.cycles += 1
-        self._tau_ok, self._eff_ok = tau, eff
+        self._tau_ok, self._eff_ok = tau, (None if eff is None else eff[1])
         self._send(key, q_cmd, status, tau, qd, q, fd, self.reactions.state == COLLIDED)
 
     # ---- issue 24: the single publishing point; every command passes the safety stage ----
-    def _load(self, effort: Optional[np.ndarray]) -> np.ndarray:
+    def _load(self, effort: Optional[tuple]) -> np.ndarray:
         """The external torque a hold is judged by: the last estimate, moved by the joint
-        torque's change since (``tau_ext = G - tau_j`` at rest) when it is measured."""
+        torque's change since (``tau_ext = G - tau_j`` at rest) when it is measured: the
+        joint torque now against what the estimate had seen of it (its lagged value then),
+        ``tau = tau_last - (tau_j - H tau_j(k_last))``."""
         if effort is None or self._eff_ok is None:
             return self._tau_ok
-        return self._tau_ok - (effort - self._eff_ok)
+        return self._tau_ok - (effort[0] - self._eff_ok)
 
     def _send(self, key: Optional[int], q_cmd: np.ndarray, status: Any, tau: np.ndarray,
               qd: Any, q: np.ndarray, fd: np.ndarray, latched: bool) -> None:
