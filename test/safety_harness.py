@@ -39,6 +39,8 @@ PERIOD = 0.002
 GRACE = 0.1        # s: the observer's step response to 1 / 1.1 (87 ms) and a cycle or two
 YIELD_WINDOW = 0.01    # s: a yield shows in the command within this
 WATCHDOG = 0.01        # s: the impedance_controller node's default watchdog_timeout
+#: runtime changes that go to the law itself (the others are read at use)
+LAW_PARAMS = {'B', 'K_free', 'approach_speed', 'step_max'}
 SURFACE = 0.3      # rad (the scenarios' default)
 
 
@@ -175,8 +177,11 @@ def run(case: Case) -> Trace:
             resets.pop(0)
             cyc.reset()
         while changes and changes[0][0] <= t:
-            cc.update(changes.pop(0)[1])
+            change = changes.pop(0)[1]
+            cc.update(change)
             cyc.configure()
+            if set(change) & LAW_PARAMS:         # the node's _apply: the law bumplessly
+                assert core.set_config(law_config(cc)) == []
         out.clear()
         if _in(t, case.gaps):
             continue                                     # nothing arrives: the bridge steps on
@@ -331,7 +336,8 @@ def scenarios(st: Any) -> Any:
         st.sampled_from(REACTIONS).map(lambda r: {'collision_reaction': r}),
         st.sampled_from([0.005, 0.02]).map(lambda v: {'approach_speed': v}),
         st.sampled_from([0.002, 0.004]).map(lambda v: {'step_max': v}),
-        st.sampled_from([5.0, 10.0]).map(lambda v: {'force_max': v})))
+        st.sampled_from([5.0, 10.0]).map(lambda v: {'force_max': v}),
+        st.sampled_from([{'B': 60.0}, {'K_free': 200.0}])))     # gains
     cycles = st.lists(st.integers(0, 1500), max_size=8)
     spans = st.lists(st.tuples(times, st.floats(0.004, 0.3)), max_size=2)
     return st.builds(
