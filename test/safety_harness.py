@@ -37,8 +37,10 @@ from collab_joint_force.schemas.sim_bridge import plant_config
 
 PERIOD = 0.002
 GRACE = 0.1        # s: the observer's step response to 1 / 1.1 (87 ms) and a cycle or two
-YIELD_WINDOW = 0.01    # s: a yield shows in the command within this
 WATCHDOG = 0.01        # s: the impedance_controller node's default watchdog_timeout
+#: s: a yield shows in the command within this: 10 ms, but when the estimates stop no command
+#: is sent until the watchdog holds (10 ms after the last one) and the next joint state
+YIELD_WINDOW = WATCHDOG + 2 * PERIOD
 #: runtime changes that go to the law itself (the others are read at use)
 LAW_PARAMS = {'B', 'K_free', 'approach_speed', 'step_max'}
 SURFACE = 0.3      # rad (the scenarios' default)

@@ -55,12 +55,23 @@ PUSH_THEN_OBSERVER_GONE = Case(
                  'initial': 0.0},
     reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01, 'end': 1.4})
 
-REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING, PUSH_THEN_OBSERVER_GONE]
+#: make fuzz, seed 2028326081: estimates stop for 45 ms while the joint yields to a 35 Nm pull:
+#: nothing is sent until the watchdog holds, 10 ms later (then the hold yields, catching up)
+GAP_WHILE_YIELDING = Case(
+    duration=2.0, stiffness=1000.0, fd=0.0, resets=[1.266], et_gaps=[(1.966, 0.045)],
+    disturbance={'type': 'steps', 'times': [1.017, 1.181, 2.513],
+                 'values': [0.0, -34.87417943130978, 0.0], 'initial': 0.0},
+    changes=[(1.892, {'collision_reaction': 'ignore'})],
+    reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01, 'end': 1.4})
+
+REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING, PUSH_THEN_OBSERVER_GONE,
+               GAP_WHILE_YIELDING]
 
 
 @pytest.mark.parametrize('case', REGRESSIONS, ids=['stiffening_moving', 'fd_gone', 'push_26nm',
                                                    'late_while_yielding',
-                                                   'push_then_observer_gone'])
+                                                   'push_then_observer_gone',
+                                                   'gap_while_yielding'])
 def test_regression_cases_keep_every_invariant(case: Case) -> None:
     assert check(run(case)) == []
 
