@@ -64,14 +64,23 @@ GAP_WHILE_YIELDING = Case(
     changes=[(1.892, {'collision_reaction': 'ignore'})],
     reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01, 'end': 1.4})
 
+#: make fuzz, seed 2632257074: the same with force_max lowered to 5 Nm at run time
+GAP_WHILE_YIELDING_LOW_LIMIT = Case(
+    duration=2.0, stiffness=1000.0, fd=0.0, et_gaps=[(1.825, 0.0627), (1.457, 0.0265)],
+    disturbance={'type': 'steps', 'times': [0.2, 0.519, 1.8],
+                 'values': [0.0, -15.420911589068933, 0.0], 'initial': 0.0},
+    changes=[(0.327, {'force_max': 5.0}), (0.9, {'collision_reaction': 'ignore'})],
+    reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01, 'end': 1.4})
+
 REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING, PUSH_THEN_OBSERVER_GONE,
-               GAP_WHILE_YIELDING]
+               GAP_WHILE_YIELDING, GAP_WHILE_YIELDING_LOW_LIMIT]
 
 
 @pytest.mark.parametrize('case', REGRESSIONS, ids=['stiffening_moving', 'fd_gone', 'push_26nm',
                                                    'late_while_yielding',
                                                    'push_then_observer_gone',
-                                                   'gap_while_yielding'])
+                                                   'gap_while_yielding',
+                                                   'gap_while_yielding_low_limit'])
 def test_regression_cases_keep_every_invariant(case: Case) -> None:
     assert check(run(case)) == []
 
