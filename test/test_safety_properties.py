@@ -85,6 +85,22 @@ def test_regression_cases_keep_every_invariant(case: Case) -> None:
     assert check(run(case)) == []
 
 
+#: make fuzz, seed 2259412704 (the last run, after 240 clean examples): a stiff moving surface
+#: with estimate gaps, touched again with the command advancing at 0.25 rad/s; not analysed
+#: yet (the contact flag or a stale load may switch the known-surface rule off): OPEN
+OPEN_RECONTACT = Case(
+    duration=2.0, fd=0.5, reference=0.35, gaps=[(0.2, 0.004), (0.2, 0.004)],
+    stiffness={'type': 'steps', 'times': [0.548], 'values': [100000.0], 'initial': 50000.0},
+    motion={'type': 'sine', 'amplitude': 0.01, 'freq_hz': 0.3017456124339971, 'phase': 0.0,
+            'start': 0.864},
+    et_gaps=[(0.492, 0.11795584233020442), (0.2, 0.12783700682828436)])
+
+
+@pytest.mark.xfail(strict=True, reason='open: re-contact at 0.25 rad/s (make fuzz, 08:26)')
+def test_open_recontact_case() -> None:
+    assert check(run(OPEN_RECONTACT)) == []
+
+
 def test_without_the_final_stage_the_invariants_fail(monkeypatch: pytest.MonkeyPatch) -> None:
     """The checks can fail: with the stage passing every command through unchanged the
     issue's two cases violate them (held above force_max; pressing again with Fd = 0)."""
