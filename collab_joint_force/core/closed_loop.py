@@ -117,7 +117,7 @@ class ClosedLoop:
         self._clock = t
         fd, ref = self.desired_force(t), self.reference(t)
         a = np.array(((m.position,), (m.velocity,), (m.effort,)), dtype=float)
-        cyc.joint_state(ns, t, a[0], a[1])
+        cyc.joint_state(ns, t, a[0], a[1], a[2])   # the effort, for holds (safety stage)
         cyc.desired_force(np.array([fd], dtype=float))
         cyc.reference(np.array([ref], dtype=float))
         s = self.observer.sample(t, a[0], a[1], a[2])

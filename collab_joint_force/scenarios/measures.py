@@ -54,6 +54,14 @@ collision_detect_ms latency [ms] from the disturbance ``onset`` [s] the scenario
                     the first collision flag (rising edge) at or after it  onset
 false_collisions    collision events (rising edges of the flag) in ``windows`` (default all):
                     every scenario where no collision is intended          windows
+above_force_max_s   time [s] the contact force ``F`` spent above ``force_max`` (default: the
+                    controller's) in ``windows`` (default all); issue 24     force_max, windows
+held_above_max_s    of that time, the time with the command not yielding (``side dq_cmd >=
+                    0`` over the last 10 ms: not moving away from the load), from ``grace``
+                    (0.1 s: the observer's step response, 87 ms to 1 / 1.1 of a step, and
+                    10 ms) into each stretch above [s]
+                                                                          force_max, side,
+                                                                          grace, windows
 collision_residual_ the detector's input at its peak, ``max z`` over ``windows`` (default all),
 peak                the detector replayed on the estimate and the controller's expectation
                     (:func:`~collab_joint_force.core.observer.collision.replay`, the scenario's
@@ -94,6 +102,8 @@ METRIC_TYPES: Dict[str, tuple] = {
     'retreat': ('at', 'side', 'window'), 'cmd_step': ('window',),
     'collision_detect_ms': ('onset',), 'false_collisions': ('windows',),
     'collision_residual_peak': ('windows',),
+    'above_force_max_s': ('force_max', 'windows'),
+    'held_above_max_s': ('force_max', 'side', 'grace', 'windows'),
 }
 #: types that need the collision flag (and the expectation) of the run
 NEEDS_COLLISION = ('collision_detect_ms', 'false_collisions', 'collision_residual_peak')
@@ -214,15 +224,13 @@ def compute_one(s: Series, mtype: str, p: Mapping[str, Any], threshold: float) -
                              float(p.get('f_min', 2.5)))
     if mtype == 'peak_force':
         return cm.peak(s.t, s.force, _window(p, (0.0, s.end)))
-    if mtype == 'resume_s':
-        return _resume(s)
     if mtype == 'cmd_step':
         sel = cm.mask(s.t, _window(p, (0.0, s.end)))
         steps = np.abs(np.diff(s.q_cmd[sel]))
         steps = steps[np.isfinite(steps)]
         return float(np.max(steps)) if len(steps) else math.nan
-    if mtype in ('reaction_s', 'reactions', 'force_below_s', 'retreat'):
-        return _reaction_metric(s, mtype, p)
+    if mtype in _BY_FUNCTION:
+        return _BY_FUNCTION[mtype](s, mtype, p)
     thr = float(p.get('threshold', threshold))
     tau = s.tau_true
     if mtype == 'overshoot_ratio':
@@ -264,6 +272,30 @@ def _collision_metric(s: Series, mtype: str, p: Mapping[str, Any], threshold: fl
     return float(np.max(z[sel])) if np.any(sel) else math.nan
 
 
+def _above_force_max(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
+    """``above_force_max_s``, ``held_above_max_s`` (module docstring): sample-and-hold sums
+    over the samples' periods."""
+    f_max = float(p.get('force_max', 25.0))
+    dt = np.diff(s.t, append=s.t[-1])
+    above = np.nan_to_num(s.force, nan=0.0) > f_max
+    sel = cm.masks(s.t, _windows(p))
+    if mtype == 'above_force_max_s':
+        return float(np.sum(dt[above & sel]))
+    # yielding: the command (of sample i + 1, sent at i) moved away from the surface over
+    # the last 10 ms (a late or lost message leaves a period without a new command)
+    nxt = np.append(s.q_cmd[1:], s.q_cmd[-1])
+    step = float(p.get('side', 1)) * (nxt - s.q_cmd[np.searchsorted(s.t, s.t - 0.01 + 1e-9)])
+    held = ~(step < 0.0)
+    start = -math.inf
+    since = np.zeros(len(s.t))
+    for i in range(len(s.t)):       # time into the current stretch above force_max
+        if above[i] and (i == 0 or not above[i - 1]):
+            start = s.t[i]
+        since[i] = s.t[i] - start
+    late = since >= float(p.get('grace', 0.1))
+    return float(np.sum(dt[above & held & late & sel]))
+
+
 def _resume(s: Series) -> float:
     on = np.nonzero(s.force > 0.0)[0]
     if not len(on) or on[-1] == len(s.t) - 1:
@@ -300,6 +332,13 @@ def _reaction_metric(s: Series, mtype: str, p: Mapping[str, Any]) -> float:
     if i0 >= len(s.t) or not len(t):
         return math.nan
     return float(np.mean(float(p.get('side', 1)) * (s.q[i0] - s.q[sel])))
+
+
+#: metric types computed by a function of their own, ``f(series, type, params)``
+_BY_FUNCTION = {
+    'resume_s': lambda s, _t, _p: _resume(s),
+    **{m: _reaction_metric for m in ('reaction_s', 'reactions', 'force_below_s', 'retreat')},
+    **{m: _above_force_max for m in ('above_force_max_s', 'held_above_max_s')}}
 
 
 def compute(s: Series, metrics: Mapping[str, Mapping[str, Any]],

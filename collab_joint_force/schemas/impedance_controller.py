@@ -196,11 +196,13 @@ class ControllerInputs:
         try:
             if isinstance(msg, bytes):
                 msg = decode_joint_state(msg)
-            t, q, qd, _ = joint_state_arrays(msg, self.matcher, need=('position',))
+            t, q, qd, eff = joint_state_arrays(msg, self.matcher, need=('position',))
         except MessageError as exc:
             self.reject(f'joint_states: {exc}')
             return False
-        self.cyc.joint_state(stamp_key(msg.header.stamp), t, q, qd)
+        # the joint torque judges a hold on a stale estimate (None: not measured; issue 24)
+        self.cyc.joint_state(stamp_key(msg.header.stamp), t, q, qd,
+                             eff if len(msg.effort) else None)
         return True
 
     def estimate(self, msg: Any) -> None:

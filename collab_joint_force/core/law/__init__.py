@@ -14,4 +14,5 @@ per-cycle rules. Imports only ``core/law``, numpy and the standard library.
 * :mod:`.reactions`: graded reactions to a collision and the hard limits
 * :mod:`.cycle`: the controller's per-cycle input rules around the law (``ControlCycle``,
   shared by the node, the replay and the closed loop)
+* :mod:`.safety`: the final safety stage every command passes (issue 24, ``docs/safety.md``)
 """
