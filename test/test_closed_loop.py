@@ -75,8 +75,10 @@ def test_the_expectation_reaches_the_observer_one_cycle_late() -> None:
 
 def test_a_push_is_a_collision_the_reaction_acts_on() -> None:
     """The collision path: a 1 Nm push during the contact (the hand of push_hold) is flagged by the
-    detector against the expectation, and the graded reaction (hold) freezes the command from
-    the next cycle on; without the push nothing is flagged."""
+    detector against the expectation, and the graded reaction (hold) acts from the next cycle
+    on: the command never moves toward the surface again, and it backs off while the hand
+    presses the link above the desired force (the final safety stage's rule for a latched
+    state, ``docs/safety.md``); without the push nothing is flagged."""
     push = {'disturbance': '{type: steps, times: [1.5], values: [-1.0], initial: 0.0}'}
     calm = _run(_loop(controller={'collision_reaction': 'hold'}), 2.0)
     assert not any(s.sample.collision.active[0] for s in calm if s.sample.collision)
@@ -86,8 +88,9 @@ def test_a_push_is_a_collision_the_reaction_acts_on() -> None:
              s.sample.collision.active[0])
     assert steps[k].t > 1.5 and steps[k].reaction == NORMAL     # acted on from the next cycle
     assert steps[k + 1].reaction == COLLIDED
-    held = [s.q_cmd for s in steps[k + 3:]]
-    assert held and max(held) - min(held) == 0.0
+    held = [s.q_cmd for s in steps[k + 1:]]        # the surface is on the + side
+    assert held and all(b <= a for a, b in zip(held, held[1:])), 'moved toward the surface'
+    assert held[-1] < held[0], 'pressed above Fd, and did not back off'
 
 
 def test_a_sample_without_an_estimate_makes_no_cycle() -> None:

@@ -65,7 +65,11 @@ _OWNED = {'mode', 'seed', 'q0', 'surface_position', 'surface_motion', 'surface_s
 #: metrics every scenario with a controller has (declared ones replace them): no collision is
 #: intended in a run unless the scenario says where (``false_collisions: {windows: ...}``)
 IMPLICIT_METRICS: Dict[str, Dict[str, Any]] = {
-    'false_collisions': {}, 'collision_residual_peak': {}}
+    'false_collisions': {}, 'collision_residual_peak': {},
+    # issue 24: never pressed above force_max, never held there (force_max, side: the run's)
+    'above_force_max_s': {}, 'held_above_max_s': {}}
+#: implicit metrics whose target is 0 unless the scenario declares the metric itself
+IMPLICIT_ZERO = ('false_collisions', 'above_force_max_s', 'held_above_max_s')
 
 
 def schemas() -> Dict[str, List[Param]]:
@@ -208,8 +212,9 @@ def parse(doc: Any, where: str = '<scenario>', name: Optional[str] = None) -> Sc
         if val not in variants:
             raise err(where, f'{key!r} must name one of the variants {sorted(variants)}, '
                              f'got {val!r}')
-    metrics = _metrics(mapping(doc.get('metrics'), f'{where}: metrics'), controller, where)
-    targets = _targets(mapping(doc.get('targets'), f'{where}: targets'), metrics, controller,
+    implicit = _implicit_metrics(nodes, env) if controller else {}
+    metrics = _metrics(mapping(doc.get('metrics'), f'{where}: metrics'), implicit, where)
+    targets = _targets(mapping(doc.get('targets'), f'{where}: targets'), metrics, implicit,
                        where)
     claims = {str(k): str(v) for k, v in mapping(doc.get('claims'),
                                                  f'{where}: claims').items()}
@@ -320,10 +325,10 @@ def _variants(variants_doc: Dict[str, Any], sch: Mapping[str, List[Param]],
     return variants
 
 
-def _metrics(metrics_doc: Dict[str, Any], controller: bool,
+def _metrics(metrics_doc: Dict[str, Any], implicit: Mapping[str, Dict[str, Any]],
              where: str) -> Dict[str, Dict[str, Any]]:
-    """``metrics``: each of a known type with its keys, plus the implicit ones of a run with
-    the controller."""
+    """``metrics``: each of a known type with its keys, plus the ``implicit`` ones (a run with
+    the controller: :func:`_implicit_metrics`) it does not declare."""
     metrics = {}
     for m, spec in metrics_doc.items():
         spec = mapping(spec, f'{where}: metrics.{m}')
@@ -333,17 +338,15 @@ def _metrics(metrics_doc: Dict[str, Any], controller: bool,
                              f'{sorted(METRIC_TYPES)}')
         check_keys(spec, set(METRIC_TYPES[mtype]) | {'type'}, f'{where}: metrics.{m}')
         metrics[str(m)] = spec
-    if controller:
-        # every run with the controller is scored for collisions (issue 16), declared or not
-        for m, spec in IMPLICIT_METRICS.items():
-            metrics.setdefault(m, dict(spec))
+    for m, spec in implicit.items():
+        metrics.setdefault(m, dict(spec))
     return metrics
 
 
-def _targets(targets_doc: Dict[str, Any], metrics: Mapping[str, Any], controller: bool,
-             where: str) -> Dict[str, Dict[str, float]]:
-    """``targets``: bounds on declared metrics; no false collision unless the scenario sets
-    its own."""
+def _targets(targets_doc: Dict[str, Any], metrics: Mapping[str, Any],
+             implicit: Mapping[str, Dict[str, Any]], where: str) -> Dict[str, Dict[str, float]]:
+    """``targets``: bounds on declared metrics; :data:`IMPLICIT_ZERO` at 0 unless the scenario
+    declares the metric (or its target) itself."""
     targets = {}
     for m, tgt in targets_doc.items():
         tgt = mapping(tgt, f'{where}: targets.{m}')
@@ -351,10 +354,30 @@ def _targets(targets_doc: Dict[str, Any], metrics: Mapping[str, Any], controller
             raise err(where, f'targets.{m}: no such metric; metrics: {sorted(metrics)}')
         check_keys(tgt, TARGET_KEYS, f'{where}: targets.{m}')
         targets[str(m)] = {k: number(tgt, k, f'{where}: targets.{m}') for k in tgt}
-    if controller and 'false_collisions' not in targets and \
-            metrics['false_collisions'] == IMPLICIT_METRICS['false_collisions']:
-        targets['false_collisions'] = {'max': 0.0}
+    for m in IMPLICIT_ZERO:
+        if m in implicit and m not in targets and metrics[m] == implicit[m]:
+            targets[m] = {'max': 0.0}
     return targets
+
+
+def _implicit_metrics(nodes: Mapping[str, Any],
+                      env: Mapping[str, Any]) -> Dict[str, Dict[str, Any]]:
+    """The implicit metrics of a run with the controller, with their parameters."""
+    return {m: _implicit(m, spec, nodes, env) for m, spec in IMPLICIT_METRICS.items()}
+
+
+def _implicit(name: str, spec: Mapping[str, Any], nodes: Mapping[str, Any],
+              env: Mapping[str, Any]) -> Dict[str, Any]:
+    """An implicit metric's parameters: the force metrics take the controller's
+    ``force_max`` (the scenario's, else the node's default) and the surface side."""
+    out = dict(spec)
+    if name in ('above_force_max_s', 'held_above_max_s'):
+        ctrl = nodes.get('impedance_controller', {})
+        dflt = {p.name: p.default for p in schemas()['impedance_controller']}
+        out['force_max'] = float(ctrl.get('force_max', dflt['force_max']))
+        if name == 'held_above_max_s':
+            out['side'] = int(env.get('side', 1))
+    return out
 
 
 def _stiffness(env_doc: Mapping[str, Any], where: str) -> Any:

@@ -1,0 +1,135 @@
+"""The safety invariants (docs/safety.md) over random whole scenarios (issue 24).
+
+Hypothesis draws scenarios (:func:`safety_harness.scenarios`: stiffness steps x10 up and
+down and ramps, surface motion with an abrupt start and any phase, pushes and pulls, Fd steps,
+sines and zero, a desired-force publisher that stops, runtime changes of the reaction and of
+the limits, ``~/reset`` at random times, dropped, late and repeated messages, sample gaps),
+runs each through the nodes' cores without DDS (:func:`safety_harness.run`) and checks every
+invariant on every cycle (:func:`safety_harness.check`).  Here a bounded, derandomized set;
+``make fuzz ARGS='--minutes 30'`` runs fresh seeds.  Each failure found becomes a case of
+``REGRESSIONS``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from hypothesis import given, HealthCheck, Phase, settings, strategies as st
+import numpy as np
+import pytest
+
+from collab_joint_force.core.law import safety
+from safety_harness import Case, check, run, scenarios
+
+#: the issue's first case: a surface stiffening x25 under the link while it moves
+STIFFENING = Case(duration=4.0, stiffness={'type': 'steps', 'times': [1.2],
+                                           'values': [50000.0], 'initial': 2000.0},
+                  motion={'type': 'sine', 'amplitude': 0.005236, 'freq_hz': 0.5, 'start': 1.0},
+                  fd=1.0, reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296,
+                                     'slope': 0.01, 'end': 1.4})
+#: the issue's third case: the desired force stops with the reference beyond the surface
+FD_GONE = Case(duration=5.0, fd=2.0, fd_stop=1.0, reference=0.35)
+
+#: make fuzz, seed 2680174736: a push just above force_max in free motion with Fd = 0 (the
+#: estimate crosses 25 Nm 0.12 s after the step; the check allows the observer's lag)
+PUSH_26NM = Case(stiffness=1000.0, disturbance={'type': 'steps', 'times': [2.0],
+                                                'values': [26.0], 'initial': 0.0}, fd=0.0,
+                 reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01,
+                            'end': 1.4})
+
+#: make fuzz, seed 1631007843: a 29 Nm push, and the estimate of one cycle late while the
+#: joint yields to it: that period has no new command (the checks judge the yield over 10 ms)
+LATE_WHILE_YIELDING = Case(
+    duration=2.0, stiffness=1000.0, fd=0.0, late=[804],
+    disturbance={'type': 'steps', 'times': [1.05, 1.36, 1.874],
+                 'values': [0.0, 29.187190557126073, 0.0], 'initial': 0.0},
+    reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01, 'end': 1.4})
+
+#: make fuzz, seed 641091671: a 32 Nm push 5 ms before the estimates stop: the hold judged
+#: the load by the last estimate moved by the raw joint torque's change, which had seen the
+#: push before the estimate (11 Nm); now against the joint torque through the observer's lag
+PUSH_THEN_OBSERVER_GONE = Case(
+    duration=2.0, stiffness=1000.0, fd=0.0, et_gaps=[(0.333, 0.28054683338706643)],
+    disturbance={'type': 'steps', 'times': [0.328], 'values': [32.01624942128878],
+                 'initial': 0.0},
+    reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01, 'end': 1.4})
+
+#: make fuzz, seed 2028326081: estimates stop for 45 ms while the joint yields to a 35 Nm pull:
+#: nothing is sent until the watchdog holds, 10 ms later (then the hold yields, catching up)
+GAP_WHILE_YIELDING = Case(
+    duration=2.0, stiffness=1000.0, fd=0.0, resets=[1.266], et_gaps=[(1.966, 0.045)],
+    disturbance={'type': 'steps', 'times': [1.017, 1.181, 2.513],
+                 'values': [0.0, -34.87417943130978, 0.0], 'initial': 0.0},
+    changes=[(1.892, {'collision_reaction': 'ignore'})],
+    reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01, 'end': 1.4})
+
+#: make fuzz, seed 2632257074: the same with force_max lowered to 5 Nm at run time
+GAP_WHILE_YIELDING_LOW_LIMIT = Case(
+    duration=2.0, stiffness=1000.0, fd=0.0, et_gaps=[(1.825, 0.0627), (1.457, 0.0265)],
+    disturbance={'type': 'steps', 'times': [0.2, 0.519, 1.8],
+                 'values': [0.0, -15.420911589068933, 0.0], 'initial': 0.0},
+    changes=[(0.327, {'force_max': 5.0}), (0.9, {'collision_reaction': 'ignore'})],
+    reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01, 'end': 1.4})
+
+REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING, PUSH_THEN_OBSERVER_GONE,
+               GAP_WHILE_YIELDING, GAP_WHILE_YIELDING_LOW_LIMIT]
+
+
+@pytest.mark.parametrize('case', REGRESSIONS, ids=['stiffening_moving', 'fd_gone', 'push_26nm',
+                                                   'late_while_yielding',
+                                                   'push_then_observer_gone',
+                                                   'gap_while_yielding',
+                                                   'gap_while_yielding_low_limit'])
+def test_regression_cases_keep_every_invariant(case: Case) -> None:
+    assert check(run(case)) == []
+
+
+#: make fuzz, seed 2259412704 (the last run, after 240 clean examples): a stiff moving surface
+#: with estimate gaps, touched again with the command advancing at 0.25 rad/s; not analysed
+#: yet (the contact flag or a stale load may switch the known-surface rule off): OPEN
+OPEN_RECONTACT = Case(
+    duration=2.0, fd=0.5, reference=0.35, gaps=[(0.2, 0.004), (0.2, 0.004)],
+    stiffness={'type': 'steps', 'times': [0.548], 'values': [100000.0], 'initial': 50000.0},
+    motion={'type': 'sine', 'amplitude': 0.01, 'freq_hz': 0.3017456124339971, 'phase': 0.0,
+            'start': 0.864},
+    et_gaps=[(0.492, 0.11795584233020442), (0.2, 0.12783700682828436)])
+
+
+@pytest.mark.xfail(strict=True, reason='open: re-contact at 0.25 rad/s (make fuzz, 08:26)')
+def test_open_recontact_case() -> None:
+    assert check(run(OPEN_RECONTACT)) == []
+
+
+def test_without_the_final_stage_the_invariants_fail(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The checks can fail: with the stage passing every command through unchanged the
+    issue's two cases violate them (held above force_max; pressing again with Fd = 0)."""
+    def passthrough(self, c, dt, q_cmd, *args, **kw):
+        self.q_last = np.array(q_cmd, dtype=float)
+        self.fired = ()
+        return self.q_last.copy()
+    monkeypatch.setattr(safety.SafetyStage, 'apply', passthrough)
+    held = check(run(STIFFENING))
+    assert any('force_max' in b for b in held), held
+    impacts = check(run(FD_GONE))
+    assert any('pressing again' in b for b in impacts), impacts
+
+
+#: ``make test``: a fixed set (derandomized), not shrunk (a shrink takes minutes of 2-3 s
+#: runs: ``make fuzz`` shrinks); the failing case is printed as a ``Case(...)`` literal
+BOUNDED = settings(max_examples=int(os.environ.get('CJF_SAFETY_EXAMPLES', '30')),
+                   derandomize=True, deadline=None, database=None,
+                   phases=(Phase.explicit, Phase.generate),
+                   suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+
+@BOUNDED
+@given(scenarios(st))
+def test_invariants_hold_in_random_scenarios(case: Case) -> None:
+    bad = check(run(case))
+    assert not bad, f'{case.literal()}: {bad}'
+
+
+def test_case_literal_is_python() -> None:
+    c = Case(fd_stop=math.inf, drops=[3])
+    assert eval(c.literal(), {'Case': Case, 'math': math}) == c
