@@ -38,7 +38,8 @@ def _write(path: pathlib.Path, topics: List[str]) -> None:
         ('/joint_states', 'sensor_msgs/msg/JointState'),
         ('/external_torque', 'sensor_msgs/msg/JointState'),
         ('/contact', 'std_msgs/msg/Bool'),
-        ('/desired_force', 'std_msgs/msg/Float64MultiArray')) if name in topics}
+        ('/desired_force', 'std_msgs/msg/Float64MultiArray'),
+        ('/collision', 'sensor_msgs/msg/JointState')) if name in topics}
     rng = np.random.default_rng(3)
     contact = None
     for k in range(int(6.0 * RATE)):
@@ -115,3 +116,14 @@ def test_bag_score_command_exits_0_with_the_reasons(tmp_path: pathlib.Path,
     assert main(['score', str(tmp_path / 'run')]) == 0
     out = capsys.readouterr().out
     assert 'scored as any recorded run' in out and 'not computed: /collision' in out
+
+
+def test_a_recorded_collision_topic_without_messages_is_zero_collisions(
+        tmp_path: pathlib.Path) -> None:
+    """The observer sends ``collision`` only on a change: a bag that recorded the topic (its
+    channel is there) but holds no message of it had no collision, not an unknown count."""
+    from collab_joint_force.scenarios.score import score_bag
+    _write(tmp_path / 'run', ALL + ['/collision'])
+    out = score_bag(str(tmp_path / 'run'))
+    assert out['metrics']['collisions'] == 0.0
+    assert 'collisions' not in out['not_computed'], out['not_computed']

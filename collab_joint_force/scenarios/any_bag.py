@@ -119,6 +119,8 @@ def score_run(s: Series, recorded: Mapping[str, bool], stamps: Mapping[str, np.n
     if recorded.get('collision') and s.collision is not None:
         on = s.collision.astype(bool)
         out['collisions'] = float(np.count_nonzero(on & ~np.concatenate(([False], on[:-1]))))
+    elif recorded.get('collision'):
+        out['collisions'] = 0.0      # recorded, and never sent: the observer flagged none
     else:
         why['collisions'] = '/collision not recorded (the observer publishes it)'
     if recorded.get('status') and s.reaction is not None and np.any(np.isfinite(s.reaction)):

@@ -88,6 +88,22 @@ def messages(path: str, topics: List[str]) -> Iterator[Tuple[str, int, Any]]:
                 raise ScoreError(f'{f}: not a readable MCAP file: {exc}') from None
 
 
+def channel_topics(path: str) -> set:
+    """The topics a bag has channels for, messages or not (from each file's summary)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    topics = set()
+    for f in bag_files(path):
+        with open(f, 'rb') as stream:
+            try:
+                summary = make_reader(stream).get_summary()
+            except (McapError, ValueError, EOFError):
+                continue           # messages() says why, if the file cannot be read at all
+            if summary is not None:
+                topics |= {c.topic for c in summary.channels.values()}
+    return topics
+
+
 def _stamp(msg: Any) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
@@ -130,6 +146,7 @@ def read(path: str) -> Tuple[Dict[str, Any], Dict[str, Any]]:
         elif topic == '/scenario':
             scens.append(m.data)
     cols['names'] = names
+    cols['topics'] = channel_topics(path)
     return cols, _scenario(path, scens)
 
 
@@ -261,7 +278,8 @@ def score_any(cols: Dict[str, Any], force_max: Optional[float] = None,
     threshold = float(defaults(observer.SCHEMA)['collision_threshold'])
     s = series(cols, side)
     recorded = {'desired_force': bool(cols['fd']), 'contact': bool(cols['contact']),
-                'collision': bool(cols['col_t']), 'status': bool(cols['st_t']),
+                'collision': bool(cols['col_t']) or '/collision' in cols.get('topics', ()),
+                'status': bool(cols['st_t']),
                 'estimate': bool(cols['et_t'])}
     stamps = {'joint_states': cols['js_t'], 'external_torque': cols['et_t']}
     values, why = score_run(s, recorded, stamps, limit, threshold)
