@@ -21,16 +21,26 @@ from typing import Any, Callable, Dict, List
 import numpy as np
 
 
+#: the children's CPU time [s] of each timed call in progress, innermost last
+_STACK: List[float] = []
+
+
 def _timed(obj: Any, name: str, bucket: List[float]) -> None:
-    """Wrap ``obj.name`` so that each call's CPU time [s] is appended to ``bucket``."""
+    """Wrap ``obj.name`` so that each call's own CPU time [s] is appended to ``bucket``: the
+    time of timed calls inside it is theirs (the arm's cycle calls the mapping, the law's
+    cycle and the IK from its inputs' methods), so no part is counted twice."""
     fn: Callable[..., Any] = getattr(obj, name)
 
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         t0 = time.process_time()
+        _STACK.append(0.0)
         try:
             return fn(*args, **kwargs)
         finally:
-            bucket.append(time.process_time() - t0)
+            spent = time.process_time() - t0
+            bucket.append(spent - _STACK.pop())
+            if _STACK:
+                _STACK[-1] += spent
     setattr(obj, name, wrapper)
 
 
@@ -47,12 +57,12 @@ def arm_costs(seconds: float = 2.0) -> Dict[str, float]:
         real(self, *args, **kwargs)
         built['loop'] = self
         _timed(self.observer, 'sample', parts['observer'])
-        for name in ('virtual_state', 'virtual_torque', 'joint_torque'):
-            _timed(self.fmap, name, parts['mapping'])
-        _timed(self.fmap, 'command', parts['ik'])
         for name in ('joint_state', 'desired_force', 'reference', 'estimate', 'contact',
                      'collision'):
-            _timed(self.control, name, parts['controller'])
+            _timed(self.control, name, parts['mapping'])     # the arm's side of each input
+            _timed(self.control.cyc, name, parts['controller'])
+        _timed(self.control.cyc, 'publish', parts['mapping'])   # the command and expectation
+        _timed(self.fmap, 'command', parts['ik'])
         _timed(self.plant, 'step', parts['plant'])
     arm_loop.ArmForceLoop.__init__ = init
     try:

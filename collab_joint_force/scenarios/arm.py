@@ -59,15 +59,18 @@ class ArmForceLoop:
     def __init__(self, plant: Any, observer: Any, controller: Any, rules: Dict[str, Any],
                  reaction: Any, fmap: Any, desired_force: Profile, reference: Profile,
                  period: float) -> None:
-        from collab_joint_force.core.law.cycle import ControlCycle
-        self.plant, self.observer, self.fmap = plant, observer, fmap
+        from collab_joint_force.arm.force_cycle import ArmForceCycle
+        self.plant, self.observer = plant, observer
         self.desired_force, self.reference, self.period = desired_force, reference, period
         self._out: list = []
         self._clock = 0.0
-        self.control = ControlCycle(controller, 1, rules, reaction, lambda: self._clock,
-                                    lambda q, status, _key: self._out.append((q, status)))
+        self.control = ArmForceCycle(fmap.model, controller, rules, reaction,
+                                     lambda: self._clock,
+                                     lambda *out: self._out.append(out),
+                                     normal=-fmap.u, posture=fmap.q0)
+        self.fmap = self.control.fmap
         self.q_cmd = plant.q_cmd.copy()
-        self.L = fmap.L
+        self.L = self.control.L
         self._quiet_residual = np.zeros(plant.n)   # the residual before a collision's onset
         self._link = 0
         self._since = 0
@@ -89,35 +92,32 @@ class ArmForceLoop:
 
     def step(self) -> tuple:
         """One period: the :data:`COLUMNS` (NaN where the cycle had no estimate or output)."""
-        plant, cyc, fmap = self.plant, self.control, self.fmap
+        plant, cyc = self.plant, self.control
         plant.step(self.period, self.q_cmd)
         m, truth = plant.measure(), plant.truth()
         ns = int(round(m.t * 1e9))
         t = ns * 1e-9
         self._clock = t
         fd = self.desired_force(t)
-        theta, theta_d = fmap.virtual_state(m.position, m.velocity)
-        cyc.joint_state(ns, t, np.array([theta]), np.array([theta_d]))
-        cyc.desired_force(np.array([fd * self.L]))
-        cyc.reference(np.array([self.reference(t)]))
+        cyc.joint_state(ns, t, m.position, m.velocity)
+        cyc.desired_force(np.array([fd]))
+        cyc.reference(np.array([self.reference(t) * self.L]))
         s = self.observer.sample(t, m.position, m.velocity, m.effort)
         if s.r is None or s.collision is None:
             return t, truth.force, fd, math.nan, math.nan, math.nan, math.nan
         col = float(s.collision.active.any())
         link = self._localize(s.collision)
-        tau_v = fmap.virtual_torque(m.position, s.r)
         self._out.clear()
-        cyc.estimate(ns, np.array([tau_v]))
+        cyc.estimate(ns, s.r)
+        estimate = -float(cyc.fmap.u @ cyc.wrench[:3])
         if s.contact_changed:
             cyc.contact(s.contact)
-        cyc.collision(ns, np.array([bool(s.collision.active.any())]),
-                      np.array([fmap.virtual_torque(m.position, s.collision.residual)]))
+        cyc.collision(ns, s.collision.active, s.collision.residual)
         if not self._out:
-            return t, truth.force, fd, -tau_v / self.L, math.nan, col, link
-        q, status = self._out[-1]
-        self.q_cmd = fmap.command(float(q[0]), float(self.control.params['step_max']))
-        self.observer.expect(t, fmap.joint_torque(m.position, float(status.expected[0])))
-        return t, truth.force, fd, -tau_v / self.L, float(status.phase[0]), col, link
+            return t, truth.force, fd, estimate, math.nan, col, link
+        self.q_cmd, status, _key, expected, _wrench = self._out[-1]
+        self.observer.expect(t, expected)
+        return t, truth.force, fd, estimate, float(status.phase[0]), col, link
 
 
 def press(duration: float, desired_force: Profile, stiffness: float = 10000.0,
