@@ -10,6 +10,9 @@ simulation.
 * :mod:`.payload`: an end-effector payload fitted to the observer's residual in free motion
 * :mod:`.cartesian`: the flange's virtual joint the force law runs on, the wrench estimate, the
   differential inverse kinematics
+* :mod:`.force_cycle`: ``ArmForceCycle``, the law's input rules and cycle on the virtual joint
+  behind the arm's joint-space inputs (the end-effector controller node's and the offline
+  loop's)
 
 May import: ``core/``, numpy, the standard library and pinocchio (``urdf.py`` only).
 """
