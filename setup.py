@@ -45,6 +45,7 @@ setup(
             'sim_bridge = collab_joint_force.console:sim_bridge',
             'observer = collab_joint_force.console:observer',
             'impedance_controller = collab_joint_force.console:impedance_controller',
+            'arm_controller = collab_joint_force.console:arm_controller',
             'recorder = collab_joint_force.console:recorder',
             'player = collab_joint_force.console:player',
             'drive_bridge = collab_joint_force.console:drive_bridge',

@@ -43,11 +43,12 @@ def _entry(node: str) -> Callable[[], int]:
 sim_bridge = _entry('sim_bridge')
 observer = _entry('observer')
 impedance_controller = _entry('impedance_controller')
+arm_controller = _entry('arm_controller')
 recorder = _entry('recorder')
 player = _entry('player')
 drive_bridge = _entry('drive_bridge')
 stack = _entry('stack')
 
 #: the executables above (each a console script of setup.py)
-NODE_SCRIPTS = ('sim_bridge', 'observer', 'impedance_controller', 'recorder', 'player',
-                'drive_bridge', 'stack')
+NODE_SCRIPTS = ('sim_bridge', 'observer', 'impedance_controller', 'arm_controller', 'recorder',
+                'player', 'drive_bridge', 'stack')

@@ -131,6 +131,31 @@ class ArmForceCycle:
         """As :meth:`ControlCycle.reset`."""
         return self.cyc.reset()
 
+    # ---------------------------------------------------------------- the cycle's state
+    @property
+    def started(self) -> bool:
+        return self.cyc.started
+
+    @property
+    def stale(self) -> str:
+        return self.cyc.stale
+
+    @property
+    def cycles(self) -> int:
+        return self.cyc.cycles
+
+    @property
+    def holds(self) -> int:
+        return self.cyc.holds
+
+    @property
+    def reactions(self) -> Any:
+        return self.cyc.reactions
+
+    def status_table(self, status: Any) -> np.ndarray:
+        """The virtual joint's ``~/status`` values (:meth:`ControlCycle.status_table`)."""
+        return self.cyc.status_table(status)
+
     # ---------------------------------------------------------------- output
     def _emit(self, theta_cmd: np.ndarray, status: Any, key: Optional[int]) -> None:
         q = self._q.get(key, self._q_last) if key is not None else self._q_last

@@ -99,6 +99,15 @@ class UrdfModel(RigidBodyModel):
         self.q_lower = np.where(self._circle, -np.inf, lo)
         self.q_upper = np.where(self._circle, np.inf, hi)
 
+    @property
+    def root_frame(self) -> str:
+        """The URDF's root link (the base frame every pose and Jacobian here is given in)."""
+        pin = self._pin
+        for f in self.model.frames:
+            if f.type == pin.FrameType.BODY and f.parentJoint == 0:
+                return str(f.name)
+        return 'world'
+
     def _full(self, x: np.ndarray) -> np.ndarray:
         """A velocity, acceleration or torque of our joints as the model's (nv,)."""
         if self._same:

@@ -12,6 +12,7 @@ May import: ``replay/`` and every layer below it (``schemas/``, ``bag/``, ``driv
 * :mod:`.observer_collision`: the observer's collision flags (``expected_torque`` in)
 * :mod:`.observer_resolution`: the observer's resolution check (``torque_resolution`` in)
 * :mod:`.impedance_controller`: desired force and estimate in, position command out
+* :mod:`.arm_controller`: the same law at an arm's end effector (normal force in, joints out)
 * :mod:`.recorder`: topics into a bag
 * :mod:`.player`: a bag onto topics
 * :mod:`.stack`: several nodes composed in one process

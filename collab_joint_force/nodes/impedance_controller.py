@@ -63,7 +63,13 @@ from collab_joint_force.schemas.impedance_controller import (build_controller, C
 
 
 class ImpedanceControllerNode(Node):
-    """The controller node; ``node_kwargs`` go to rclpy's Node (context, parameter_overrides)."""
+    """The controller node; ``node_kwargs`` go to rclpy's Node (context, parameter_overrides).
+    The parameter table and the cycle (:meth:`_make_cycle`, :meth:`_make_core`) are the only
+    parts the end-effector controller (:mod:`collab_joint_force.nodes.arm_controller`) changes.
+    """
+
+    SCHEMA = SCHEMA
+    validate = staticmethod(validate)
 
     def __init__(self, node_name: str = 'impedance_controller', decode: str = 'cdr',
                  **node_kwargs: Any) -> None:
@@ -71,10 +77,8 @@ class ImpedanceControllerNode(Node):
             raise ValueError(f'decode must be one of {DECODERS}, got {decode!r}')
         super().__init__(node_name, **node_kwargs)
         self.core: Optional[ImpedanceController] = None
-        self.params = NodeParameters(self, SCHEMA, validate, self._apply)
+        self.params = NodeParameters(self, self.SCHEMA, self.validate, self._apply)
         cfg = self.params.values
-        names = list(cfg['joint_names'])
-        self.n = len(names)
         self._js_wall = time.monotonic()
         self._bad = Throttle(1.0)
         self._holds = Recurring(LOG_WINDOW)    # hold episodes: the first in full, then a summary
@@ -83,13 +87,13 @@ class ImpedanceControllerNode(Node):
         self._osc_seen = 0
         self._last_reason = ''
         self._cmd = Float64MultiArray()
-        self._status = JointState()
-        self._status.name = [f'{j}/{f}' for j in names for f in STATUS_FIELDS]
         # the input rules (pairing, watchdog, resume) live in the ControlCycle, shared with the
         # offline replay; the node clock (sim time under use_sim_time) ages the desired force
-        self.cyc = ControlCycle(self.core, self.n, self.params, reaction_config(cfg), self._now,
-                                self._publish, self._reject, self._log_transition)
-        self.inputs = ControllerInputs(self.cyc, names, self._reject)
+        self.cyc, self.inputs, names = self._make_cycle(cfg)
+        self.status_joints = names
+        self.n = len(cfg['joint_names'])
+        self._status = JointState()
+        self._status.name = [f'{j}/{f}' for j in names for f in STATUS_FIELDS]
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'position_command',
                                              qos.CONTROL_PUB)
         self.status_pub = self.create_publisher(JointState, '~/status', qos.STATE)
@@ -98,7 +102,7 @@ class ImpedanceControllerNode(Node):
         self._env.name = [f'{j}/{f}' for j in names for f in ENVIRONMENT_FIELDS]
         self.env_pub = self.create_publisher(JointState, '~/environment', qos.STATE)
         self._expected = JointState()
-        self._expected.name = list(names)
+        self._expected.name = list(cfg['joint_names'])
         self.expected_pub = self.create_publisher(JointState, 'expected_torque',
                                                   qos.CONTROL_PUB)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
@@ -119,12 +123,25 @@ class ImpedanceControllerNode(Node):
         self.create_timer(max(cfg['watchdog_timeout'], 0.005), self._on_watchdog, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
 
+    def _make_cycle(self, cfg: Config) -> tuple:
+        """(the cycle, its input decoder, the joint names of ``~/status``)."""
+        names = list(cfg['joint_names'])
+        cyc = ControlCycle(self.core, len(names), self.params, reaction_config(cfg), self._now,
+                           self._publish, self._reject, self._log_transition)
+        return cyc, ControllerInputs(cyc, names, self._reject), names
+
+    def _make_core(self, cfg: Config) -> ImpedanceController:
+        return build_controller(cfg)
+
+    def _law_config(self, cfg: Config) -> Any:
+        return law_config(cfg)
+
     # ---------------------------------------------------------------- parameters
     def _apply(self, cfg: Config, changed: Dict[str, Any]) -> None:
         if self.core is None:
-            self.core = build_controller(cfg)
+            self.core = self._make_core(cfg)
             return
-        reasons = self.core.set_config(law_config(cfg))
+        reasons = self.core.set_config(self._law_config(cfg))
         if any(k in changed for k in REACTION_PARAMS):
             reasons += self.cyc.configure(reaction_config(cfg))
         if reasons:  # validated before; a core refusal here is a bug worth shouting about
@@ -170,7 +187,10 @@ class ImpedanceControllerNode(Node):
                 self.get_logger().warning('joint_states stale: holding the last command')
             self.cyc.inputs_stale('joint_states stale')
 
-    def _publish(self, q_cmd: np.ndarray, status: Any, t_stamp_ns: Optional[int]) -> None:
+    def _publish(self, q_cmd: np.ndarray, status: Any, t_stamp_ns: Optional[int],
+                 expected: Optional[np.ndarray] = None) -> None:
+        """The command, the expectation (``expected``: per joint [Nm]; None: the law's own),
+        the environment and the status of one cycle."""
         st = self._status
         if t_stamp_ns is not None:
             st.header.stamp.sec, st.header.stamp.nanosec = divmod(t_stamp_ns, 1_000_000_000)
@@ -179,7 +199,7 @@ class ImpedanceControllerNode(Node):
             ex = self._expected
             ex.header.stamp.sec, ex.header.stamp.nanosec = st.header.stamp.sec, \
                 st.header.stamp.nanosec
-            ex.effort = status.expected.tolist()
+            ex.effort = (status.expected if expected is None else expected).tolist()
             self.expected_pub.publish(ex)
         self._cmd.data = q_cmd.tolist()
         self.cmd_pub.publish(self._cmd)
@@ -244,7 +264,7 @@ class ImpedanceControllerNode(Node):
             self.get_logger().warning(
                 'force oscillation: the stiffness estimate was low, raised to '
                 f'{[round(float(k)) for k in self.core.k_env]} N/m')
-        gave = [n for n, p in zip(self.params['joint_names'], st.phase) if p == PHASE_HOLD]
+        gave = [n for n, p in zip(self.status_joints, st.phase) if p == PHASE_HOLD]
         r = self.cyc.reactions
         level = 2 if self.cyc.stale or gave or r.state else (1 if self._bad.count else 0)
         collided = (f'collision: {STATES[r.state]} ({r.taken})' + (

@@ -4,6 +4,7 @@ whole-configuration check and the conversions from a configuration to the core's
 * :mod:`.sim_bridge`: the simulated joint (``plant_config``, ``environment``, ``TRUTH_FIELDS``)
 * :mod:`.observer`: the momentum observer (``build_model``, ``observer_params``, ...)
 * :mod:`.impedance_controller`: the force law (``law_config``, ``STATUS_FIELDS``)
+* :mod:`.arm_controller`: the force law at an arm's end effector (``build_cycle``)
 * :mod:`.recorder`: the bag recorder (``PACKAGE_TOPICS``)
 * :mod:`.player`: the bag player
 * :mod:`.drive_bridge`: the CANopen drives (``master_config``, ``per_joint``)
@@ -24,7 +25,8 @@ import importlib
 from types import ModuleType
 
 #: the nodes with parameters; ``schemas.<node>`` holds each one's table, ``nodes.<node>`` the node
-NODES = ('sim_bridge', 'observer', 'impedance_controller', 'recorder', 'player', 'drive_bridge')
+NODES = ('sim_bridge', 'observer', 'impedance_controller', 'arm_controller', 'recorder',
+         'player', 'drive_bridge')
 
 
 def schema_module(node: str) -> ModuleType:
