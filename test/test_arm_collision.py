@@ -15,7 +15,7 @@ import numpy as np
 
 from collab_joint_force.arm.panda import FLANGE, JOINT_NAMES, JOINTS, panda_urdf, READY
 from collab_joint_force.arm.plant import ArmPlant, LinkPush
-from collab_joint_force.core.observer.localize import colliding_link
+from collab_joint_force.core.observer.localize import colliding_link, WINDOW
 from collab_joint_force.params import defaults
 from collab_joint_force.schemas import observer as schema
 
@@ -57,6 +57,7 @@ def test_random_pushes_localized_and_detected_fast() -> None:
     cfg.update(model='urdf', robot_description=urdf, joint_names=list(JOINT_NAMES),
                collision_threshold=THRESHOLD)
     right, named, delays, missed = 0, [], [], []
+    cycle_right, cycle_named = 0, []     # the observer cycle's own link (what the node sends)
     plant = ArmPlant(urdf, READY)
     for k in range(PUSHES):
         push = _push(rng)
@@ -77,12 +78,19 @@ def test_random_pushes_localized_and_detected_fast() -> None:
         truth = int(push.link[-1]) - 1
         named.append((truth, link))
         right += link == truth
+        if t_detect is not None:      # the cycle names a link of a flagged collision only
+            cycle_named.append((truth, s.link - 1))
+            cycle_right += s.link - 1 == truth
         if t_detect is None:
             _, jp = plant.model.point_jacobian(np.array(READY), push.link, np.array(push.point))
             missed.append(float(np.abs(jp.T @ np.array(push.force)).max()))
         else:
             delays.append(t_detect)
     share = right / PUSHES
+    cycle_share = cycle_right / max(len(cycle_named), 1)
+    print(f'observer cycle (first {1e3 * WINDOW:.0f} ms of the collision): {cycle_right}/'
+          f'{len(cycle_named)} flagged pushes named right ({cycle_share:.0%}); wrong: '
+          f'{[(t + 1, n + 1) for t, n in cycle_named if t != n]}')
     print(f'arm collision: {right}/{PUSHES} links named right ({share:.0%}), '
           f'{len(missed)} not flagged, '
           f'detection delay median {1e3 * np.median(delays):.1f} ms, '
@@ -90,6 +98,7 @@ def test_random_pushes_localized_and_detected_fast() -> None:
           f'{[(t + 1, n + 1) for t, n in named if t != n]}; missed: largest joint torque '
           f'{[round(m, 3) for m in missed]} Nm')
     assert share >= 0.95, named
+    assert cycle_share >= 0.95, cycle_named
     # a push goes undetected only when no joint feels the threshold (5 N on a short lever)
     assert all(m < THRESHOLD * 1.5 for m in missed), missed
 

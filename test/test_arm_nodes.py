@@ -52,6 +52,9 @@ class _Probe:
                                       qos.STATE)
         self.node.create_subscription(JointState, 'sim_bridge/ground_truth', self.truth.append,
                                       qos.STATE)
+        self.collisions: List[Any] = []
+        self.node.create_subscription(JointState, 'collision', self.collisions.append,
+                                      qos.STATE)
 
     def _on_state(self, msg: Any) -> None:
         from std_msgs.msg import Float64MultiArray
@@ -87,6 +90,13 @@ def test_panda_bridge_and_urdf_observer(context: object, executor: object) -> No
     assert 15.0 < force < 25.0, f'contact force {force} N for 2 mm into 10000 N/m'
     err = np.abs(np.array(est.effort) - tau_ext).max()
     assert err < 0.3, f'observer vs truth: worst joint {err:.3f} Nm ({est.effort} vs {tau_ext})'
+    # no controller sends an expectation: the press is a collision to the observer, and it
+    # names the link; a force down the flange's axis turns no joint 7 (the rule's blind spot,
+    # core.observer.localize), so link 6 or 7
+    assert probe.collisions, 'no collision message'
+    col = probe.collisions[-1]
+    assert list(col.name)[-1] == 'collision/link' and len(col.name) == 7 * 4 + 1
+    assert col.position[-1] in (6.0, 7.0), f'link named {col.position[-1]}'
 
 
 def test_panda_bridge_configuration_refused_with_reasons() -> None:

@@ -139,7 +139,7 @@ class ObserverNode(Node):
         self.pub.publish(out)
         if s.contact_changed:
             self._publish_contact()
-        self.collision.show(stamp, s.collision)
+        self.collision.show(stamp, s.collision, s.link)
 
     def _reject(self, reason: str) -> None:
         self._last_note = reason

@@ -10,9 +10,11 @@ expects, stamped with the joint state of its cycle) and publishes ``collision``
 ``name`` = for each joint ``<joint>/active``, ``<joint>/residual``, ``<joint>/threshold``,
 ``<joint>/expected``; ``position`` their values (1.0 / 0.0, Nm; ``expected`` the expectation
 the residual was taken against: the controller's plus the drift the detector followed, see
-``collision_drift_rate``); ``header.stamp`` = the stamp of
-the joint state whose estimate gave these values (on a change: the one that changed the state).
-Published on every change of a joint's flag and at ``contact_rate`` while any is active
+``collision_drift_rate``), and on an arm ``collision/link``, the link the collision is on
+(1-based along the chain, 0: none; :mod:`collab_joint_force.core.observer.localize`);
+``header.stamp`` = the stamp of the joint state whose estimate gave these values (on a change:
+the one that changed the state). Published on every change of a joint's flag or of the link
+named, and at ``contact_rate`` while any is active
 (the bag replay's observer stage emits the same messages on the same rule, bag time for the
 rate).
 """
@@ -47,6 +49,7 @@ class NodeCollision:
         self._msg = JointState()
         self._msg.name = collision_names(joints)
         self._last: CollisionResult | None = None
+        self._link = 0
         self._had_expectation = False
         self.rejected = 0
         self.last_reason = ''
@@ -70,20 +73,23 @@ class NodeCollision:
             return
         self.cycle.expect(stamp_key(msg.header.stamp) * 1e-9, e)
 
-    def show(self, stamp: Any, res: CollisionResult) -> None:
-        """The cycle's result for the estimate of the joint state stamped ``stamp``."""
+    def show(self, stamp: Any, res: CollisionResult, link: int = 0) -> None:
+        """The cycle's result for the estimate of the joint state stamped ``stamp``, and the
+        link it names (an arm's; 0: none)."""
         self._had_expectation |= not res.stale
         self._last = res
         m = self._msg.header.stamp
         m.sec, m.nanosec = stamp.sec, stamp.nanosec
-        if res.changed:
+        changed = res.changed or link != self._link
+        self._link = link
+        if changed:
             self.publish()
 
     def publish(self) -> None:
         """The last values, when there are any (the steady timer and every change)."""
         if self._last is None:
             return
-        self._msg.position = collision_values(self._last, self._thr)
+        self._msg.position = collision_values(self._last, self._thr, self._link)
         self.pub.publish(self._msg)
 
     def on_timer(self) -> None:
@@ -107,6 +113,10 @@ class NodeCollision:
         if any(active):
             level, message = 1, 'collision on ' + str(
                 [j for j, a in zip(self.matcher.names, active) if a])
+            if self._link:
+                values['collision_link'] = self._link
+                message += (f'; on the link after {self.matcher.names[self._link - 1]} '
+                            f'(link {self._link})')
         if self.core.stale and self._had_expectation:
             level = 1
             stale = ('expected_torque stale (controller gone?): collision falls back to '

@@ -78,6 +78,7 @@ class ObserverStage:
         self._period = int(1e9 / cfg['contact_rate'])
         self._next_contact = 0
         self._next_collision = 0
+        self._link = 0      # the link last named (an arm's collision; issue 26)
         self._collision_names = collision_names(self.names)
         self._threshold = thresholds(contact_params(cfg), len(self.names))
         self.received = self.rejected = self.held = self.resets = 0
@@ -137,20 +138,24 @@ class ObserverStage:
         return s
 
     def _due(self, s: ObserverSample, log_time: int) -> Tuple[bool, bool]:
-        """Whether ``contact`` / ``collision`` go out after this estimate: on a change, and
-        every ``1 / contact_rate`` s of bag time (``collision``: while any joint is active)."""
+        """Whether ``contact`` / ``collision`` go out after this estimate: on a change (of the
+        link named too), and every ``1 / contact_rate`` s of bag time (``collision``: while any
+        joint is active)."""
         contact = s.contact_changed or log_time >= self._next_contact
         if contact:
             self._next_contact = log_time + self._period
         res = s.collision
-        collision = res.changed or (log_time >= self._next_collision and bool(res.active.any()))
+        collision = res.changed or s.link != self._link or (
+            log_time >= self._next_collision and bool(res.active.any()))
+        self._link = s.link
         if collision:
             self._next_collision = log_time + self._period
         return contact, collision
 
     def _collision_message(self, stamp: Tuple[int, int], s: ObserverSample) -> bytes:
         return cdr.encode_joint_state(stamp, self._collision_names,
-                                      position=collision_values(s.collision, self._threshold))
+                                      position=collision_values(s.collision, self._threshold,
+                                                                s.link))
 
     # ------------------------------------------------------------------ a run
     def _decode_rows(self, rows: Rows) -> Tuple[np.ndarray, ...]:

@@ -22,8 +22,6 @@ from typing import Any, Callable, Dict, Optional, Sequence
 
 import numpy as np
 
-from collab_joint_force.core.observer.localize import colliding_link, WINDOW
-
 Profile = Callable[[float], float]
 
 
@@ -36,6 +34,7 @@ class ArmPress:
     """A press's series on the period grid: ``t`` [s], the true normal ``force`` and the
     ``desired`` one [N], the law's ``estimate`` of it [N] (NaN without a cycle), the phase,
     the observer's ``collision`` flag (any joint) and the ``link`` it named (1-based, 0: none;
+    the observer cycle's :class:`~collab_joint_force.core.observer.localize.LinkLocalizer`:
     :func:`~collab_joint_force.core.observer.localize.colliding_link` on the residual's
     increment since the collision's onset)."""
 
@@ -71,24 +70,6 @@ class ArmForceLoop:
         self.fmap = self.control.fmap
         self.q_cmd = plant.q_cmd.copy()
         self.L = self.control.L
-        self._quiet_residual = np.zeros(plant.n)   # the residual before a collision's onset
-        self._link = 0
-        self._since = 0
-
-    def _localize(self, res: Any) -> float:
-        """The link a collision is on (1-based; 0 when none): from the residual's increment
-        since the last quiet cycle, the furthest link any cycle of the collision has named (the
-        estimate rises through the observer's lag, the joints nearest the force first, and a
-        force on link i never raises a joint beyond i), over the collision's first ``WINDOW``
-        (later, the arm's own motion changes the residual too)."""
-        if not res.active.any():
-            self._quiet_residual, self._link, self._since = res.residual.copy(), 0, 0
-            return 0.0
-        self._since += 1
-        if self._since * self.period <= WINDOW:
-            self._link = max(self._link,
-                             colliding_link(res.residual - self._quiet_residual) + 1)
-        return float(self._link)
 
     def step(self) -> tuple:
         """One period: the :data:`COLUMNS` (NaN where the cycle had no estimate or output)."""
@@ -106,7 +87,7 @@ class ArmForceLoop:
         if s.r is None or s.collision is None:
             return t, truth.force, fd, math.nan, math.nan, math.nan, math.nan
         col = float(s.collision.active.any())
-        link = self._localize(s.collision)
+        link = float(s.link)
         self._out.clear()
         cyc.estimate(ns, s.r)
         estimate = -float(cyc.fmap.u @ cyc.wrench[:3])

@@ -210,15 +210,25 @@ def build_cycle(cfg: Config, identify: bool = False) -> ObserverCycle:
 COLLISION_FIELDS = ('active', 'residual', 'threshold', 'expected')
 
 
+#: the ``collision`` message's last entry on more than one joint: the link the collision in
+#: progress is on (1-based along the chain, the link ``joint_names[i - 1]`` moves; 0: none),
+#: core.observer.localize.LinkLocalizer
+LINK_ENTRY = 'collision/link'
+
+
 def collision_names(joints: Sequence[str]) -> List[str]:
-    """The ``collision`` message's names for ``joints``: ``<joint>/<field>``."""
-    return [f'{j}/{f}' for j in joints for f in COLLISION_FIELDS]
+    """The ``collision`` message's names for ``joints``: ``<joint>/<field>``, then
+    :data:`LINK_ENTRY` on more than one joint."""
+    return [f'{j}/{f}' for j in joints for f in COLLISION_FIELDS] + (
+        [LINK_ENTRY] if len(joints) > 1 else [])
 
 
-def collision_values(res: CollisionResult, threshold: np.ndarray) -> List[float]:
-    """The ``collision`` message's values, joint-major in :data:`COLLISION_FIELDS` order."""
-    return np.column_stack((res.active.astype(float), res.residual, threshold,
-                            res.expected)).ravel().tolist()
+def collision_values(res: CollisionResult, threshold: np.ndarray, link: int = 0) -> List[float]:
+    """The ``collision`` message's values, joint-major in :data:`COLLISION_FIELDS` order,
+    then ``link`` on more than one joint."""
+    values = np.column_stack((res.active.astype(float), res.residual, threshold,
+                              res.expected)).ravel().tolist()
+    return values + [float(link)] if len(threshold) > 1 else values
 
 
 def thresholds(params: ContactParams, n: int) -> np.ndarray:

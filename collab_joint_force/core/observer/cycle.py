@@ -15,7 +15,9 @@ One joint-state sample ``(t, q, qd, tau)`` goes, in this order, through
    which :meth:`ObserverCycle.expect` hands in (``expected_torque`` of stamp ``t``, one cycle
    late). ``ObserverSample.expected`` is the expectation the detector held for ``t`` *before*
    this update (``CollisionDetector.expected_at(t)[0]``, zero when stale): the controller's,
-   as a bag records it.
+   as a bag records it;
+6. on more than one joint, :class:`~.localize.LinkLocalizer`: the link the collision in
+   progress is on (``ObserverSample.link``).
 
 The observer node (:mod:`collab_joint_force.nodes.observer`), the bag replay's observer stage
 and the offline closed loop are adapters around this object: they decode, call
@@ -32,6 +34,7 @@ from typing import Deque, Optional
 import numpy as np
 
 from .collision import CollisionDetector, CollisionResult
+from .localize import LinkLocalizer
 from .momentum import MomentumObserver, STATUS_HELD, STATUS_REJECTED
 from .payload import PayloadIdentifier
 from .state import ObserverResult
@@ -81,7 +84,8 @@ class ObserverSample:
     before this update (n,) [Nm], zero when stale; ``collision`` the detector's result, None
     when there was no estimate; ``result`` the observer's own :class:`~.state.ObserverResult`
     (per-joint flags, onsets, dt); ``proposal`` the continuous identification's values to
-    apply (``PayloadIdentifier.names`` order) or None.
+    apply (``PayloadIdentifier.names`` order) or None; ``link`` the link the collision in
+    progress is on (1-based, :class:`~.localize.LinkLocalizer`; 0: none, or a single joint).
     """
 
     status: str
@@ -93,6 +97,7 @@ class ObserverSample:
     collision: Optional[CollisionResult]
     result: ObserverResult
     proposal: Optional[np.ndarray] = None
+    link: int = 0
 
     @property
     def estimated(self) -> bool:
@@ -121,6 +126,8 @@ class ObserverCycle:
         self.floor = ResidualFloor()
         self._last_contact: Optional[bool] = None
         self._next_proposal = -math.inf
+        # which link a collision is on: an arm's question (a single joint has one link)
+        self.localizer = LinkLocalizer() if observer.n > 1 else None
 
     @property
     def n(self) -> int:
@@ -151,8 +158,10 @@ class ObserverCycle:
         changed = flag != self._last_contact
         self._last_contact = flag
         col = self.collision.update(t, res.r)
+        link = (0 if self.localizer is None else
+                self.localizer.update(t, bool(col.active.any()), col.residual))
         return ObserverSample(res.status, res.note, res.r.copy(), flag, changed, expected, col,
-                              res, proposal)
+                              res, proposal, link)
 
     def _identify(self, t: float, q: ArrayLike, qd: ArrayLike, tau: ArrayLike,
                   flag: bool) -> Optional[np.ndarray]:
