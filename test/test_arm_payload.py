@@ -34,3 +34,27 @@ def test_fit_refused_without_the_motion() -> None:
     for _ in range(50):
         fit.add(np.array(READY), np.zeros(7))
     assert fit.solve() is None
+
+
+def test_the_window_adds_what_it_finds_to_the_payload_the_model_carries() -> None:
+    """A model carrying 0.4 kg at z 0.10 m while the arm carries 1 kg at z 0.157 m: the
+    residual is the difference's weight (r = -Y_last(q) delta); the window's fit returns the
+    total, and refuses a window without posture changes."""
+    from collab_joint_force.arm.payload import PayloadWindow
+    model = UrdfModel(panda_urdf())
+    win = PayloadWindow(model, window=10.0, every=1, settle=0.0)
+    fit = PayloadFit(model)
+    rng = np.random.default_rng(3)
+    true_first = np.array([1.0, 0.0, 0.0, 0.157])          # (m, m c): 1 kg at z 0.157
+    carried = np.array([0.4, 0.0, 0.0, 0.04])              # 0.4 kg at z 0.10
+    for k in range(200):
+        q = np.array(READY) + rng.uniform(-0.5, 0.5, 7)
+        win.add(0.01 * k, q, -fit.regressor(q) @ (true_first - carried))
+    p, why = win.fit(0.4, (0.0, 0.0, 0.10))
+    assert p is not None, why
+    assert abs(p.mass - 1.0) < 1e-6 and abs(p.com[2] - 0.157) < 1e-6, p
+    still = PayloadWindow(model, window=10.0, every=1, settle=0.0)
+    for k in range(200):
+        still.add(0.01 * k, np.array(READY), np.zeros(7))
+    p, why = still.fit(0.0, (0.0, 0.0, 0.0))
+    assert p is None and 'postures' in why

@@ -31,6 +31,9 @@ from .urdf import UrdfModel
 
 #: the normal matrix's condition number above which the fit is refused
 COND_MAX = 1e6
+#: after the observer starts, its estimate is left this long [s] out of a fit (its step
+#: response at Ka = 2000 has settled to under 1 % by then)
+SETTLE = 0.3
 
 
 @dataclass(frozen=True)
@@ -85,3 +88,69 @@ class PayloadFit:
         mass = float(delta[0])
         com = tuple((delta[1:] / mass).tolist()) if abs(mass) > 1e-6 else (0.0, 0.0, 0.0)
         return Payload(mass, com, rms, self.samples)
+
+
+class PayloadWindow:
+    """The samples of the last ``window`` [s of stamps] for ``~/identify`` on an arm (the
+    observer node, ``model: urdf``): every ``every``-th estimate with its joint angles. An
+    unannounced payload holds the contact flag up (its weight is external torque to the
+    model), so the flag cannot tell free motion here: the caller asks in free motion, and the
+    fit's residual (:attr:`Payload.rms`) shows a window that was not (a push, a contact).
+    :meth:`fit` solves :class:`PayloadFit` over them; what it finds is the payload the
+    *current* model misses, so it is added to the payload the model already carries
+    (``mass``, ``com``):
+
+        m' = m + dm,    c' = (m c + d(mc)) / m'
+    """
+
+    def __init__(self, model: UrdfModel, window: float, every: int = 5,
+                 settle: float = SETTLE) -> None:
+        from collections import deque
+        self.model, self.window, self.every = model, float(window), max(int(every), 1)
+        self.settle = float(settle)
+        self._samples: 'deque[tuple]' = deque()
+        self._count = 0
+        self._from = -np.inf
+
+    def restart(self, t: float) -> None:
+        """The observer (re)started at stamp ``t`` [s]: its estimate converges over the next
+        ``settle`` seconds (its step response), which no fit may take for a payload."""
+        self.clear()
+        self._from = t + self.settle
+
+    def add(self, t: float, q: np.ndarray, r: np.ndarray) -> None:
+        """One estimate (stamp ``t`` [s])."""
+        self._count += 1
+        if self._count % self.every or t < self._from:
+            return
+        s = self._samples
+        s.append((t, np.array(q, dtype=float), np.array(r, dtype=float)))
+        while s and s[0][0] < t - self.window:
+            s.popleft()
+
+    def clear(self) -> None:
+        """Forget the samples (the model changed: they were taken against the old one)."""
+        self._samples.clear()
+
+    @property
+    def span(self) -> float:
+        """The stamps' span of the kept samples [s]."""
+        return self._samples[-1][0] - self._samples[0][0] if len(self._samples) > 1 else 0.0
+
+    def fit(self, mass: float, com: tuple) -> tuple:
+        """``(Payload or None, reason)``: the total payload (the current ``mass`` [kg] at
+        ``com`` [m] plus what the samples show the model missing), or None and why."""
+        fit = PayloadFit(self.model)
+        for _t, q, r in self._samples:
+            fit.add(q, r)
+        found = fit.solve()
+        if found is None:
+            return None, (f'{fit.samples} free-motion samples over {self.span:.1f} s do not '
+                          'make the payload observable: turn the last links through several '
+                          'postures (the wrist across gravity)')
+        dm = found.mass
+        first = mass * np.asarray(com, dtype=float) + dm * np.asarray(found.com, dtype=float)
+        total = mass + dm
+        if total <= 0.0:
+            return None, f'identified a payload of {total:.3f} kg (negative): not applied'
+        return Payload(total, tuple((first / total).tolist()), found.rms, found.samples), ''

@@ -12,6 +12,10 @@ observer:
     urdf_path: ''
     # end-effector frame of the URDF (model urdf; empty: the URDF's last link), read-only at run time
     ee_frame: ''
+    # payload carried beyond the last joint (model urdf; ~/identify sets it) [kg] [0, 100]
+    ee_payload_mass: 0.0
+    # the payload's centre of mass in the last joint's frame (model urdf; ~/identify sets it) [m]
+    ee_payload_com: [0.0, 0.0, 0.0]
     # load at the link end (single_joint; ~/identify sets it) [kg] [0, 100]
     load_mass: 1.5
     # link length (single_joint) [m] [0.01, 5], read-only at run time

@@ -89,10 +89,11 @@ class ObserverNode(Node):
 
     def _apply(self, cfg: Config, changed: Dict[str, Any]) -> None:
         gains = {'Ka', 'Kb', 'K1', 'order'}
-        rest = set(changed) - {'load_mass'}
+        model = {'load_mass', 'ee_payload_mass', 'ee_payload_com'}
+        rest = set(changed) - model
         if self.cyc is None:
             return          # start-up: the constructor builds the cycle from these values
-        if 'load_mass' in changed:
+        if set(changed) & model:
             self.core.set_model(build_model(cfg))     # bumpless, at the next sample
         if rest and rest <= gains:
             self.core.set_gains(Ka=cfg['Ka'], Kb=cfg['Kb'], K1=cfg['K1'],
@@ -137,6 +138,7 @@ class ObserverNode(Node):
         ostamp.sec, ostamp.nanosec = stamp.sec, stamp.nanosec
         out.effort = s.r.tolist()
         self.pub.publish(out)
+        self.ident.sample(t, q, s.r, s.status)
         if s.contact_changed:
             self._publish_contact()
         self.collision.show(stamp, s.collision, s.link)

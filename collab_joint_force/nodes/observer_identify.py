@@ -9,7 +9,11 @@ identifies from the last ``identify_window`` seconds and applies ``load_mass``,
 (``set_parameters_atomically``: the schema's checks, the observer's bumpless swap, a
 ``/parameter_events`` message a bag records, ``ros2 param get`` shows it);
 ``identify_continuous`` applies the continuous estimate the cycle proposes (at most every
-``cycle.CONTINUOUS_PERIOD`` seconds of stamps) the same way.
+``cycle.CONTINUOUS_PERIOD`` seconds of stamps) the same way. On an arm (``model: urdf``)
+``~/identify`` fits an end-effector payload instead (mass and centre of mass on the last
+body's regressor, :class:`~collab_joint_force.arm.payload.PayloadWindow` over the last
+``identify_window`` seconds of free motion) and applies ``ee_payload_mass`` and
+``ee_payload_com`` the same way.
 """
 
 from __future__ import annotations
@@ -24,9 +28,9 @@ from collab_joint_force.core.observer.identification import Identification
 from collab_joint_force.core.observer.limits import proposed_threshold
 from collab_joint_force.core.observer.payload import PayloadIdentifier
 from collab_joint_force.params import Config
-from collab_joint_force.schemas.observer import (IDENTIFIED as NAMES, identified_values,
-                                                 identify_params, identify_unavailable,
-                                                 monitor_params)
+from collab_joint_force.schemas.observer import (IDENTIFIED as NAMES, IDENTIFIED_ARM,
+                                                 identified_values, identify_params,
+                                                 identify_unavailable, monitor_params)
 
 #: an identification must leave at most this fraction of the threshold as rms residual
 MAX_RMS_OF_THRESHOLD = 0.5
@@ -47,10 +51,28 @@ class NodeIdentifier:
         self.applied = 0
         self.continuous_applied = 0
         self._from_continuous = False
+        self.arm: Any = None            # an arm's payload window (model urdf)
+        self.arm_last = ''
+        if cfg['model'] == 'urdf':
+            from collab_joint_force.arm.payload import PayloadWindow
+            self.arm = PayloadWindow(cycle.observer.model, cfg['identify_window'])
+
+    def sample(self, t: float, q: np.ndarray, r: np.ndarray, status: str) -> None:
+        """An estimate of the node's, with the observer's status (an arm's window keeps it;
+        the single joint's identifier has it from the cycle)."""
+        if self.arm is not None:
+            if status in ('init', 'reset'):
+                self.arm.restart(t)
+            self.arm.add(t, q, r)
 
     # ------------------------------------------------------------------ parameters
     def reconfigure(self, cfg: Config, changed: Dict[str, Any]) -> None:
         """Follow the node's parameters (called from its apply hook)."""
+        if self.arm is not None:
+            if set(changed) & set(IDENTIFIED_ARM):
+                self.arm.clear()      # its estimates were the old model's
+            if 'identify_window' in changed:
+                self.arm.window = cfg['identify_window']
         c = self.core
         if c is None:
             return
@@ -91,6 +113,8 @@ class NodeIdentifier:
     # ------------------------------------------------------------------ service
     def on_identify(self, request: Any, response: Any) -> Any:
         """``~/identify``: identify from the window and apply, or say why not."""
+        if self.arm is not None:
+            return self._identify_arm(response)
         if self.core is None:
             response.success, response.message = False, self.unavailable
             return response
@@ -108,6 +132,38 @@ class NodeIdentifier:
         response.success = ok
         response.message = (f'applied: {res.summary()}{note}' if ok
                             else f'identified but refused by the parameters: {reason}')
+        return response
+
+    def _identify_arm(self, response: Any) -> Any:
+        """``~/identify`` on an arm: the end-effector payload (module docstring)."""
+        cfg = self.node.params.values
+        if self.arm.span < cfg['identify_min_time']:
+            response.success = False
+            response.message = (f'not applied: {self.arm.span:.1f} s of free motion in the '
+                                f"window, identify_min_time is {cfg['identify_min_time']:g} s")
+            self.arm_last = response.message
+            return response
+        found, why = self.arm.fit(cfg['ee_payload_mass'], tuple(cfg['ee_payload_com']))
+        max_rms = MAX_RMS_OF_THRESHOLD * cfg['collision_threshold']
+        if found is not None and found.rms > max_rms:
+            found, why = None, (f'the fit leaves {found.rms:.3f} Nm rms, above {max_rms:.3g} '
+                                '(half the collision_threshold): the window was not free '
+                                'motion (a contact, a push) or the motion was too fast')
+        if found is None:
+            response.success, response.message = False, f'not applied: {why}'
+            self.arm_last = response.message
+            return response
+        res = self.node.set_parameters_atomically([
+            Parameter('ee_payload_mass', value=float(found.mass)),
+            Parameter('ee_payload_com', value=[float(c) for c in found.com])])
+        summary = (f'payload {found.mass:.3f} kg at ({", ".join(f"{c:.3f}" for c in found.com)})'
+                   f' m, fit rms {found.rms:.3f} Nm over {found.samples} samples')
+        if res.successful:
+            self.applied += 1
+        response.success = bool(res.successful)
+        response.message = (f'applied: {summary}' if res.successful
+                            else f'identified but refused by the parameters: {res.reason}')
+        self.arm_last = response.message
         return response
 
     # ------------------------------------------------------------------ diagnostics
@@ -128,6 +184,10 @@ class NodeIdentifier:
 
     def _verdict(self, cfg: Config, values: Dict[str, Any]) -> Tuple[int, str]:
         """The identification's values (into ``values``) and the model-error verdict."""
+        if self.arm is not None:
+            values['identify'] = self.arm_last or 'not run'
+            values['identify_applied'] = self.applied
+            return 0, ''
         if self.core is None:
             values['identify'] = self.unavailable
             return 0, ''

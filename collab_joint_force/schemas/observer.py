@@ -11,6 +11,7 @@ table here. Each parameter the core reads takes its default from the core's data
 
 from __future__ import annotations
 
+import math
 from typing import List, Optional, Sequence
 
 import numpy as np
@@ -42,6 +43,10 @@ SCHEMA = [
           'empty)', read_only=True),
     Param('ee_frame', '', "end-effector frame of the URDF (model urdf; empty: the URDF's "
           'last link)', read_only=True),
+    Param('ee_payload_mass', 0.0, 'payload carried beyond the last joint (model urdf; '
+          '~/identify sets it)', 'kg', 0.0, 100.0),
+    Param('ee_payload_com', [0.0, 0.0, 0.0], "the payload's centre of mass in the last "
+          "joint's frame (model urdf; ~/identify sets it)", 'm'),
     Param('load_mass', _JOINT.mass, 'load at the link end (single_joint; ~/identify sets it)',
           'kg', 0.0, 100.0),
     Param('link_length', _JOINT.length, 'link length (single_joint)', 'm', 0.01, 5.0,
@@ -130,7 +135,10 @@ def build_model(cfg: Config) -> RigidBodyModel:
         return TwoLinkPlanar()
     if cfg['model'] == 'urdf':
         from collab_joint_force.arm.urdf import UrdfModel
-        return UrdfModel(urdf_text(cfg), cfg['joint_names'], cfg['ee_frame'] or None)
+        arm = UrdfModel(urdf_text(cfg), cfg['joint_names'], cfg['ee_frame'] or None)
+        if cfg['ee_payload_mass'] > 0.0:
+            return arm.with_payload(cfg['ee_payload_mass'], cfg['ee_payload_com'])
+        return arm
     return SingleJoint(mass=cfg['load_mass'], length=cfg['link_length'],
                        inertia_extra=cfg['inertia_extra'])
 
@@ -173,17 +181,22 @@ def identified_values(cfg: Config) -> np.ndarray:
     return np.array([float(cfg[n]) for n in IDENTIFIED])
 
 
+#: the parameters ``~/identify`` sets on an arm (model urdf: arm.payload.PayloadWindow)
+IDENTIFIED_ARM = ('ee_payload_mass', 'ee_payload_com')
+
+
 def identify_unavailable(cfg: Config) -> str:
     """Why the node cannot identify with this configuration ('' when it can)."""
-    if cfg['model'] != 'single_joint':
-        return ('identification in the node needs model single_joint (the core also fits '
-                f"two_link), got {cfg['model']}")
+    if cfg['model'] not in ('single_joint', 'urdf'):
+        return ('identification in the node needs model single_joint or urdf (the core also '
+                f"fits two_link), got {cfg['model']}")
     return ''
 
 
 def payload_identifier(cfg: Config, model: RigidBodyModel) -> Optional[PayloadIdentifier]:
-    """The identification beside the observer (None when :func:`identify_unavailable`)."""
-    if identify_unavailable(cfg):
+    """The identification beside the observer (None when :func:`identify_unavailable`, and on
+    an arm, whose payload the node fits apart: :data:`IDENTIFIED_ARM`)."""
+    if identify_unavailable(cfg) or cfg['model'] != 'single_joint':
         return None
     ident = PayloadIdentifier(model, identified_values(cfg), [cfg['Ka']], [cfg['Kb']],
                               cfg['friction_v_eps'], cfg['max_gap'], identify_params(cfg),
@@ -253,10 +266,14 @@ def validate(cfg: Config, bridge_resolution: float = 0.0) -> List[str]:
     if cfg['model'] == 'single_joint' and len(cfg['joint_names']) != 1:
         reasons.append('model single_joint needs exactly 1 joint_names entry')
     if cfg['model'] == 'urdf':
-        try:
-            build_model(cfg)
-        except UrdfError as exc:
-            reasons.append(str(exc))
+        com = cfg['ee_payload_com']
+        if len(com) != 3 or not all(math.isfinite(float(c)) for c in com):
+            reasons.append(f'ee_payload_com must be 3 finite values [m], got {list(com)}')
+        else:
+            try:
+                build_model(cfg)
+            except UrdfError as exc:
+                reasons.append(str(exc))
     if not reasons:      # the bias check runs the observer: only with valid gains
         reasons += bias_reasons(cfg['bias_time_constant'], cfg['collision_threshold'],
                                 cfg['bias_contact_rate'], cfg['bias_max_delay'],
