@@ -9,6 +9,7 @@ joint along a free 7-joint trajectory (here 4 s of it; the issue's 60 s is not r
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from collab_joint_force.arm.panda import panda_urdf, READY
 from collab_joint_force.arm.payload import PayloadFit
@@ -17,7 +18,8 @@ from collab_joint_force.scenarios.arm import payload_experiment
 
 
 def test_payload_identified_and_the_estimate_cleared() -> None:
-    p, rms_before, rms_after = payload_experiment(4.0)
+    run = payload_experiment(4.0)
+    p, rms_before, rms_after = run.payload, run.before, run.after
     assert p is not None, 'the motion did not make the payload observable'
     print(f'arm payload: identified {p.mass:.3f} kg at {np.round(p.com, 4)} m (true 1 kg at '
           f'0.107 + 0.05 m on z), fit rms {p.rms:.3f} Nm from {p.samples} samples')
@@ -58,3 +60,16 @@ def test_the_window_adds_what_it_finds_to_the_payload_the_model_carries() -> Non
         still.add(0.01 * k, np.array(READY), np.zeros(7))
     p, why = still.fit(0.0, (0.0, 0.0, 0.0))
     assert p is None and 'postures' in why
+
+
+@pytest.mark.slow
+def test_sixty_seconds_after_the_identification_without_a_false_contact() -> None:
+    """The issue's target over its 60 s: after the identification (4 s of motion), the same
+    7-joint motion for 60 s with the identified model: RMS error <= 0.1 Nm on every joint and
+    the contact flag never up (no force is applied)."""
+    run = payload_experiment(4.0, check_seconds=60.0)
+    assert run.payload is not None
+    print(f'arm payload, 60 s after identify: RMS {np.round(run.after, 3)} Nm, peak '
+          f'{run.peak:.3f} Nm, contact flag up {run.false_contact_s:.3f} s')
+    assert run.after.max() <= 0.1
+    assert run.false_contact_s == 0.0

@@ -142,15 +142,29 @@ def press(duration: float, desired_force: Profile, stiffness: float = 10000.0,
     return ArmPress(*rows.T)
 
 
+@dataclass(frozen=True)
+class PayloadRun:
+    """:func:`payload_experiment`'s result: the identified ``payload`` (None: refused), the
+    estimate's RMS error per joint [Nm] ``before`` (nominal model) and ``after`` (identified;
+    None when refused) and, after, the worst joint's ``peak`` error [Nm] and the time the
+    contact flag was up, ``false_contact_s`` [s] (no external force is applied)."""
+
+    payload: Any
+    before: np.ndarray
+    after: Optional[np.ndarray]
+    peak: float
+    false_contact_s: float
+
+
 def payload_experiment(seconds: float, payload: float = 1.0,
-                       com: Sequence[float] = (0.0, 0.0, 0.05)) -> tuple:
+                       com: Sequence[float] = (0.0, 0.0, 0.05),
+                       check_seconds: Optional[float] = None) -> PayloadRun:
     """The simulated arm carrying ``payload`` [kg] at ``com`` [m] beyond the flange, unknown
     to the observer, moved slowly through several postures for ``seconds``; the payload fitted
     to the nominal observer's residual (:mod:`collab_joint_force.arm.payload`), then the same
-    motion with the identified model. Returns (the ``Payload`` or None, the estimate's RMS
-    error per joint before [Nm], after or None)."""
+    motion for ``check_seconds`` (default ``seconds``) with the identified model."""
     from collab_joint_force.arm.panda import JOINT_NAMES, panda_urdf, READY
-    from collab_joint_force.arm.payload import PayloadFit
+    from collab_joint_force.arm.payload import PayloadFit, SETTLE
     from collab_joint_force.arm.plant import ArmPlant
     from collab_joint_force.arm.urdf import UrdfModel
     from collab_joint_force.params import defaults
@@ -160,26 +174,31 @@ def payload_experiment(seconds: float, payload: float = 1.0,
     amp = np.array([0.4, 0.3, 0.4, 0.3, 0.8, 0.5, 0.8])
     w = np.array([0.5, 0.7, 0.6, 0.8, 0.9, 1.1, 1.3])
 
-    def run(model: Any, fit: Any = None) -> np.ndarray:
+    def run(model: Any, duration: float, fit: Any = None) -> tuple:
         cfg = defaults(ob.SCHEMA)
         cfg.update(model='urdf', robot_description=nominal_urdf, joint_names=list(JOINT_NAMES))
         cycle = ob.build_cycle(cfg)
         cycle.observer.set_model(model)
-        plant, errs = ArmPlant(heavy, READY), []
-        for k in range(1, int(round(seconds / 0.002)) + 1):
+        plant, errs, flagged = ArmPlant(heavy, READY), [], 0
+        for k in range(1, int(round(duration / 0.002)) + 1):
             t = k * 0.002
             plant.step(0.002, np.array(READY) + amp * np.sin(w * t))
             m = plant.measure()
             s = cycle.sample(m.t, m.position, m.velocity, m.effort)
-            if t > 0.3:
+            if t > SETTLE:
                 errs.append(s.r - plant.truth().tau_ext)
+                flagged += bool(s.contact)
                 if fit is not None:
                     fit.add(m.position, s.r)
-        return np.sqrt((np.array(errs) ** 2).mean(axis=0))
+        e = np.array(errs)
+        return np.sqrt((e ** 2).mean(axis=0)), float(np.abs(e).max()), flagged * 0.002
 
     nominal = UrdfModel(nominal_urdf)
     fit = PayloadFit(nominal)
-    before = run(nominal, fit)
+    before = run(nominal, seconds, fit)[0]
     p = fit.solve()
-    after = run(nominal.with_payload(p.mass, p.com)) if p is not None else None
-    return p, before, after
+    if p is None:
+        return PayloadRun(None, before, None, math.nan, math.nan)
+    after, peak, flagged = run(nominal.with_payload(p.mass, p.com),
+                               seconds if check_seconds is None else check_seconds)
+    return PayloadRun(p, before, after, peak, flagged)

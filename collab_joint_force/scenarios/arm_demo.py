@@ -104,9 +104,10 @@ def run_payload() -> Dict[str, float]:
     """The unannounced 1 kg payload, then the identification
     (:func:`~collab_joint_force.scenarios.arm.payload_experiment`)."""
     from collab_joint_force.scenarios.arm import payload_experiment
-    p, before, after = payload_experiment(4.0)
+    run = payload_experiment(4.0)
+    p, after = run.payload, run.after
     return {'payload_mass': p.mass if p is not None else math.nan,
-            'rms_before': float(before.max()),
+            'rms_before': float(run.before.max()),
             'rms_after': float(after.max()) if after is not None else math.nan}
 
 
