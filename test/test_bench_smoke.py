@@ -42,3 +42,15 @@ def test_quick_bench_writes_the_contract(tmp_path):
         assert rep['core_us_per_step'][n]['observer'] > 0
         assert rep['core_us_per_step'][n]['controller'] > 0
     assert '3proc_1000hz' in p.stdout      # the table is printed
+
+
+def test_arm_node_bench_times_every_node() -> None:
+    """``bench.arm_nodes`` (issue 26, item 6) on a short run: every node's callbacks timed,
+    the process's CPU at least their sum, and the rate bound derived from them."""
+    from collab_joint_force.bench.arm_nodes import arm_node_costs
+    res = arm_node_costs(seconds=0.2)
+    assert res['cycles'] >= 90
+    for k in ('bridge', 'observer', 'controller'):
+        assert res[k] > 0.0, res
+    assert res['process'] >= 0.9 * (res['bridge'] + res['observer'] + res['controller']), res
+    assert abs(res['max_rate_hz'] * res['controller_side_with_overhead'] - 1e6) < 1.0

@@ -54,6 +54,7 @@ RUNS_NODES = {
     'scenarios.processes': 'runs the nodes as processes (with the node runtime executor)',
     'scenarios.harness': 'starts the recorder node of a run',
     'bench.node_cost': 'times the callbacks of the nodes',
+    'bench.arm_nodes': "times the arm's nodes composed in one process",
     'bench.loop.probe': 'starts the nodes it times',
     'bench.loop.ros_floor': 'runs the rclpy floor on the node runtime',
     'bench.loop.floor': 'tunes its process as the node runtime does',
