@@ -64,3 +64,22 @@ def test_mapping_keeps_every_joint_in_its_envelope() -> None:
         assert np.abs(q - prev).max() <= 0.004 + 1e-12
         assert np.all(q >= model.q_lower) and np.all(q <= model.q_upper)
         prev = q
+
+
+def test_the_sweeps_arm_row_scores_a_cell_against_the_baseline_and_the_bound(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``sweep.arm_row`` on a short still cell and the bound of its moving twin: ours and the
+    baseline scored alike, the bound (1/2) A w^2 tau^2 k from the configured delays."""
+    from collab_joint_force.sweep import arm_row
+    monkeypatch.setattr(arm_row, 'DURATION', 2.5)
+    t_delay = arm_row.tau()
+    assert 0.05 < t_delay < 0.1, t_delay
+    still, moving = [c for c in arm_row.cells() if c['stiffness'] == 10000.0]
+    r = arm_row.run_cell(still, t_delay)
+    assert r['class'] == 'still' and r['ours']['contact_lost'] == 0
+    assert r['ours']['steady_ef'] < 0.2 and r['baseline']['steady_ef'] < 0.2, r
+    assert r['vs_baseline'] == r['ours']['steady_ef'] / r['baseline']['steady_ef']
+    w = 2.0 * np.pi * arm_row.FREQ
+    assert moving['motion']['amplitude'] == arm_row.AMPLITUDE
+    expected = 0.5 * arm_row.AMPLITUDE * w * w * t_delay ** 2 * 10000.0
+    assert abs(expected - 0.168) < 0.01      # the README's figure for 10000 N/m

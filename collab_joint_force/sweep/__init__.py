@@ -12,6 +12,8 @@
 * :mod:`.verdict`: the targets, against the baseline and against the bound
 * :mod:`.report`, :mod:`.plot_bound`: ``sweep.json``, the heatmaps, ``report.md``, the
   terminal table
+* :mod:`.arm_row`: the end-effector law on the simulated 7-joint arm, ours and the baseline
+  against the bound (the whole grid's run adds it)
 
 ``test/test_sweep.py`` checks that :mod:`.offline` scores as the node runner does;
 ``test/test_sweep_bound.py`` the bound, its verdicts and a quick random draw.

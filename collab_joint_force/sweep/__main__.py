@@ -7,7 +7,9 @@ from the envelope, :mod:`.draw`, the seed stated in the report), ours and
 the constant-impedance baseline on identical inputs and noise seeds, through the nodes' cores
 and input rules without DDS (:mod:`.offline`), and writes ``DIR/sweep.json``, the heatmaps
 (``heatmap_mean_abs_ef.png``, ``heatmap_overshoot.png``) and ``DIR/report.md``; the targets
-and the worst cells are printed. ``-p node.param:=value`` sets a node parameter on our
+and the worst cells are printed. The whole grid then runs the arm row (:mod:`.arm_row`, the
+end-effector law on the simulated Panda, ``DIR/arm.json`` and a table in the report;
+``--no-arm`` skips it). ``-p node.param:=value`` sets a node parameter on our
 variant only (trying a tuning on the grid). Exit code 0 when every target holds, 1 when one
 fails, 2 on bad arguments.
 """
@@ -15,6 +17,7 @@ fails, 2 on bad arguments.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import pathlib
 import sys
@@ -76,6 +79,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument('--cells', nargs='+', metavar='TEXT',
                     help='only the cells whose name contains one of these')
     ap.add_argument('--no-plots', action='store_true', help='skip the heatmaps')
+    ap.add_argument('--no-arm', action='store_true',
+                    help='skip the arm row (the whole grid runs it; --quick, --random and '
+                         '--cells do not)')
     ap.add_argument('--rescore', metavar='SWEEP_JSON',
                     help="judge a written sweep.json again (today's verdicts, no run) into "
                          '--out')
@@ -134,9 +140,27 @@ def main(argv: Optional[List[str]] = None) -> int:
     doc = report.write(out, results, cmd.strip(), versions(), plots=not a.no_plots,
                        random=None if a.random is None else (a.random, a.seed))
     print(doc.pop('_terminal'))
+    passed = all(t['passed'] for t in doc['targets'])
+    if not (a.no_arm or a.quick or a.random is not None or a.cells):
+        passed &= _arm_row(out, progress)
     print(f'wrote {out}/sweep.json, report.md' + ('' if a.no_plots else ' and the figures')
           + f' ({time.monotonic() - t0:.0f} s)')
-    return 0 if all(t['passed'] for t in doc['targets']) else 1
+    return 0 if passed else 1
+
+
+def _arm_row(out: pathlib.Path, progress: Any) -> bool:
+    """The arm row (:mod:`.arm_row`): ``arm.json``, its table appended to ``report.md`` and
+    printed; whether its targets pass."""
+    from collab_joint_force.sweep import arm_row
+    print('arm row: 6 cells x 2 laws on the simulated Panda', flush=True)
+    t0 = time.monotonic()
+    row = arm_row.run(lambda done, total: progress(done, total, time.monotonic() - t0))
+    (out / 'arm.json').write_text(json.dumps(row, indent=1))
+    text = arm_row.table(row)
+    with open(out / 'report.md', 'a', encoding='utf-8') as f:
+        f.write('\n\n' + text + '\n')
+    print(text)
+    return all(t['passed'] for t in row['targets'])
 
 
 if __name__ == '__main__':
