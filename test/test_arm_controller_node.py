@@ -20,19 +20,11 @@ REACH = 0.0045   # m: 2.5 mm beyond the plane
 
 def _nodes(context: object, **controller: Any) -> tuple:
     from rclpy.parameter import Parameter
-    from collab_joint_force.arm.panda import JOINT_NAMES, panda_urdf
     from collab_joint_force.nodes.arm_controller import ArmControllerNode
-    from collab_joint_force.nodes.observer import ObserverNode
-    from collab_joint_force.nodes.sim_bridge import SimBridge
-    bridge = SimBridge(context=context, parameter_overrides=[
-        Parameter('robot', value='panda'), Parameter('mode', value='lockstep'),
-        Parameter('lockstep_timeout', value=0.01), Parameter('surface_stiffness', value=1e4)])
-    observer = ObserverNode(context=context, parameter_overrides=[
-        Parameter('model', value='urdf'), Parameter('robot_description', value=panda_urdf()),
-        Parameter('joint_names', value=list(JOINT_NAMES))])
+    from test_arm_nodes import _nodes as bridge_and_observer
     ctrl = ArmControllerNode(context=context, parameter_overrides=[
         Parameter(k, value=v) for k, v in controller.items()])
-    return bridge, observer, ctrl
+    return (*bridge_and_observer(context), ctrl)
 
 
 class _Probe:

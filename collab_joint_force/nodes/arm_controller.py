@@ -53,8 +53,7 @@ class ArmControllerNode(ImpedanceControllerNode):
     def _make_cycle(self, cfg: Config) -> tuple:
         cyc = ac.build_cycle(cfg, self.params, self.core, self._now, self._publish_arm,
                              self._reject, self._log_transition)
-        return cyc, ac.ArmInputs(cyc, list(cfg['joint_names']), self._reject), [
-            ac.VIRTUAL_JOINT]
+        return cyc, ac.inputs(cyc, cfg, self._reject), [ac.VIRTUAL_JOINT]
 
     def _publish_arm(self, q_cmd: np.ndarray, status: Any, t_stamp_ns: Optional[int],
                      expected: np.ndarray, wrench: np.ndarray) -> None:

@@ -11,7 +11,7 @@ parameters: the joints (``joint_names``, default the Panda's), the URDF (``robot
 or ``urdf_path``, ``ee_frame``: the observer's table's entries; neither: the package's Panda)
 and ``surface_normal``.
 
-The inputs are those of the joint controller (:class:`ArmInputs`: the same decoder) except
+The inputs are those of the joint controller (:func:`inputs`: the same decoder) except
 ``desired_force`` (one value, the normal force [N]) and ``reference_position`` (one value, the
 flange's distance along the pressing direction from its pose at start [m]).
 """
@@ -26,8 +26,6 @@ import numpy as np
 from collab_joint_force.arm.errors import UrdfError
 from collab_joint_force.arm.force_cycle import ArmForceCycle, ArmPublish
 from collab_joint_force.arm.panda import JOINT_NAMES, panda_urdf
-from collab_joint_force.cdr import decode_float64_array
-from collab_joint_force.conversions import float_array
 from collab_joint_force.core.law.config import SURFACE_SIDE
 from collab_joint_force.core.law.controller import ImpedanceController
 from collab_joint_force.params import Config, Param
@@ -124,27 +122,8 @@ def build_cycle(cfg: Config, params: Mapping[str, Any], core: ImpedanceControlle
                          normal=cfg['surface_normal'], posture=posture)
 
 
-class ArmInputs(ic.ControllerInputs):
-    """The joint controller's decoder on the arm's joints; the desired force and the reference
-    are one value each (module docstring)."""
-
-    def desired_force(self, msg: Any) -> None:
-        """A ``desired_force`` message: the normal force [N], one value."""
-        fd = self._one(msg, 'desired_force')
-        if fd is not None:
-            self.cyc.desired_force(fd)
-
-    def reference(self, msg: Any) -> None:
-        """A ``reference_position`` message: the flange's distance [m], one value."""
-        d = self._one(msg, 'reference_position')
-        if d is not None:
-            self.cyc.reference(d)
-
-    def _one(self, msg: Any, what: str) -> Optional[np.ndarray]:
-        try:
-            if isinstance(msg, bytes):
-                msg = decode_float64_array(msg)
-            return float_array(msg, 1, what)
-        except ValueError as exc:
-            self.reject(str(exc))
-            return None
+def inputs(cyc: ArmForceCycle, cfg: Config, reject: Callable[[str], None]
+           ) -> ic.ControllerInputs:
+    """The joint controller's decoder on the arm's joints, one value of ``desired_force`` (the
+    normal force [N]) and of ``reference_position`` (the flange's distance [m])."""
+    return ic.ControllerInputs(cyc, list(cfg['joint_names']), reject, commands=1)

@@ -206,15 +206,18 @@ class ControllerInputs:
 
     ``joint_states`` and ``external_torque`` are JointState (``position``, ``velocity``; the
     estimate in ``effort``), ``contact`` a Bool, ``desired_force`` and ``reference_position``
-    Float64MultiArray (one entry per joint), ``collision`` the observer's named vector
-    (``<joint>/active``, ``<joint>/residual``); every cycle keys on the header stamp [ns].
+    Float64MultiArray (one entry per joint, or ``commands``), ``collision`` the observer's
+    named vector (``<joint>/active``, ``<joint>/residual``); every cycle keys on the header
+    stamp [ns].
     """
 
     def __init__(self, cyc: ControlCycle, joints: Sequence[str],
-                 reject: Callable[[str], None]) -> None:
+                 reject: Callable[[str], None], commands: Optional[int] = None) -> None:
         self.cyc, self.reject = cyc, reject
         self.joints = list(joints)
-        self.n = len(self.joints)
+        # entries of desired_force and reference_position: one per joint, or the caller's
+        # (the arm's end-effector law takes one of each)
+        self.n = len(self.joints) if commands is None else int(commands)
         self.matcher = JointMatcher(self.joints)
         self.et_matcher = JointMatcher(self.joints)
 
