@@ -11,7 +11,7 @@
   baseline on identical inputs
 * :mod:`.verdict`: the targets, against the baseline and against the bound
 * :mod:`.report`, :mod:`.plot_bound`: ``sweep.json``, the heatmaps, ``report.md``, the
-  terminal table
+  terminal table; :mod:`.panels`: the heatmaps' shared layout
 * :mod:`.arm_row`: the end-effector law on the simulated 7-joint arm, ours and the baseline
   against the bound (the whole grid's run adds it)
 
