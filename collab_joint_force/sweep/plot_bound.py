@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import math
 import pathlib
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Tuple
 
+from collab_joint_force.sweep.panels import panels
 from collab_joint_force.sweep.verdict import judge_cell
 
 LETTER = {'feasible': 'f', 'marginal': 'm', 'infeasible': 'i'}
@@ -28,43 +29,25 @@ def _plt() -> Any:
 def heatmap(results: List[Dict[str, Any]], path: pathlib.Path) -> bool:
     """Grid cells' ratio to the bound, one panel per desired force and approach, rows the
     surface rows that move, columns the stiffness; False without matplotlib or grid cells."""
-    from collab_joint_force.sweep.grid import ALL_FORCES, APPROACH, STIFFNESS
+    from collab_joint_force.sweep.grid import ALL_FORCES, APPROACH
     plt = _plt()
     grid = [r for r in results if r['cell'].get('kind', 'grid') == 'grid']
     if plt is None or not grid:
         return False
-    import numpy as np
     from matplotlib.colors import LogNorm
     rows = list(dict.fromkeys(r['cell']['motion'] for r in grid
                               if r['cell']['motion'] != 'still'))
     forces = [f for f in ALL_FORCES if any(r['cell']['force'] == f for r in grid)]
-    by = {(r['cell']['motion'], r['cell']['stiffness'], r['cell']['force'],
-           r['cell']['approach']): r for r in grid}
-    fig, axes = plt.subplots(len(APPROACH), len(forces), figsize=(3.6 * len(forces) + 1.6,
-                             0.42 * len(rows) * len(APPROACH) + 1.6), squeeze=False,
-                             layout='constrained')
-    norm = LogNorm(vmin=0.5, vmax=50.0)
-    im = None
-    for i, app in enumerate(APPROACH):
-        for j, force in enumerate(forces):
-            ax = axes[i][j]
-            z = np.full((len(rows), len(STIFFNESS)), np.nan)
-            for a, motion in enumerate(rows):
-                for b, k in enumerate(STIFFNESS):
-                    r = by.get((motion, None if motion == 'ramp' else k, force, app))
-                    if r is None or (motion == 'ramp' and b != 0):
-                        continue
-                    v = judge_cell(r)
-                    ratio = v['bound_ratio']
-                    if math.isfinite(ratio):
-                        z[a, b] = ratio
-                    ax.text(b, a, (f'{ratio:.1f}' if math.isfinite(ratio) else '-')
-                            + LETTER.get(v['class'], '') + ('' if v['stable'] else '*'),
-                            ha='center', va='center', fontsize=6)
-            im = ax.imshow(z, cmap='RdYlGn_r', norm=norm, aspect='auto')
-            ax.set_xticks(range(len(STIFFNESS)), [f'{int(k)}' for k in STIFFNESS], fontsize=6)
-            ax.set_yticks(range(len(rows)), rows if j == 0 else [], fontsize=6)
-            ax.set_title(f'{force}, approach {app}', fontsize=8)
+
+    def value(r: Dict[str, Any]) -> Tuple[float, str]:
+        v = judge_cell(r)
+        ratio = v['bound_ratio']
+        text = (f'{ratio:.1f}' if math.isfinite(ratio) else '-') + LETTER.get(v['class'], '') \
+            + ('' if v['stable'] else '*')
+        return (ratio if math.isfinite(ratio) else math.nan), text
+    fig, axes, im = panels(plt, grid, rows, forces, value, LogNorm(vmin=0.5, vmax=50.0),
+                           (3.6 * len(forces) + 1.6, 0.42 * len(rows) * len(APPROACH) + 1.6),
+                           6)
     fig.suptitle('moving-part mean |ef| / physical bound (f/m/i: class; * = ours unstable; '
                  'ramp row: first column)', fontsize=9)
     if im is not None:

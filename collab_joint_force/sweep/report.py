@@ -15,10 +15,11 @@ from __future__ import annotations
 import json
 import math
 import pathlib
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
-from collab_joint_force.sweep.grid import APPROACH, FORCES, MOTIONS, STIFFNESS
+from collab_joint_force.sweep.grid import APPROACH, FORCES, MOTIONS
 from collab_joint_force.scenarios.score import clean
+from collab_joint_force.sweep.panels import panels
 from collab_joint_force.sweep.verdict import bound_summary, judge_cell, targets
 
 WORST = 12
@@ -162,42 +163,18 @@ def heatmap(results: List[Dict[str, Any]], metric: str, path: pathlib.Path) -> b
         from matplotlib.colors import LogNorm
     except ImportError:
         return False
-    import numpy as np
     rows = [m for m in MOTIONS]
-    cols = [f'{int(k)}' for k in STIFFNESS]
-    by = {(r['cell']['motion'], r['cell']['stiffness'], r['cell']['force'],
-           r['cell']['approach']): r for r in results}
-    fig, axes = plt.subplots(len(APPROACH), len(FORCES), figsize=(4.4 * len(FORCES) + 1.6,
-                             2.8 * len(APPROACH) + 0.8), squeeze=False, layout='constrained')
-    norm = LogNorm(vmin=0.05, vmax=20.0)
-    im = None
-    for i, app in enumerate(APPROACH):
-        for j, force in enumerate(FORCES):
-            ax = axes[i][j]
-            z = np.full((len(rows), len(cols)), np.nan)
-            for a, motion in enumerate(rows):
-                for b, k in enumerate(STIFFNESS):
-                    key = (motion, None if motion == 'ramp' else k, force, app)
-                    r = by.get(key)
-                    if r is None or (motion == 'ramp' and b != 0):
-                        continue
-                    o = r['metrics']['adaptive'].get(metric)
-                    c = r['metrics']['constant'].get(metric)
-                    if o is None or c is None or not (math.isfinite(o) and math.isfinite(c)):
-                        continue
-                    ratio = max(o, 1e-6) / max(c, 1e-6)
-                    z[a, b] = ratio
-                    ok = judge_cell(r)['stable']
-                    ax.text(b, a, f'{ratio:.2f}' + ('' if ok else '*'), ha='center',
-                            va='center', fontsize=7)
-            im = ax.imshow(z, cmap='RdYlGn_r', norm=norm, aspect='auto')
-            ax.set_xticks(range(len(cols)), cols, fontsize=7)
-            ax.set_yticks(range(len(rows)),
-                          [m if m != 'ramp' else 'ramp 3k-30k' for m in rows] if j == 0
-                          else [], fontsize=7)
-            ax.set_title(f'{force}, approach {app}', fontsize=9)
-            if i == len(APPROACH) - 1:
-                ax.set_xlabel('stiffness [N/m] (ramp row: first column)', fontsize=7)
+
+    def value(r: Dict[str, Any]) -> Optional[Tuple[float, str]]:
+        o = r['metrics']['adaptive'].get(metric)
+        c = r['metrics']['constant'].get(metric)
+        if o is None or c is None or not (math.isfinite(o) and math.isfinite(c)):
+            return None
+        ratio = max(o, 1e-6) / max(c, 1e-6)
+        return ratio, f'{ratio:.2f}' + ('' if judge_cell(r)['stable'] else '*')
+    fig, axes, im = panels(plt, results, rows, FORCES, value, LogNorm(vmin=0.05, vmax=20.0),
+                           (4.4 * len(FORCES) + 1.6, 2.8 * len(APPROACH) + 0.8), 7,
+                           [m if m != 'ramp' else 'ramp 3k-30k' for m in rows])
     fig.suptitle(f'{metric}: ours / baseline (green < 1; * = ours unstable)', fontsize=10)
     if im is not None:
         fig.colorbar(im, ax=axes, shrink=0.8, label='ours / baseline')
