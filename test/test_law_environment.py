@@ -138,12 +138,13 @@ def test_command_from_the_surface_on_a_surface_moving_at_first_contact() -> None
 def test_the_commands_slew_limit_keeps_the_contact() -> None:
     """The command moves at most ``env_slew`` relative to the predicted surface: the joint
     torque's fast part carries the link's inertia, so a jerk of the command feeds back through
-    the estimate. On the sweep cell 5000 N/m, 0.3 deg at 1 Hz, Fd 2.9 Nm, 4x approach the
-    contact holds with the limit and is lost without it (measured: 0 and 2 losses)."""
+    the estimate. On the sweep cell 2000 N/m, 1 deg at 0.5 Hz, Fd 2.9 Nm, 4x approach the
+    contact holds with the limit and is lost without it (measured: 0 and 2 losses, mean |ef|
+    0.23 and 2.47 Nm; with the first estimator it was the 5000 N/m, 0.3 deg at 1 Hz cell)."""
     from collab_joint_force.scenarios.measures import compute
     from collab_joint_force.sweep import grid
     from collab_joint_force.sweep.offline import run_offline
-    cell = grid.Cell('m0.3deg_1hz', 5000.0, 'fd2.9', '4x')
+    cell = grid.Cell('m1deg_0.5hz', 2000.0, 'fd2.9', '4x')
     lost = []
     for slew in (None, 100.0):
         ours = {'env_command': True} if slew is None else {'env_command': True,
@@ -152,3 +153,30 @@ def test_the_commands_slew_limit_keeps_the_contact() -> None:
         m = compute(run_offline(sc, 'adaptive').series, {'contact_lost': {}}, 0.3)
         lost.append(m['contact_lost'])
     assert lost[0] == 0 and lost[1] > 0, lost
+
+
+def _soft_and_still_cells() -> dict:
+    """k_hat / k (median, one second after the contact) of two sweep cells, the estimate
+    only (``env_command`` off, as shipped)."""
+    from collab_joint_force.sweep import grid
+    from collab_joint_force.sweep.offline import run_offline
+    out = {}
+    for cell in (grid.Cell('m0.5deg_0.2hz', 2000.0, 'fd0.5', '1x'),
+                 grid.Cell('still', 10000.0, 'fd2.9', '1x')):
+        s = run_offline(grid.scenario(cell), 'adaptive').series
+        tc = s.t[np.nan_to_num(s.force) > 0.0][0]
+        sel = (s.t > tc + 1.0) & np.isfinite(s.k_est)
+        out[cell.name] = float(np.median(s.k_est[sel] / s.kv[sel]))
+    return out
+
+
+def test_the_joints_approach_is_not_read_as_surface_motion() -> None:
+    """The soft-surface failure (issue 23's env helper): the joint's own approach read as the
+    surface moving with it, the coloured force error as information, the onset lost before the
+    contact flag. With the surface's motion prior at rest and smooth (``env_q_jerk``,
+    ``env_std_v``), the noise at its correlated level (``env_r``) and the estimate started on
+    the pair's force: 2000 N/m moving 0.5 deg at 0.2 Hz under 0.5 Nm reads 1.95x (17.1x
+    before), still 10000 N/m under 2.9 Nm 1.006x (2.0x before)."""
+    r = _soft_and_still_cells()
+    assert r['k2000_m0.5deg_0.2hz_fd0.5_1x'] < 2.5, r
+    assert abs(r['k10000_still_fd2.9_1x'] - 1.0) < 0.1, r

@@ -65,6 +65,48 @@ complementary estimate (:func:`fast_force`), which keeps the observer's low freq
 paired with the link angle of the same stamp (delay 0).  Without a joint torque the pair is
 the observer's force and the link angle through the same ``H`` (delay ``2 zeta / wn``); the
 prediction (:meth:`SurfaceEKF.predicted`) is taken over that delay plus the servo's.
+What separates the joint's motion from the surface's (the soft-surface failure of the first
+version: 2000 N/m read 11-27x stiff with a claimed 10-25 % std).  The joint's angle is
+measured, so ``F = k (x - x_e)`` pins ``x_e`` once ``k`` is known; what leaves the two
+ambiguous is that a joint moving at ``x'`` with the force rising at ``F'`` fits every pair
+``k (x' - x_e') = F'``: the onset, where the joint moves against a still surface, is read as
+a stiff surface moving with the joint as easily as a softer still one, unless the motion model
+makes a surface moving with the joint the unlikelier reading.  Measured (sweep cells replayed
+through the filter on their recorded pairs; ``k_hat / k`` one second after the contact):
+
+* the surface's motion prior.  ``q_jerk`` = 1 lets the surface reach 0.09 rad/s within the
+  0.3 s of a soft onset, nine times the approach: the onset taught ``k`` nothing and it
+  stayed at the ``Kv`` prior (5x on 2000 N/m).  ``q_jerk`` = 0.01 (the sweep's fastest motion,
+  0.3 deg at 1 Hz, has a jerk amplitude of 1.3 rad/s^3: its 3rd-order tracker still has a
+  bandwidth of 2.2 Hz on 2000 N/m, 8 Hz on 100000) and a surface at rest when touched
+  (``std_v`` 0.003 rad/s, ``std_a`` 0.02 rad/s^2 at the start: the approach is 0.01) move the
+  onset's information to ``k``;
+* the measurement noise.  The pair's error is 0.014-0.026 Nm rms but coloured: ``(1 - H)`` of
+  the link's friction and inertia, correlated over 20-40 ms (autocorrelation 0.6-0.7 at
+  10 samples on 2000 N/m, where the joint dithers), so a white ``r`` of its rms made the filter
+  take 20 correlated samples for 20 independent ones; its ``ln k`` std collapsed from 1 to 0.18
+  in the first 12 ms of an onset on 10000 N/m, locked at 1.7x.  ``r`` = 0.1 Nm (the rms
+  times the square root of the correlation length) is the white noise with the same
+  information; it also slows the drift of ``ln k`` along the unobservable direction (a still
+  joint pressing a still surface under white noise: 7x in 5 s at ``r`` = the noise's std,
+  1.4x at 5x it).  Its std falls as slowly as the information comes, so the command's gate
+  (``env_k_gate``) is 0.5, not 0.3: at 0.3 the command took over too late on the surface
+  moving from t = 0 (10000 N/m, Fd 1.5: one contact loss, 1.08 Nm; 0.074 Nm at 0.5);
+* the start.  The estimate starts when the pair's force is firm (:data:`.surface.START_GATE`),
+  not at the observer's contact flag, which on 100000 N/m comes 26 ms and 0.94 Nm into the
+  contact, after the onset's ramp.
+
+``k_hat / k`` (median from one second into the contact) before -> after, on the sweep's
+cells with ``env_command`` off: 2000 N/m still, Fd 0.5: 11.1 -> 2.0; moving 0.5 deg at
+0.2 Hz, Fd 0.5: 17.1 -> 1.95; 10000 N/m still, Fd 2.9: 2.0 -> 1.006; 100000 N/m still,
+Fd 2.9: 0.18 -> 0.53.  Over 72 cells (the soft moving ones, the still ones, stiff moving,
+the moving-from-t=0, ramp and stiffness-step rows) the worst ``|k_hat / k - 1|`` of a stable
+cell went from a median 6.95 to 0.44 (21 of 53 within 30 %, none before) and the surface
+position error from a median 1.80 to 0.61 mm (24 of 53 within 0.5 mm, 10 before).  What the pair
+cannot tell apart stays ambiguous: a stiffness ramp under a constant force (the law pulls the
+joint back as fast as the surface stiffens, ``F`` does not change: a surface receding with
+the joint fits as well) and the soft onset's remaining 2x (the prior's 5x, half undone).
+
 Pure numpy, vectorized over joints, ``dt`` explicit, no clock.
 """
 

@@ -39,6 +39,11 @@ import numpy as np
 from .environment import fast_force, SurfaceSnapshot
 from .state import Cycle, ImpedanceState, LawConstants
 
+#: an estimate starts where the pair's force exceeds this many ``env_f_gate`` (0.2 Nm at the
+#: defaults: 8 std of the pair's 0.025 Nm noise, above its largest free-motion excursion,
+#: 0.13 Nm, measured over the sweep's approaches), with or without the contact flag
+START_GATE = 4.0
+
 
 def _pair(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float
           ) -> tuple[np.ndarray, np.ndarray, float]:
@@ -69,14 +74,19 @@ def surface_estimate(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
     x_m, f_m, d = _pair(p, st, cy, dt)
     st.env_pair = (x_m, f_m)
     any_seen = st.env_any or False
-    if not any_seen and not st.counts[2] and not np.count_nonzero(st.tracking):
+    # a contact starts the estimate when the pair's force is firm, before the observer's flag
+    # (on 100000 N/m the flag comes 26 ms after the touch, 0.94 Nm in: the onset's ramp, the
+    # one stretch where the joint moves against a surface that cannot follow it, is gone)
+    touch = f_m > START_GATE * c.env_f_gate
+    if not any_seen and not st.counts[2] and not np.count_nonzero(st.tracking | touch):
         # nothing estimated yet and nothing to start (free motion before the first touch)
         cy.env_hand = np.zeros(p.n, bool)
         return
     if any_seen:
         env.predict(dt)
     ok = ~cy.hold if cy.nbad else True
-    new = st.tracking & ~(env.seen & (env.age < c.env_memory)) & ok
+    recent = env.seen & (env.age < c.env_memory)
+    new = (st.tracking | touch) & ~recent & ok
     if np.count_nonzero(new):
         th0 = np.where(env.seen, env.z[:, 3], math.log(p.kv_j))
         k0 = np.exp(th0)
@@ -86,7 +96,9 @@ def surface_estimate(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
                   (sx, c.env_std_v, c.env_std_a, sth), np.maximum(f_m, 0.0))
         st.env_any = True
     firm = f_m > c.env_f_gate
-    env.update(x_m, f_m, st.tracking & firm & ok)
+    # a contact the observer has not flagged yet goes on while the force stays firm
+    going = env.seen & (env.age < 1.5 * dt)
+    env.update(x_m, f_m, (st.tracking | touch | going) & firm & ok)
     env.clamp_free(x_m, ~firm & ok)
     P, z = env.P, env.z
     hand = env.seen & (env.age < c.env_memory) & (P[:, 3, 3] < c.env_k_gate ** 2)
