@@ -155,6 +155,24 @@ def test_the_commands_slew_limit_keeps_the_contact() -> None:
     assert lost[0] == 0 and lost[1] > 0, lost
 
 
+def test_beyond_is_the_bound_on_the_estimated_surface() -> None:
+    """``beyond``: (1/2) a tau^2 k against Fd / 2, on the credible part of the acceleration
+    (less one std), held at its peak and decaying. 30000 N/m (1875 Nm/rad) accelerating at
+    0.21 rad/s^2 (0.3 deg at 1 Hz) over the loop's 66 ms leaves 0.86 Nm: beyond Fd 1.5, not
+    Fd 2.9; an acceleration inside its own std is no evidence; the held peak keeps the flag
+    while the acceleration passes zero."""
+    from collab_joint_force.core.law.environment import beyond
+    k, tau = np.full(2, 30000.0 * L2), 0.066
+    fd = np.array([1.5, 2.9])
+    far, peak = beyond(np.full(2, 0.21), np.zeros(2), k, tau, fd, np.zeros(2), 1.0)
+    assert far.tolist() == [True, False]
+    assert 0.5 * peak[0] * tau ** 2 * k[0] == pytest.approx(0.86, abs=0.01)
+    far, _ = beyond(np.full(2, 0.21), np.full(2, 0.3), k, tau, fd, np.zeros(2), 1.0)
+    assert not far.any()
+    far, peak2 = beyond(np.zeros(2), np.zeros(2), k, tau, fd, peak, math.exp(-0.002 / 2.0))
+    assert far.tolist() == [True, False] and peak2[0] < peak[0]
+
+
 def _soft_and_still_cells() -> dict:
     """k_hat / k (median, one second after the contact) of two sweep cells, the estimate
     only (``env_command`` off, as shipped)."""

@@ -204,3 +204,19 @@ def test_quick_random_draw_through_the_cli(tmp_path: pathlib.Path) -> None:
         assert {k: x for k, x in va.items() if not isinstance(x, float)} == \
             {k: x for k, x in vb.items() if not isinstance(x, float)}
         assert va['bound_ratio'] == pytest.approx(vb['bound_ratio'], rel=1e-4)
+
+
+def test_target7_the_law_says_when_the_surface_moves_beyond_the_loop() -> None:
+    """Target 7 scores the law's own diagnostic (``environment.beyond``, published per joint
+    in ``~/environment``): on an infeasible cell (100000 N/m moving 0.3 deg at 1 Hz, Fd 2.9:
+    the uncancelled motion is 1.05 Fd) it comes within 1 s of the motion, so the cell's hard
+    verdict passes (without the field: "no diagnostic"); on a feasible cell the law follows
+    (10000 N/m, 0.5 deg at 0.2 Hz, Fd 2.9) it never comes."""
+    from collab_joint_force.sweep.run import run_cell
+    hard = run_cell(grid.Cell('m0.3deg_1hz', 100000.0, 'fd2.9', '1x'))
+    j = judge_cell(hard)
+    assert j['class'] == 'infeasible' and j['hard_ok'], j['why_hard']
+    assert hard['info']['adaptive']['diag_s'] <= 1.0
+    easy = run_cell(grid.Cell('m0.5deg_0.2hz', 10000.0, 'fd2.9', '1x'))
+    assert judge_cell(easy)['class'] == 'feasible'
+    assert easy['info']['adaptive']['diag_s'] == math.inf

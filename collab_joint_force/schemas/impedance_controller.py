@@ -37,8 +37,10 @@ STATUS_FIELDS = ('phase', 'ef', 'fd_eff', 'force', 'k_env', 'damping', 'phi', 'c
                  'held', 'stale', 'approach_speed', 'collision', 'reaction')
 #: the fields of ``~/environment`` per joint (``name`` = ``<joint>/<field>``, in ``position``):
 #: the law's estimate of the surface (core.law.environment.EnvironmentEstimate), NaN where
-#: no contact was made; ``in_hand`` 1 where the command uses it
-ENVIRONMENT_FIELDS = ('qe', 'qe_std', 've', 've_std', 'ae', 'k', 'k_std', 'in_hand')
+#: no contact was made; ``in_hand`` 1 where the command uses it; ``beyond`` 1 where the
+#: surface moves beyond what the loop can follow (core.law.environment.beyond)
+ENVIRONMENT_FIELDS = ('qe', 'qe_std', 've', 've_std', 'ae', 'k', 'k_std', 'in_hand',
+                      'beyond')
 _LAW_FIELDS = {f.name for f in dataclasses.fields(ImpedanceConfig)}
 _LAW = ImpedanceConfig()     # the shipped tuning: the defaults below
 _RX = ReactionConfig()       # the shipped reactions and hard limits

@@ -26,8 +26,9 @@ Against the physical bound (issue 23, :mod:`.bound`; the cell's ``bound``, ``cla
    the still twin's mean ``|ef|`` over the same window (its onset and noise);
 7. every *marginal or infeasible* cell: the force never above the controller's
    ``force_max``, no give-up that leaves the joint pressing (final force above Fd), and a
-   diagnostic within 1 s of the motion (the law's ``environment.beyond``: FAIL where the law
-   has none);
+   diagnostic within 1 s of the motion (the law's ``environment.beyond``, published in
+   ``~/environment``: :func:`collab_joint_force.core.law.environment.beyond`; FAIL where the
+   law has none or it comes late);
 8. ours' mean ``|ef|`` <= the baseline's + 0.005 Nm where the baseline is stable (target 2
    with the issue's margin);
 9. the stiffness estimate within +-30 % of the truth on every stable cell, 1 s after the first
@@ -140,9 +141,9 @@ def _bound_verdicts(result: Dict[str, Any], s_ours: bool) -> Dict[str, Any]:
             why.append(f'{above:.3f} s above force_max')
         if info.get('pressing'):
             why.append('gave up pressing')
-        if math.isnan(diag):
-            why.append('no diagnostic (the law has none)')
-        elif not diag <= DIAG_S:
+        if not diag <= DIAG_S:
+            # nan: the law has no such field, inf: it never said so; one text for both (the
+            # written sweep.json has null for either, and a rescore must judge the same)
             why.append(f'diagnostic {diag:.2f} s late' if math.isfinite(diag)
                        else 'no diagnostic')
         out.update(hard_ok=not why, why_hard='; '.join(why))

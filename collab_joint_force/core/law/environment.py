@@ -117,7 +117,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ['EnvironmentEstimate', 'SurfaceEKF', 'SurfaceSnapshot', 'fast_force']
+__all__ = ['beyond', 'EnvironmentEstimate', 'SurfaceEKF', 'SurfaceSnapshot', 'fast_force']
 
 
 class EnvironmentEstimate(NamedTuple):
@@ -125,7 +125,8 @@ class EnvironmentEstimate(NamedTuple):
     contact was ever made): ``qe``, ``qe_std`` its position [rad, joint angle], ``ve``,
     ``ve_std`` its velocity [rad/s], ``ae`` its acceleration [rad/s^2], ``k``, ``k_std`` its
     stiffness [N/m at the link end]; ``in_hand`` the joints whose estimate the command uses
-    (recent and confident)."""
+    (recent and confident); ``beyond`` the joints whose surface moves beyond what the loop can
+    follow (:func:`beyond`)."""
 
     qe: np.ndarray
     qe_std: np.ndarray
@@ -135,19 +136,22 @@ class EnvironmentEstimate(NamedTuple):
     k: np.ndarray
     k_std: np.ndarray
     in_hand: np.ndarray
+    beyond: np.ndarray
 
 
 class SurfaceSnapshot:
     """One cycle's EKF state, read as an :class:`EnvironmentEstimate`: the same attributes
-    (``qe``, ``qe_std``, ``ve``, ``ve_std``, ``ae``, ``k``, ``k_std``, ``in_hand``), computed
-    when read (a status is built every cycle; most are never read); :meth:`estimate` gives
-    the tuple."""
+    (``qe``, ``qe_std``, ``ve``, ``ve_std``, ``ae``, ``k``, ``k_std``, ``in_hand``,
+    ``beyond``), computed when read (a status is built every cycle; most are never read);
+    :meth:`estimate` gives the tuple."""
 
-    __slots__ = ('_z', '_P', '_k', 'in_hand', '_side', '_L2', '_nan')
+    __slots__ = ('_z', '_P', '_k', 'in_hand', 'beyond', '_side', '_L2', '_nan')
 
     def __init__(self, z: np.ndarray, P: np.ndarray, k: np.ndarray, in_hand: np.ndarray,
-                 side: np.ndarray, L2: float, seen: np.ndarray) -> None:
+                 side: np.ndarray, L2: float, seen: np.ndarray,
+                 beyond: Any = None) -> None:
         self._z, self._P, self._k, self.in_hand = z, P, k, in_hand
+        self.beyond = np.zeros(len(k), bool) if beyond is None else beyond
         self._side, self._L2 = side, L2
         self._nan = np.where(seen, 1.0, math.nan)
 
@@ -169,6 +173,23 @@ class SurfaceSnapshot:
     def estimate(self) -> EnvironmentEstimate:
         """The snapshot as the tuple."""
         return EnvironmentEstimate(*(getattr(self, f) for f in EnvironmentEstimate._fields))
+
+
+def beyond(a: np.ndarray, a_std: np.ndarray, k: np.ndarray, tau: float, fd: np.ndarray,
+           a_peak: np.ndarray, decay: float, limit: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """The surface moves beyond what the loop can follow (issue 23, target 7): the error a
+    predictor of the surface's position and velocity ``tau`` late leaves uncancelled,
+
+        e = (1/2) a_max tau^2 k          [Nm; k in Nm/rad, a_max in rad/s^2]
+
+    (the bound of :mod:`collab_joint_force.sweep.bound` on the estimated surface), reaches
+    ``limit`` Fd (0.5: the bound's feasible class ends there).  ``a_max`` is the estimated
+    acceleration's magnitude less one std (the credible part), held at its peak and decaying
+    by the factor ``decay`` per cycle (a sine's acceleration passes zero twice a period).
+    Returns ``(beyond, a_peak)``, ``a_peak`` the held value for the next cycle."""
+    a_now = np.maximum(np.abs(a) - a_std, 0.0)
+    a_peak = np.maximum(a_now, a_peak * decay)
+    return 0.5 * a_peak * tau * tau * k >= limit * fd, a_peak
 
 
 def fast_force(tau_hat: np.ndarray, tau_j: np.ndarray, tau_j_lagged: np.ndarray) -> np.ndarray:
@@ -199,6 +220,8 @@ class SurfaceEKF:
         self._dt_last = 0.0
         self.f_tau = 0.05
         self.f_bar = np.zeros(self.n)
+        self.a_peak = np.zeros(self.n)     # the held acceleration of :func:`beyond`
+        self.lost_for = np.zeros(self.n)   # a contact lost on a moving surface: time left [s]
 
     def set_params(self, q_jerk: float, q_logk: float, r: float, alpha: float,
                    th_lo: float, th_hi: float) -> None:
@@ -236,6 +259,7 @@ class SurfaceEKF:
         self.seen = self.seen | m
         self.age = np.where(m, 0.0, self.age)
         self.f_bar = np.where(m, f0, self.f_bar)
+        self.a_peak = np.where(m, 0.0, self.a_peak)
 
     def predict(self, dt: float) -> None:
         """The motion model over ``dt`` (every joint with an estimate)."""

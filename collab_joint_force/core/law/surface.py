@@ -36,13 +36,16 @@ import math
 
 import numpy as np
 
-from .environment import fast_force, SurfaceSnapshot
+from .environment import beyond, fast_force, SurfaceSnapshot
 from .state import Cycle, ImpedanceState, LawConstants
 
 #: an estimate starts where the pair's force exceeds this many ``env_f_gate`` (0.2 Nm at the
 #: defaults: 8 std of the pair's 0.025 Nm noise, above its largest free-motion excursion,
 #: 0.13 Nm, measured over the sweep's approaches), with or without the contact flag
 START_GATE = 4.0
+#: the held acceleration of the "beyond" diagnostic decays e-fold in this [s] (a sine's
+#: acceleration passes zero twice a period; the grid's slowest motion has 5 s)
+BEYOND_HOLD = 2.0
 
 
 def _pair(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float
@@ -106,7 +109,17 @@ def surface_estimate(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
     cy.env_x, cy.env_v = env.predicted(tau)
     k = env.k
     cy.env_k, cy.env_hand = k, hand
-    st.environment = SurfaceSnapshot(z.copy(), P, k, hand, p.side, p.L2, env.seen)
+    # target 7: the motion beyond what the loop can follow, judged over the admittance's
+    # horizon (the observer's lag, the servo, the estimate's age: the bound's tau)
+    tau_b = p.lead + c.servo_delay + (0.125 / c.obs_wn if c.obs_wn > 0 else 0.0) + c.ve_tau
+    far, env.a_peak = beyond(z[:, 2], np.sqrt(np.maximum(P[:, 2, 2], 0.0)), k, tau_b,
+                             cy.fd, env.a_peak, math.exp(-dt / BEYOND_HOLD))
+    # ... or shown: the force lost while pressing on a surface estimated moving (faster than
+    # half the approach speed), for env_memory after
+    lost = ~firm & going & (cy.fd > 0.0) & (np.abs(z[:, 1]) > 0.5 * c.approach_speed)
+    env.lost_for = np.where(lost, c.env_memory, np.maximum(env.lost_for - dt, 0.0))
+    far = (far | (env.lost_for > 0.0)) & env.seen & (env.age < c.env_memory) & (cy.fd > 0.0)
+    st.environment = SurfaceSnapshot(z.copy(), P, k, hand, p.side, p.L2, env.seen, far)
 
 
 def surface_command(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
