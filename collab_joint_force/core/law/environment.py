@@ -107,6 +107,17 @@ cannot tell apart stays ambiguous: a stiffness ramp under a constant force (the 
 joint back as fast as the surface stiffens, ``F`` does not change: a surface receding with
 the joint fits as well) and the soft onset's remaining 2x (the prior's 5x, half undone).
 
+The command from this estimate (:mod:`.surface`, ``env_command``) on the same 72 cells, off ->
+on: stable 53 -> 65, within the baseline where it is stable 28 -> 30 of 34, at half its error
+or better 36 -> 53, without a false collision 56 -> 68; 2000 N/m moving 16 -> 16 stable (4
+with the first filter), 5000 N/m at 0.5-1 Hz 4 -> 10 (0).  It stays off by default: the
+demo's single-joint scenarios (run offline, ``Kv`` wrong by 5x there) meet 85 of 106 targets
+with it against 103 without (``moving_2deg_0.5hz`` two contact losses, ``paper_4_3``,
+``surface_softening``, ``still_stiff_0.2``, ``stiffening_moving`` among them), and on 100000
+N/m still under 0.5 Nm the onset hands over a ``k_hat`` 12x low (8600 N/m, its std(ln k)
+already below ``env_k_gate``): the loop through the estimate (gain ``1 - rho``) loses the
+contact and the predicted surface, receding with the joint, leads it 8 mrad away.
+
 Pure numpy, vectorized over joints, ``dt`` explicit, no clock.
 """
 

@@ -2,9 +2,12 @@
 
 :func:`surface_estimate` runs the EKF of :mod:`.environment` on the time-aligned pair (the
 link angle and the complementary force from the joint torque, or the observer's force and
-the link angle through its lag model), and :func:`surface_command` replaces the admittance's
-command, where the estimate is in hand and ``env_command`` is on, by the command from the
-predicted surface (a Smith predictor on the surface):
+the link angle through its lag model; an estimate starts when the pair's force exceeds
+:data:`START_GATE` ``env_f_gate``, before the observer's contact flag, and also yields the
+diagnostic ``beyond``: :func:`.environment.beyond` over the admittance's horizon, or the force
+lost while pressing a surface estimated moving), and :func:`surface_command` replaces the
+admittance's command, where the estimate is in hand and ``env_command`` is on, by the command
+from the predicted surface (a Smith predictor on the surface):
 
     x_c(t) = x_e(t - d | t - d) predicted over tau = d + T_s + T,  + (Fd_eff + T_s Fd' + u) / k_hat
     u' = env_ki ef                                       (the remaining force error, Nm)
