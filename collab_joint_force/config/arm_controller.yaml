@@ -33,15 +33,15 @@ arm_controller:
     # command from the predicted surface: follow the surface estimate's position predicted over the loop's delay plus Fd / k_hat, and re-contact at its pace (false: the admittance alone, the law before issue 23)
     env_command: false
     # surface estimate: spectral density of the surface's jerk (how fast it may change its motion) [(rad/s^3)^2 s] [0, 1e+08]
-    env_q_jerk: 1.0
+    env_q_jerk: 0.01
     # surface estimate: random walk of ln k (how fast the stiffness may change) [1/s] [0, 1000]
     env_q_logk: 0.02
     # surface estimate: noise std of its force measurement (the joint torque and the observer combined) [Nm] [0.0001, 10]
-    env_r: 0.02
+    env_r: 0.1
     # surface estimate: prior std of the surface's velocity at a first contact (small: a still surface is the likelier, the joint approaching a receding one the rarer) [rad/s] [1e-05, 10]
-    env_std_v: 0.05
+    env_std_v: 0.003
     # the command uses the surface estimate once the std of its ln k is below this [0.001, 10]
-    env_k_gate: 0.3
+    env_k_gate: 0.5
     # after a contact loss the command follows the estimated surface this long [s] [0, 10]
     env_memory: 0.5
     # the command from the predicted surface moves at most this fast relative to it (the joint torque carries the link inertia: a jerk of the command feeds back through the estimate) [rad/s] [0.0001, 100]
