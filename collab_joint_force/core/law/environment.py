@@ -65,6 +65,59 @@ complementary estimate (:func:`fast_force`), which keeps the observer's low freq
 paired with the link angle of the same stamp (delay 0).  Without a joint torque the pair is
 the observer's force and the link angle through the same ``H`` (delay ``2 zeta / wn``); the
 prediction (:meth:`SurfaceEKF.predicted`) is taken over that delay plus the servo's.
+What separates the joint's motion from the surface's (the soft-surface failure of the first
+version: 2000 N/m read 11-27x stiff with a claimed 10-25 % std).  The joint's angle is
+measured, so ``F = k (x - x_e)`` pins ``x_e`` once ``k`` is known; what leaves the two
+ambiguous is that a joint moving at ``x'`` with the force rising at ``F'`` fits every pair
+``k (x' - x_e') = F'``: the onset, where the joint moves against a still surface, is read as
+a stiff surface moving with the joint as easily as a softer still one, unless the motion model
+makes a surface moving with the joint the unlikelier reading.  Measured (sweep cells replayed
+through the filter on their recorded pairs; ``k_hat / k`` one second after the contact):
+
+* the surface's motion prior.  ``q_jerk`` = 1 lets the surface reach 0.09 rad/s within the
+  0.3 s of a soft onset, nine times the approach: the onset taught ``k`` nothing and it
+  stayed at the ``Kv`` prior (5x on 2000 N/m).  ``q_jerk`` = 0.01 (the sweep's fastest motion,
+  0.3 deg at 1 Hz, has a jerk amplitude of 1.3 rad/s^3: its 3rd-order tracker still has a
+  bandwidth of 2.2 Hz on 2000 N/m, 8 Hz on 100000) and a surface at rest when touched
+  (``std_v`` 0.003 rad/s, ``std_a`` 0.02 rad/s^2 at the start: the approach is 0.01) move the
+  onset's information to ``k``;
+* the measurement noise.  The pair's error is 0.014-0.026 Nm rms but coloured: ``(1 - H)`` of
+  the link's friction and inertia, correlated over 20-40 ms (autocorrelation 0.6-0.7 at
+  10 samples on 2000 N/m, where the joint dithers), so a white ``r`` of its rms made the filter
+  take 20 correlated samples for 20 independent ones; its ``ln k`` std collapsed from 1 to 0.18
+  in the first 12 ms of an onset on 10000 N/m, locked at 1.7x.  ``r`` = 0.1 Nm (the rms
+  times the square root of the correlation length) is the white noise with the same
+  information; it also slows the drift of ``ln k`` along the unobservable direction (a still
+  joint pressing a still surface under white noise: 7x in 5 s at ``r`` = the noise's std,
+  1.4x at 5x it).  Its std falls as slowly as the information comes, so the command's gate
+  (``env_k_gate``) is 0.5, not 0.3: at 0.3 the command took over too late on the surface
+  moving from t = 0 (10000 N/m, Fd 1.5: one contact loss, 1.08 Nm; 0.074 Nm at 0.5);
+* the start.  The estimate starts when the pair's force is firm (:data:`.surface.START_GATE`),
+  not at the observer's contact flag, which on 100000 N/m comes 26 ms and 0.94 Nm into the
+  contact, after the onset's ramp.
+
+``k_hat / k`` (median from one second into the contact) before -> after, on the sweep's
+cells with ``env_command`` off: 2000 N/m still, Fd 0.5: 11.1 -> 2.0; moving 0.5 deg at
+0.2 Hz, Fd 0.5: 17.1 -> 1.95; 10000 N/m still, Fd 2.9: 2.0 -> 1.006; 100000 N/m still,
+Fd 2.9: 0.18 -> 0.53.  Over 72 cells (the soft moving ones, the still ones, stiff moving,
+the moving-from-t=0, ramp and stiffness-step rows) the worst ``|k_hat / k - 1|`` of a stable
+cell went from a median 6.95 to 0.44 (21 of 53 within 30 %, none before) and the surface
+position error from a median 1.80 to 0.61 mm (24 of 53 within 0.5 mm, 10 before).  What the pair
+cannot tell apart stays ambiguous: a stiffness ramp under a constant force (the law pulls the
+joint back as fast as the surface stiffens, ``F`` does not change: a surface receding with
+the joint fits as well) and the soft onset's remaining 2x (the prior's 5x, half undone).
+
+The command from this estimate (:mod:`.surface`, ``env_command``) on the same 72 cells, off ->
+on: stable 53 -> 65, within the baseline where it is stable 28 -> 30 of 34, at half its error
+or better 36 -> 53, without a false collision 56 -> 68; 2000 N/m moving 16 -> 16 stable (4
+with the first filter), 5000 N/m at 0.5-1 Hz 4 -> 10 (0).  It stays off by default: the
+demo's single-joint scenarios (run offline, ``Kv`` wrong by 5x there) meet 85 of 106 targets
+with it against 103 without (``moving_2deg_0.5hz`` two contact losses, ``paper_4_3``,
+``surface_softening``, ``still_stiff_0.2``, ``stiffening_moving`` among them), and on 100000
+N/m still under 0.5 Nm the onset hands over a ``k_hat`` 12x low (8600 N/m, its std(ln k)
+already below ``env_k_gate``): the loop through the estimate (gain ``1 - rho``) loses the
+contact and the predicted surface, receding with the joint, leads it 8 mrad away.
+
 Pure numpy, vectorized over joints, ``dt`` explicit, no clock.
 """
 
@@ -75,7 +128,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ['EnvironmentEstimate', 'SurfaceEKF', 'SurfaceSnapshot', 'fast_force']
+__all__ = ['beyond', 'EnvironmentEstimate', 'SurfaceEKF', 'SurfaceSnapshot', 'fast_force']
 
 
 class EnvironmentEstimate(NamedTuple):
@@ -83,7 +136,8 @@ class EnvironmentEstimate(NamedTuple):
     contact was ever made): ``qe``, ``qe_std`` its position [rad, joint angle], ``ve``,
     ``ve_std`` its velocity [rad/s], ``ae`` its acceleration [rad/s^2], ``k``, ``k_std`` its
     stiffness [N/m at the link end]; ``in_hand`` the joints whose estimate the command uses
-    (recent and confident)."""
+    (recent and confident); ``beyond`` the joints whose surface moves beyond what the loop can
+    follow (:func:`beyond`)."""
 
     qe: np.ndarray
     qe_std: np.ndarray
@@ -93,19 +147,22 @@ class EnvironmentEstimate(NamedTuple):
     k: np.ndarray
     k_std: np.ndarray
     in_hand: np.ndarray
+    beyond: np.ndarray
 
 
 class SurfaceSnapshot:
     """One cycle's EKF state, read as an :class:`EnvironmentEstimate`: the same attributes
-    (``qe``, ``qe_std``, ``ve``, ``ve_std``, ``ae``, ``k``, ``k_std``, ``in_hand``), computed
-    when read (a status is built every cycle; most are never read); :meth:`estimate` gives
-    the tuple."""
+    (``qe``, ``qe_std``, ``ve``, ``ve_std``, ``ae``, ``k``, ``k_std``, ``in_hand``,
+    ``beyond``), computed when read (a status is built every cycle; most are never read);
+    :meth:`estimate` gives the tuple."""
 
-    __slots__ = ('_z', '_P', '_k', 'in_hand', '_side', '_L2', '_nan')
+    __slots__ = ('_z', '_P', '_k', 'in_hand', 'beyond', '_side', '_L2', '_nan')
 
     def __init__(self, z: np.ndarray, P: np.ndarray, k: np.ndarray, in_hand: np.ndarray,
-                 side: np.ndarray, L2: float, seen: np.ndarray) -> None:
+                 side: np.ndarray, L2: float, seen: np.ndarray,
+                 beyond: Any = None) -> None:
         self._z, self._P, self._k, self.in_hand = z, P, k, in_hand
+        self.beyond = np.zeros(len(k), bool) if beyond is None else beyond
         self._side, self._L2 = side, L2
         self._nan = np.where(seen, 1.0, math.nan)
 
@@ -127,6 +184,23 @@ class SurfaceSnapshot:
     def estimate(self) -> EnvironmentEstimate:
         """The snapshot as the tuple."""
         return EnvironmentEstimate(*(getattr(self, f) for f in EnvironmentEstimate._fields))
+
+
+def beyond(a: np.ndarray, a_std: np.ndarray, k: np.ndarray, tau: float, fd: np.ndarray,
+           a_peak: np.ndarray, decay: float, limit: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """The surface moves beyond what the loop can follow (issue 23, target 7): the error a
+    predictor of the surface's position and velocity ``tau`` late leaves uncancelled,
+
+        e = (1/2) a_max tau^2 k          [Nm; k in Nm/rad, a_max in rad/s^2]
+
+    (the bound of :mod:`collab_joint_force.sweep.bound` on the estimated surface), reaches
+    ``limit`` Fd (0.5: the bound's feasible class ends there).  ``a_max`` is the estimated
+    acceleration's magnitude less one std (the credible part), held at its peak and decaying
+    by the factor ``decay`` per cycle (a sine's acceleration passes zero twice a period).
+    Returns ``(beyond, a_peak)``, ``a_peak`` the held value for the next cycle."""
+    a_now = np.maximum(np.abs(a) - a_std, 0.0)
+    a_peak = np.maximum(a_now, a_peak * decay)
+    return 0.5 * a_peak * tau * tau * k >= limit * fd, a_peak
 
 
 def fast_force(tau_hat: np.ndarray, tau_j: np.ndarray, tau_j_lagged: np.ndarray) -> np.ndarray:
@@ -157,6 +231,8 @@ class SurfaceEKF:
         self._dt_last = 0.0
         self.f_tau = 0.05
         self.f_bar = np.zeros(self.n)
+        self.a_peak = np.zeros(self.n)     # the held acceleration of :func:`beyond`
+        self.lost_for = np.zeros(self.n)   # a contact lost on a moving surface: time left [s]
 
     def set_params(self, q_jerk: float, q_logk: float, r: float, alpha: float,
                    th_lo: float, th_hi: float) -> None:
@@ -194,6 +270,7 @@ class SurfaceEKF:
         self.seen = self.seen | m
         self.age = np.where(m, 0.0, self.age)
         self.f_bar = np.where(m, f0, self.f_bar)
+        self.a_peak = np.where(m, 0.0, self.a_peak)
 
     def predict(self, dt: float) -> None:
         """The motion model over ``dt`` (every joint with an estimate)."""

@@ -2,9 +2,12 @@
 
 :func:`surface_estimate` runs the EKF of :mod:`.environment` on the time-aligned pair (the
 link angle and the complementary force from the joint torque, or the observer's force and
-the link angle through its lag model), and :func:`surface_command` replaces the admittance's
-command, where the estimate is in hand and ``env_command`` is on, by the command from the
-predicted surface (a Smith predictor on the surface):
+the link angle through its lag model; an estimate starts when the pair's force exceeds
+:data:`START_GATE` ``env_f_gate``, before the observer's contact flag, and also yields the
+diagnostic ``beyond``: :func:`.environment.beyond` over the admittance's horizon, or the force
+lost while pressing a surface estimated moving), and :func:`surface_command` replaces the
+admittance's command, where the estimate is in hand and ``env_command`` is on, by the command
+from the predicted surface (a Smith predictor on the surface):
 
     x_c(t) = x_e(t - d | t - d) predicted over tau = d + T_s + T,  + (Fd_eff + T_s Fd' + u) / k_hat
     u' = env_ki ef                                       (the remaining force error, Nm)
@@ -36,8 +39,16 @@ import math
 
 import numpy as np
 
-from .environment import fast_force, SurfaceSnapshot
+from .environment import beyond, fast_force, SurfaceSnapshot
 from .state import Cycle, ImpedanceState, LawConstants
+
+#: an estimate starts where the pair's force exceeds this many ``env_f_gate`` (0.2 Nm at the
+#: defaults: 8 std of the pair's 0.025 Nm noise, above its largest free-motion excursion,
+#: 0.13 Nm, measured over the sweep's approaches), with or without the contact flag
+START_GATE = 4.0
+#: the held acceleration of the "beyond" diagnostic decays e-fold in this [s] (a sine's
+#: acceleration passes zero twice a period; the grid's slowest motion has 5 s)
+BEYOND_HOLD = 2.0
 
 
 def _pair(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float
@@ -69,14 +80,19 @@ def surface_estimate(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
     x_m, f_m, d = _pair(p, st, cy, dt)
     st.env_pair = (x_m, f_m)
     any_seen = st.env_any or False
-    if not any_seen and not st.counts[2] and not np.count_nonzero(st.tracking):
+    # a contact starts the estimate when the pair's force is firm, before the observer's flag
+    # (on 100000 N/m the flag comes 26 ms after the touch, 0.94 Nm in: the onset's ramp, the
+    # one stretch where the joint moves against a surface that cannot follow it, is gone)
+    touch = f_m > START_GATE * c.env_f_gate
+    if not any_seen and not st.counts[2] and not np.count_nonzero(st.tracking | touch):
         # nothing estimated yet and nothing to start (free motion before the first touch)
         cy.env_hand = np.zeros(p.n, bool)
         return
     if any_seen:
         env.predict(dt)
     ok = ~cy.hold if cy.nbad else True
-    new = st.tracking & ~(env.seen & (env.age < c.env_memory)) & ok
+    recent = env.seen & (env.age < c.env_memory)
+    new = (st.tracking | touch) & ~recent & ok
     if np.count_nonzero(new):
         th0 = np.where(env.seen, env.z[:, 3], math.log(p.kv_j))
         k0 = np.exp(th0)
@@ -86,7 +102,9 @@ def surface_estimate(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
                   (sx, c.env_std_v, c.env_std_a, sth), np.maximum(f_m, 0.0))
         st.env_any = True
     firm = f_m > c.env_f_gate
-    env.update(x_m, f_m, st.tracking & firm & ok)
+    # a contact the observer has not flagged yet goes on while the force stays firm
+    going = env.seen & (env.age < 1.5 * dt)
+    env.update(x_m, f_m, (st.tracking | touch | going) & firm & ok)
     env.clamp_free(x_m, ~firm & ok)
     P, z = env.P, env.z
     hand = env.seen & (env.age < c.env_memory) & (P[:, 3, 3] < c.env_k_gate ** 2)
@@ -94,7 +112,17 @@ def surface_estimate(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) 
     cy.env_x, cy.env_v = env.predicted(tau)
     k = env.k
     cy.env_k, cy.env_hand = k, hand
-    st.environment = SurfaceSnapshot(z.copy(), P, k, hand, p.side, p.L2, env.seen)
+    # target 7: the motion beyond what the loop can follow, judged over the admittance's
+    # horizon (the observer's lag, the servo, the estimate's age: the bound's tau)
+    tau_b = p.lead + c.servo_delay + (0.125 / c.obs_wn if c.obs_wn > 0 else 0.0) + c.ve_tau
+    far, env.a_peak = beyond(z[:, 2], np.sqrt(np.maximum(P[:, 2, 2], 0.0)), k, tau_b,
+                             cy.fd, env.a_peak, math.exp(-dt / BEYOND_HOLD))
+    # ... or shown: the force lost while pressing on a surface estimated moving (faster than
+    # half the approach speed), for env_memory after
+    lost = ~firm & going & (cy.fd > 0.0) & (np.abs(z[:, 1]) > 0.5 * c.approach_speed)
+    env.lost_for = np.where(lost, c.env_memory, np.maximum(env.lost_for - dt, 0.0))
+    far = (far | (env.lost_for > 0.0)) & env.seen & (env.age < c.env_memory) & (cy.fd > 0.0)
+    st.environment = SurfaceSnapshot(z.copy(), P, k, hand, p.side, p.L2, env.seen, far)
 
 
 def surface_command(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -> None:
