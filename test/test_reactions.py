@@ -75,6 +75,24 @@ def test_latching_reactions_stay_collided(name: str) -> None:
     assert r.state == NORMAL
 
 
+@pytest.mark.parametrize('name', ['soften', 'retract'])
+def test_a_reaction_never_sends_the_command_back_toward_the_surface(name: str) -> None:
+    """Soften's ramp and retract's goal are fixed at the collision; a hold on stale input
+    (or the safety stage) that backed the command off past them in between must not be undone:
+    the reaction continues from the command sent, never toward the surface (the fuzzer's seed
+    4012720091: soften resumed its ramp from q0, 3.3 mrad into the surface)."""
+    r = Reactions(ReactionConfig(reaction=name, retract_distance=0.002), 1)
+    z, q = np.zeros(1), np.array([0.3046])
+    r.collision([True], [0.5])
+    q = r.plan(PERIOD, np.array([2.9]), q, q, np.array([-3.4]), z, _Status()).target
+    backed = q - 0.01                   # a hold backed it off 10 mrad (beyond either goal)
+    for _ in range(int(1.0 / PERIOD)):
+        plan = r.plan(PERIOD, np.array([2.9]), backed, backed, np.array([0.0]), z, _Status())
+        assert plan.mode != STEP and plan.target[0] <= backed[0]
+        backed = plan.target
+    assert r.state == COLLIDED
+
+
 def test_hard_limits_stop_whatever_the_reaction() -> None:
     r = Reactions(ReactionConfig(reaction='ignore', force_max=5.0), 1)
     z, q = np.zeros(1), np.array([0.3])

@@ -23,6 +23,9 @@ of any joint's active flag in ``normal``) does:
 * ``retract``: the command backs away from the surface, ``q_goal = q0 - s retract_distance``,
   at ``retract_speed`` (``q_cmd += -s min(retract_speed dt, remaining)``), then holds ->
   ``collided``.
+* soften and retract take force off: their command never moves toward the surface from the
+  last command sent (``s (q_cmd(k) - q_cmd(k-1)) <= 0``), so a hold on stale input or the
+  safety stage that backed the joint off in between is not undone when the ramp resumes.
 * ``stop_and_resume`` (the paper's 5.1): the law keeps running with the desired force capped
   at ``stop_force`` and the free-motion reference frozen at the command of the collision
   (stop, hold the obstacle with a small force), yielding to a standing push by at most
@@ -256,12 +259,12 @@ class Reactions:
             return Plan(STEP, np.minimum(fd, c.stop_force), self.ref)
         if name == 'soften' and self.state == REACTING:
             self.frac = min(1.0, self.frac + dt / c.soften_time)
-            target = self.q0 + (self.goal - self.q0) * self.frac
+            target = self._off(self.q0 + (self.goal - self.q0) * self.frac, q_cmd)
             if self.frac >= 1.0:
                 self.state = COLLIDED
             return Plan(COMMAND, target=target, reason='collision: soften')
         if name == 'retract' and self.state == REACTING:
-            rest = self.goal - q_cmd
+            rest = self._off(self.goal, q_cmd) - q_cmd
             move = np.clip(rest, -c.retract_speed * dt, c.retract_speed * dt)
             stuck = self.moving and not np.count_nonzero(q_cmd != self._prev)  # q limit
             if stuck or not np.count_nonzero(np.abs(rest) > 1e-12):
@@ -273,6 +276,15 @@ class Reactions:
                         reason='force_limit')
         return Plan(COMMAND, target=np.array(q_cmd, dtype=float),
                     reason=name if name in STOPS else f'collision: {name}')
+
+    def _off(self, target: np.ndarray, q_cmd: np.ndarray) -> np.ndarray:
+        """``target`` never toward the surface from the last command sent, ``s (target -
+        q_cmd) <= 0``: soften's ramp and retract's goal are fixed at the collision, but a hold
+        on stale input or the safety stage may have backed the command off past them since
+        (the fuzzer's seed 4012720091: a hold backed the link 3.3 mrad off the surface, and
+        soften, resuming its ramp from ``q0``, sent it back in at the envelope's speed)."""
+        ahead = self.side * (target - q_cmd) > 0.0
+        return np.where(ahead, q_cmd, target) if np.count_nonzero(ahead) else target
 
     def bound(self, q_cmd: np.ndarray) -> Optional[np.ndarray]:
         """``stop_and_resume``: the law's command limited to ``retract_distance`` away from
