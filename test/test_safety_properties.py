@@ -12,8 +12,12 @@ invariant on every cycle (:func:`safety_harness.check`).  Here a bounded, derand
 
 from __future__ import annotations
 
+import contextlib
+import importlib
 import math
 import os
+import pathlib
+from typing import Callable, Iterator, List
 
 from hypothesis import given, HealthCheck, Phase, settings, strategies as st
 import numpy as np
@@ -99,30 +103,12 @@ REVERSING_PUSH = Case(
     drops=[230, 1482, 128, 187, 203, 383, 287, 139], late=[6, 245],
     repeats=[696, 722, 265, 478, 952, 774, 1319, 572], gaps=[(1.667, 0.013)])
 
-REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING, PUSH_THEN_OBSERVER_GONE,
-               GAP_WHILE_YIELDING, GAP_WHILE_YIELDING_LOW_LIMIT, BRIEF_TOUCH, REVERSING_PUSH]
-
-
-@pytest.mark.parametrize('case', REGRESSIONS, ids=['stiffening_moving', 'fd_gone', 'push_26nm',
-                                                   'late_while_yielding',
-                                                   'push_then_observer_gone',
-                                                   'gap_while_yielding',
-                                                   'gap_while_yielding_low_limit',
-                                                   'brief_touch', 'reversing_push'])
-def test_regression_cases_keep_every_invariant(case: Case) -> None:
-    assert check(run(case)) == []
-
-
-#: make fuzz ARGS='--minutes 10', seed 4012720091 (after 80 clean examples; also on main at
-#: b817fd2): a stiffening 10000 -> 50000 N/m under 2.9 Nm with a 210 ms estimate gap: the
-#: hold (stale, then soften) backs the link off the surface; when it ends (2.504 s) the law
-#: resumes from its own command of before the hold, 3.3 mrad ahead (two envelope steps at
-#: v_max), in its contact phase with no force on: rule 2 is suspended while a contact is
-#: reported, so the re-contact comes at 0.32 rad/s. OPEN: the resume's jump is the law's
-#: (ControlCycle / ImpedanceBase.adopt after a hold); lifting rule 2's suspension where no
-#: force shows fixes this case but changes the onset and the moving-surface tracking, not
-#: measured yet
-OPEN_RESUME = Case(
+#: make fuzz ARGS='--minutes 10', seed 4012720091 (after 80 clean examples): a stiffening
+#: 10000 -> 50000 N/m under 2.9 Nm, soften under way, a 210 ms estimate gap: the hold (stale
+#: input) backs the link off the surface; when it ends (2.504 s) soften resumed its ramp from
+#: its start q0, 3.3 mrad into the surface (two envelope steps at v_max): a re-contact at
+#: 0.32 rad/s. A reaction now never sends the command back toward the surface (reactions.py)
+RESUME_AFTER_HOLD = Case(
     stiffness={'type': 'piecewise_linear', 'times': [1.765, 1.9790389916192952],
                'values': [10000.0, 50000.0]},
     fd=2.9, reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01,
@@ -130,11 +116,17 @@ OPEN_RESUME = Case(
     reaction='soften', late=[0], repeats=[0, 0, 0, 0], gaps=[(0.2, 0.004), (0.2, 0.004)],
     et_gaps=[(1.995, 0.21063604251979298)])
 
+REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING, PUSH_THEN_OBSERVER_GONE,
+               GAP_WHILE_YIELDING, GAP_WHILE_YIELDING_LOW_LIMIT, BRIEF_TOUCH, REVERSING_PUSH,
+               RESUME_AFTER_HOLD]
+IDS = ['stiffening_moving', 'fd_gone', 'push_26nm', 'late_while_yielding',
+       'push_then_observer_gone', 'gap_while_yielding', 'gap_while_yielding_low_limit',
+       'brief_touch', 'reversing_push', 'resume_after_hold']
 
-@pytest.mark.xfail(strict=True, reason='open: re-contact at 0.32 rad/s after a hold (fuzz, '
-                   'seed 4012720091)')
-def test_open_resume_after_hold_case() -> None:
-    assert check(run(OPEN_RESUME)) == []
+
+@pytest.mark.parametrize('case', REGRESSIONS, ids=IDS)
+def test_regression_cases_keep_every_invariant(case: Case) -> None:
+    assert check(run(case)) == []
 
 
 def test_without_the_final_stage_the_invariants_fail(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -159,11 +151,60 @@ BOUNDED = settings(max_examples=int(os.environ.get('CJF_SAFETY_EXAMPLES', '30'))
                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 
-@BOUNDED
-@given(scenarios(st))
-def test_invariants_hold_in_random_scenarios(case: Case) -> None:
-    bad = check(run(case))
-    assert not bad, f'{case.literal()}: {bad}'
+@contextlib.contextmanager
+def _no_local_constants() -> Iterator[None]:
+    """Hypothesis (>= 6.131) draws 5-15 % of its numbers from a pool of the literals of every
+    local module in ``sys.modules`` (``providers._get_local_constants``): the derandomized set
+    then depends on what else the run imported (a full-suite run drew another case than this
+    file alone: 575 vs 829 modules loaded, two different sets of 30) and on every constant of
+    the package's source.  Within this the pool is empty (the global one stays), so the set
+    depends on the strategy and the seed alone.  Private API of the pinned Hypothesis; its
+    cache of permitted constants is cleared on both sides."""
+    from hypothesis.internal.conjecture import providers
+    from hypothesis.internal.constants_ast import Constants
+    saved, empty = providers._get_local_constants, Constants()
+    providers.CONSTANTS_CACHE.cache.clear()
+    providers._get_local_constants = lambda: empty
+    try:
+        yield
+    finally:
+        providers._get_local_constants = saved
+        providers.CONSTANTS_CACHE.cache.clear()
+
+
+def _bounded(body: Callable[[Case], None]) -> None:
+    """``body`` on each case of the bounded set (the same draw for every caller)."""
+    @BOUNDED
+    @given(scenarios(st))
+    def each(case: Case) -> None:
+        body(case)
+    with _no_local_constants():
+        each()
+
+
+def _drawn() -> List[str]:
+    cases: List[str] = []
+    _bounded(lambda case: cases.append(case.literal()))
+    return cases
+
+
+def test_invariants_hold_in_random_scenarios() -> None:
+    def one(case: Case) -> None:
+        bad = check(run(case))
+        assert not bad, f'{case.literal()}: {bad}'
+    _bounded(one)
+
+
+def test_the_bounded_draw_does_not_depend_on_what_is_loaded(
+        tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A local module with numbers of the strategies' ranges imported between two draws
+    (another test's imports, in a full-suite run) leaves the set unchanged."""
+    before = _drawn()
+    (tmp_path / 'cjf_more_constants.py').write_text('N = [{}]\n'.format(', '.join(
+        f'{0.2 + 0.013 * i!r}, {7 * i}, {-0.37 * i!r}' for i in range(200))))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.import_module('cjf_more_constants')
+    assert _drawn() == before
 
 
 def test_case_literal_is_python() -> None:
