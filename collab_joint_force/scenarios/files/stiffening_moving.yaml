@@ -12,9 +12,16 @@ nodes:
     Kv: 10000.0
 metrics:
   peak_force: {window: [1.2, 6.0]}
-  # (above_force_max_s and held_above_max_s: implicit, target 0.) The x25 step is no
-  # collision but the detector flags it: declared without a target here, that is issue 24's
-  # item 3 (the expectation's own uncertainty), not this scenario's point
-  false_collisions: {windows: [[0.0, 6.0]]}
+  # (above_force_max_s and held_above_max_s: implicit, target 0.) Two collisions happen here
+  # and are flagged, both true (docs/safety.md, "Collisions"): at 1.2 s the x25 step, a force
+  # step 0.8 -> 19.7 Nm in one period (residual -10 Nm, 130x the threshold) that throws the
+  # link off at more than contact_speed_max: a speed stop, holding; at about 2.1 s the surface,
+  # moving back, presses the held link with 3.1 Nm (residual -1.05 Nm, Fd = 1 Nm).
+  # None before the step (target 0), and the step is detected as the push is (30 ms)
+  false_collisions: {windows: [[0.0, 1.2]]}
+  impacts: {type: false_collisions, windows: [[1.2, 6.0]]}
+  collision_detect_ms: {onset: 1.2}
 targets:
   peak_force: {max: 25.0}      # force_max: the step itself stays below it, the hold must too
+  false_collisions: {max: 0.0}
+  collision_detect_ms: {max: 30.0}
