@@ -88,7 +88,7 @@ BRIEF_TOUCH = Case(
             'start': 0.864},
     et_gaps=[(0.492, 0.11795584233020442), (0.2, 0.12783700682828436)])
 
-#: a fresh-clone CI run's derandomized draw (the draw depends on where the tests lie): a push
+#: a fresh-clone CI run's derandomized draw (then it depended on the modules loaded): a push
 #: of -32 Nm reversing to +8.8 Nm above a lowered force_max (5 Nm); the joint yielded to the
 #: old side for the observer's lag after the reversal, which the checker took for holding (a
 #: reversal now starts a new stretch, with its grace; the law yields to the new side after it)
