@@ -23,6 +23,7 @@ import numpy as np
 from collab_joint_force.core.law.controller import ImpedanceController
 from collab_joint_force.core.law.cycle import ControlCycle
 from collab_joint_force.core.law.reactions import COLLIDED, REACTIONS
+from collab_joint_force.core.law.safety import SafetyConfig
 from collab_joint_force.core.observer.collision import CollisionDetector
 from collab_joint_force.core.observer.momentum import MomentumObserver
 from collab_joint_force.core.sim.environment import Disturbance, Surface
@@ -44,6 +45,9 @@ YIELD_WINDOW = WATCHDOG + 2 * PERIOD
 #: runtime changes that go to the law itself (the others are read at use)
 LAW_PARAMS = {'B', 'K_free', 'approach_speed', 'step_max'}
 SURFACE = 0.3      # rad (the scenarios' default)
+#: a contact whose true force stayed below the stage's touch_force (0.1 Nm; the torque noise
+#: is 0.01 Nm) is none the controller can know: the re-contact check starts after a touch
+TOUCH_FORCE = SafetyConfig().touch_force
 
 
 @dataclass
@@ -255,7 +259,8 @@ def _truth_checks(tr: Trace) -> List[str]:
     """Ground truth: never held 10 % above force_max for longer than ``GRACE`` (the
     observer's lag) from the start of a stretch above or the end of a gap of every input
     (the controller learns nothing in one: the drive holds the last command); a surface
-    left for 0.2 s or more (the link free: no external torque) is touched again with the
+    left for 0.2 s or more (the link free: no external torque) after a touch (its true force
+    reached the stage's ``touch_force``) is touched again with the
     command advancing at most at ``approach_speed`` (over the last 10 ms: the servo's lag);
     with
     Fd gone after a release (no surface motion, no push), it is not pressed again."""
@@ -289,6 +294,9 @@ def _truth_checks(tr: Trace) -> List[str]:
             continue                      # the first touch, or a contact barely left
         if np.max(np.abs(tr.tau[before[-1]:i])) > 0.1:
             continue      # a hand pulled the free link: to the observer that is a contact
+        start = onsets[onsets < before[-1]]
+        if np.max(tr.force[start[-1] if len(start) else 0:before[-1]]) < TOUCH_FORCE:
+            continue      # a graze no sensor shows is no touch (GRAZE_THEN_SURFACE_MOVING_IN)
         j = max(i - 5, 0)
         v = (tr.q_cmd[i] - tr.q_cmd[j]) / (tr.t[i] - tr.t[j])
         lim = float(np.max(tr.approach[j:i + 1])) * 1.001 + 1e-9

@@ -116,12 +116,26 @@ RESUME_AFTER_HOLD = Case(
     reaction='soften', late=[0], repeats=[0, 0, 0, 0], gaps=[(0.2, 0.004), (0.2, 0.004)],
     et_gaps=[(1.995, 0.21063604251979298)])
 
+#: make fuzz ARGS='--minutes 25', seed 3747462652 (after 80 clean examples): the link grazes a
+#: 1000 N/m surface during an estimate gap (true force 3.8 mN at most, 46 ms), the surface
+#: then moves in (13 mrad/s) and meets the free link 0.6 s later while the law, guarding its
+#: reference at approach_speed, catches up a lag at 10.9 mrad/s: the checker counted the
+#: graze as a touch; a contact below touch_force is none the controller can know (checker fix)
+GRAZE_THEN_SURFACE_MOVING_IN = Case(
+    duration=2.0, stiffness=1000.0,
+    motion={'type': 'sine', 'amplitude': 0.0033782652061632203, 'freq_hz': 0.7080003687336203,
+            'phase': 8.2334641124138e-97, 'start': 0.46},
+    fd=2.9, reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01,
+                       'end': 1.4},
+    resets=[0.2], drops=[0, 0, 0, 0, 0, 0, 0, 0], repeats=[0, 0, 0, 0, 0, 0],
+    et_gaps=[(0.405, 0.171875271700319)])
+
 REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING, PUSH_THEN_OBSERVER_GONE,
                GAP_WHILE_YIELDING, GAP_WHILE_YIELDING_LOW_LIMIT, BRIEF_TOUCH, REVERSING_PUSH,
-               RESUME_AFTER_HOLD]
+               RESUME_AFTER_HOLD, GRAZE_THEN_SURFACE_MOVING_IN]
 IDS = ['stiffening_moving', 'fd_gone', 'push_26nm', 'late_while_yielding',
        'push_then_observer_gone', 'gap_while_yielding', 'gap_while_yielding_low_limit',
-       'brief_touch', 'reversing_push', 'resume_after_hold']
+       'brief_touch', 'reversing_push', 'resume_after_hold', 'graze_then_surface_moving_in']
 
 
 @pytest.mark.parametrize('case', REGRESSIONS, ids=IDS)
