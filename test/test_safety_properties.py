@@ -143,6 +143,29 @@ def test_regression_cases_keep_every_invariant(case: Case) -> None:
     assert check(run(case)) == []
 
 
+#: make fuzz ARGS='--minutes 30', seed 2191167807 (after 480 clean examples): a 30.5 Nm push
+#: at 1.0 s in free motion under an 88 ms gap of every input, then a 250 ms estimate gap from
+#: 1.131 s. The observer resets after a gap over its max_gap (0.05 s) and its estimate starts
+#: from 0 at 1.088 s; the cycle's model of what it has seen of the joint torque
+#: (ControlCycle._eff_lag, for the hold's load) integrated the gap as 20 ms (its dt cap), so it
+#: runs ahead of the restarted estimate: the hold judges 23.3 Nm against a true 30.25 and does
+#: not yield (force_max 25). Not integrating the lag across such a gap fixes it (checked), but
+#: the controller knows only its own restart_gap (0.1 s), not the observer's max_gap. OPEN
+OPEN_GAP_RESET_PUSH = Case(
+    duration=2.0, stiffness=1000.0,
+    disturbance={'type': 'steps', 'times': [1.0], 'values': [30.491086934239675],
+                 'initial': 0.0},
+    fd=0.0, reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01,
+                       'end': 1.4},
+    gaps=[(1.0, 0.08815991284212293)], et_gaps=[(1.131, 0.25049629340292434)])
+
+
+@pytest.mark.xfail(strict=True, reason='open: a hold after an observer reset judges the push '
+                   'low (fuzz, seed 2191167807)')
+def test_open_push_across_an_observer_reset_case() -> None:
+    assert check(run(OPEN_GAP_RESET_PUSH)) == []
+
+
 def test_without_the_final_stage_the_invariants_fail(monkeypatch: pytest.MonkeyPatch) -> None:
     """The checks can fail: with the stage passing every command through unchanged the
     issue's two cases violate them (held above force_max; pressing again with Fd = 0)."""
