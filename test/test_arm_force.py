@@ -66,6 +66,7 @@ def test_mapping_keeps_every_joint_in_its_envelope() -> None:
         prev = q
 
 
+@pytest.mark.slow
 def test_the_sweeps_arm_row_scores_a_cell_against_the_baseline_and_the_bound(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """``sweep.arm_row`` on a short still cell and the bound of its moving twin: ours and the

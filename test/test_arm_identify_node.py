@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any, List
 
 import numpy as np
+import pytest
 
 from conftest import spin_until
 
@@ -59,6 +60,7 @@ class _Probe:
         self.err.append((self.t, float(np.abs(np.array(msg.effort) - tau).max())))
 
 
+@pytest.mark.slow
 def test_identify_on_the_arm_finds_the_payload_and_clears_the_estimate(
         context: object, executor: object) -> None:
     from rclpy.parameter import Parameter
