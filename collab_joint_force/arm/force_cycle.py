@@ -68,7 +68,6 @@ class ArmForceCycle:
         self._r: Dict[int, np.ndarray] = {}         # estimates waiting for their joint state
         self._q_last: Optional[np.ndarray] = None
         self.wrench = np.full(6, np.nan)            # of the last estimate
-        self.theta = 0.0                            # the virtual joint's last angle [rad]
 
     def _make_map(self, q0: np.ndarray) -> None:
         self.fmap = NormalForceMap(self.model, q0, normal=self.normal, length=self.L)
@@ -85,7 +84,6 @@ class ArmForceCycle:
         if len(self._q) > 8:
             del self._q[next(iter(self._q))]
         theta, theta_d = self.fmap.virtual_state(q, np.asarray(qd, dtype=float))
-        self.theta = theta
         self.cyc.joint_state(key, t, np.array([theta]), np.array([theta_d]))
         waiting = self._r.pop(key, None)
         if waiting is not None:

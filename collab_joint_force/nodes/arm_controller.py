@@ -58,8 +58,9 @@ class ArmControllerNode(ImpedanceControllerNode):
     def _publish_arm(self, q_cmd: np.ndarray, status: Any, t_stamp_ns: Optional[int],
                      expected: np.ndarray, wrench: np.ndarray) -> None:
         self._publish(q_cmd, status, t_stamp_ns, expected)
-        if t_stamp_ns is None or not np.isfinite(wrench).all():
-            return
+        if t_stamp_ns is None or not np.isfinite(wrench).all() or \
+                not self.wrench_pub.get_subscription_count():
+            return   # nobody listens (volatile: nobody could later), as ~/status
         w = self._wrench
         w.header.stamp = self._status.header.stamp
         w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = (float(v) for v in wrench[:3])
