@@ -130,28 +130,14 @@ GRAZE_THEN_SURFACE_MOVING_IN = Case(
     resets=[0.2], drops=[0, 0, 0, 0, 0, 0, 0, 0], repeats=[0, 0, 0, 0, 0, 0],
     et_gaps=[(0.405, 0.171875271700319)])
 
-REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING, PUSH_THEN_OBSERVER_GONE,
-               GAP_WHILE_YIELDING, GAP_WHILE_YIELDING_LOW_LIMIT, BRIEF_TOUCH, REVERSING_PUSH,
-               RESUME_AFTER_HOLD, GRAZE_THEN_SURFACE_MOVING_IN]
-IDS = ['stiffening_moving', 'fd_gone', 'push_26nm', 'late_while_yielding',
-       'push_then_observer_gone', 'gap_while_yielding', 'gap_while_yielding_low_limit',
-       'brief_touch', 'reversing_push', 'resume_after_hold', 'graze_then_surface_moving_in']
-
-
-@pytest.mark.parametrize('case', REGRESSIONS, ids=IDS)
-def test_regression_cases_keep_every_invariant(case: Case) -> None:
-    assert check(run(case)) == []
-
-
 #: make fuzz ARGS='--minutes 30', seed 2191167807 (after 480 clean examples): a 30.5 Nm push
 #: at 1.0 s in free motion under an 88 ms gap of every input, then a 250 ms estimate gap from
-#: 1.131 s. The observer resets after a gap over its max_gap (0.05 s) and its estimate starts
-#: from 0 at 1.088 s; the cycle's model of what it has seen of the joint torque
-#: (ControlCycle._eff_lag, for the hold's load) integrated the gap as 20 ms (its dt cap), so it
-#: runs ahead of the restarted estimate: the hold judges 23.3 Nm against a true 30.25 and does
-#: not yield (force_max 25). Not integrating the lag across such a gap fixes it (checked), but
-#: the controller knows only its own restart_gap (0.1 s), not the observer's max_gap. OPEN
-OPEN_GAP_RESET_PUSH = Case(
+#: 1.131 s. The observer resets after a gap over its max_gap (0.05 s) and settles anew from
+#: 1.088 s; the cycle's model of what it has seen of the joint torque (ControlCycle._eff_lag,
+#: the hold's load) integrated the gap as 20 ms, ran ahead of the restarted estimate, and the
+#: hold judged 23.3 Nm against a true 30.25: no yield (force_max 25). Fixed: the lag restarts
+#: across a gap over restart_gap, whose default is now the observer's max_gap (was 0.1 s)
+PUSH_ACROSS_OBSERVER_RESET = Case(
     duration=2.0, stiffness=1000.0,
     disturbance={'type': 'steps', 'times': [1.0], 'values': [30.491086934239675],
                  'initial': 0.0},
@@ -159,11 +145,18 @@ OPEN_GAP_RESET_PUSH = Case(
                        'end': 1.4},
     gaps=[(1.0, 0.08815991284212293)], et_gaps=[(1.131, 0.25049629340292434)])
 
+REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING, PUSH_THEN_OBSERVER_GONE,
+               GAP_WHILE_YIELDING, GAP_WHILE_YIELDING_LOW_LIMIT, BRIEF_TOUCH, REVERSING_PUSH,
+               RESUME_AFTER_HOLD, GRAZE_THEN_SURFACE_MOVING_IN, PUSH_ACROSS_OBSERVER_RESET]
+IDS = ['stiffening_moving', 'fd_gone', 'push_26nm', 'late_while_yielding',
+       'push_then_observer_gone', 'gap_while_yielding', 'gap_while_yielding_low_limit',
+       'brief_touch', 'reversing_push', 'resume_after_hold', 'graze_then_surface_moving_in',
+       'push_across_observer_reset']
 
-@pytest.mark.xfail(strict=True, reason='open: a hold after an observer reset judges the push '
-                   'low (fuzz, seed 2191167807)')
-def test_open_push_across_an_observer_reset_case() -> None:
-    assert check(run(OPEN_GAP_RESET_PUSH)) == []
+
+@pytest.mark.parametrize('case', REGRESSIONS, ids=IDS)
+def test_regression_cases_keep_every_invariant(case: Case) -> None:
+    assert check(run(case)) == []
 
 
 def test_without_the_final_stage_the_invariants_fail(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -94,8 +94,8 @@ arm_controller:
     watchdog_timeout: 0.01
     # after a stale input returns from a gap longer than restart_gap, keep holding this long (stamp time) so a restarted observer settles first [s] [0, 10], read-only at run time
     resume_settle: 0.3
-    # a gap of the estimates longer than this (stamp time) is taken for an observer restart; after a shorter one (a late or lost message) the controller resumes at once [s] [0, 10], read-only at run time
-    restart_gap: 0.1
+    # a gap of the inputs longer than this (stamp time) is taken for an observer restart: after it the hold lasts resume_settle and the hold's model of the estimate's lag restarts; after a shorter one (a late or lost message) the controller resumes at once. The observer's max_gap: not longer [s] [0, 10], read-only at run time
+    restart_gap: 0.05
     # a desired force older than this ramps to zero [s] [0.01, 1000], read-only at run time
     desired_force_timeout: 2.0
     # nominal joint_states period, for the stability checks [s] [1e-05, 1], read-only at run time

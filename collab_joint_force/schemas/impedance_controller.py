@@ -28,6 +28,7 @@ from collab_joint_force.core.law.config import (check_params, ImpedanceConfig, L
 from collab_joint_force.core.law.controller import ImpedanceController
 from collab_joint_force.core.law.cycle import ControlCycle
 from collab_joint_force.core.law.reactions import check_reaction, ReactionConfig, REACTIONS
+from collab_joint_force.core.observer.momentum import ObserverParams
 from collab_joint_force.params import Config, Param
 
 #: the fields of ``~/status`` per joint (``name`` = ``<joint>/<field>``); ``collision``: the
@@ -44,6 +45,7 @@ ENVIRONMENT_FIELDS = ('qe', 'qe_std', 've', 've_std', 'ae', 'k', 'k_std', 'in_ha
 _LAW_FIELDS = {f.name for f in dataclasses.fields(ImpedanceConfig)}
 _LAW = ImpedanceConfig()     # the shipped tuning: the defaults below
 _RX = ReactionConfig()       # the shipped reactions and hard limits
+_OBS = ObserverParams()      # the shipped observer: its max_gap is restart_gap's default
 #: node parameter -> ReactionConfig field
 REACTION_PARAMS = {'collision_reaction': 'reaction', 'soften_time': 'soften_time',
                    'retract_distance': 'retract_distance', 'retract_speed': 'retract_speed',
@@ -153,9 +155,11 @@ SCHEMA = [
     Param('resume_settle', 0.3, 'after a stale input returns from a gap longer than '
           'restart_gap, keep holding this long (stamp time) so a restarted observer settles '
           'first', 's', 0.0, 10.0, read_only=True),
-    Param('restart_gap', 0.1, 'a gap of the estimates longer than this (stamp time) is taken '
-          'for an observer restart; after a shorter one (a late or lost message) the '
-          'controller resumes at once', 's', 0.0, 10.0, read_only=True),
+    Param('restart_gap', _OBS.max_gap, 'a gap of the inputs longer than this (stamp time) '
+          'is taken for an observer restart: after it the hold lasts resume_settle and the '
+          "hold's model of the estimate's lag restarts; after a shorter one (a late or lost "
+          "message) the controller resumes at once. The observer's max_gap: not longer",
+          's', 0.0, 10.0, read_only=True),
     Param('desired_force_timeout', 2.0, 'a desired force older than this ramps to zero', 's',
           1e-2, 1e3, read_only=True),
     Param('expected_period', _LAW.dt_nominal, 'nominal joint_states period, for the stability '

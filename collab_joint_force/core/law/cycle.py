@@ -19,9 +19,11 @@ are written here once; the node, the stage and the loop point to this list:
   [q_min, q_max];
 * stamp watchdog: a joint state more than ``watchdog_timeout`` after the newest estimate holds
   the command (``core.hold``) until the inputs are back; after a gap of the estimates longer
-  than ``restart_gap`` (stamp time: an observer restarted, which starts from r = 0 and needs
-  ~0.13 s at Ka = 2000 to settle) it keeps holding until ``resume_settle`` has passed, after a
-  shorter one (a late or lost message of a running observer) it resumes at once.
+  than ``restart_gap`` (stamp time: an observer restarted, which keeps its last estimate
+  and needs ~0.13 s at Ka = 2000 to settle on the torque of now) it keeps holding until
+  ``resume_settle`` has passed, after a shorter one (a late or lost message of a running
+  observer) it resumes at once. ``restart_gap`` defaults to the observer's ``max_gap`` (the
+  gap of its joint states that resets it); it must not be longer, or a restart goes unseen.
 
 * collisions (:mod:`collab_joint_force.core.law.reactions`): the observer side's ``collision``
   state enters through :meth:`ControlCycle.collision` (the node decodes the message, offline
@@ -162,13 +164,20 @@ class ControlCycle:
             if self.q_ref is None:
                 self.q_ref = q.copy()
         if effort is not None:
-            # the joint torque through the observer's lag model (obs_wn, obs_zeta): at the
-            # last estimate it is what the estimate had seen of it (_load)
+            # the joint torque through the observer's lag model (obs_wn): at the last
+            # estimate it is what the estimate had seen of it (_load); integrated over a
+            # gap the observer integrates (up to restart_gap), not across a longer one
             if self._eff_lag is None:
                 self._eff_lag = Lag2(effort.shape, self.params['obs_wn'], 1.0)
                 self._eff_lag.y = np.array(effort, dtype=float)
                 self._eff_t = t
-            self._eff_lag.update(effort, min(max(t - self._eff_t, 0.0), 0.02))
+            gap = t - self._eff_t
+            if gap > self.params['restart_gap']:
+                # the observer restarted across this gap (reset_mode 'hold': its estimate
+                # kept, r' = 0) and has seen nothing of the joint torque's change in it
+                self._eff_lag.yd[...] = 0.0
+            elif gap > 0.0:
+                self._eff_lag.update(effort, gap)
             self._eff_t = t
             effort = (effort, self._eff_lag.y.copy())
         self._js[key] = (t, q, qd, effort)
