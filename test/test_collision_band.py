@@ -113,3 +113,45 @@ def test_a_push_while_the_surface_moves_is_detected() -> None:
     m = _offline(sc)
     assert m['false_collisions'] == 0.0, m
     assert m['collision_detect_ms'] <= 40.0, m
+
+
+def test_a_surface_moving_at_the_first_contact_is_no_collision() -> None:
+    # the sweep's t0 row: the surface moves from t = 0, so the force stands ~0.4 Nm above Fd
+    # when the open window (est_open_time) closes; the expectation stepped from the force
+    # measured down to its own course there (residual 0.27 Nm at 1.50 s: one false collision)
+    from collab_joint_force.sweep import grid
+    m = _offline(grid.scenario(grid.Cell('m0.3deg_0.3hz_t0', 5000.0, 'fd1.5', '1x')))
+    assert m['false_collisions'] == 0.0, m
+
+
+def test_a_push_after_the_moving_first_contact_is_detected() -> None:
+    # the hand-over from the force measured must not blind the detector: a 1 Nm push at
+    # 2.4 s on the same contact (measured: flagged after 66 ms, 62 ms for one at 1.6 s; a push
+    # at 2.0 s, while the surface recedes and the force falls short of the model, hides in
+    # the band: the band's documented limit; before the hand-over no push after the false
+    # collision was flagged at all)
+    from collab_joint_force.sweep import grid
+    doc = grid.document(grid.Cell('m0.3deg_0.3hz_t0', 5000.0, 'fd1.5', '1x'))
+    sc = _scenario(environment=doc['environment'], desired_force=1.5,
+                   disturbance={'type': 'steps', 'times': [2.4], 'values': [-1.0],
+                                'initial': 0.0},
+                   metrics={'collision_detect_ms': {'onset': 2.4},
+                            'false_collisions': {'windows': [[0.0, 2.4]]}})
+    m = _offline(sc)
+    assert m['false_collisions'] == 0.0, m
+    assert m['collision_detect_ms'] <= 100.0, m
+
+
+def test_the_kx3_step_is_a_declared_collision_detected_at_once() -> None:
+    # the kx3 row's stiffness step (1667 -> 5000 N/m under 2.9 Nm) is a 5.8 Nm load step in
+    # one cycle: flagged within the declared STEP_IMPACT, and no collision outside it
+    from collab_joint_force.scenarios.measures import compute
+    from collab_joint_force.sweep import grid
+    from collab_joint_force.sweep.offline import run_offline
+    sc = grid.scenario(grid.Cell('kx3_m0.3deg_0.3hz', 5000.0, 'fd2.9', '1x'))
+    series = run_offline(sc, sc.ours).series
+    m = compute(series, {'false_collisions': dict(sc.metrics['false_collisions']),
+                         'all': {'type': 'false_collisions'},
+                         'collision_detect_ms': {'onset': grid.K_STEP_AT}}, 0.08)
+    assert m['false_collisions'] == 0.0 and m['all'] >= 1.0, m
+    assert m['collision_detect_ms'] <= 1e3 * grid.STEP_IMPACT, m

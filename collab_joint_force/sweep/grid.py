@@ -57,6 +57,7 @@ FORCES: Dict[str, Any] = {
     'fd_sine': {'type': 'sine', 'offset': 1.5, 'amplitude': 0.5, 'freq_hz': 0.5}}
 APPROACH = {'1x': 1.0, '4x': 4.0}
 K_STEP_AT = 3.0            # s: the stiffness / desired-force steps of the issue-23 rows
+STEP_IMPACT = 0.1          # s after the kx3 step: a collision flagged then is the step's
 #: the desired forces of the issue-23 rows beside FORCES
 EXTRA_FORCES: Dict[str, Any] = {
     'fd1.5': 1.5,
@@ -213,8 +214,16 @@ def document(cell: Cell) -> Dict[str, Any]:
         env = _row_environment(cell)
     else:
         env = _environment(cell)
-    return base_document(cell.name, cell.approach_x, env, ALL_FORCES[cell.force],
-                         cell.duration)
+    doc = base_document(cell.name, cell.approach_x, env, ALL_FORCES[cell.force],
+                        cell.duration)
+    if cell.motion.startswith('kx3'):
+        # the x3 step is a load step of 2 F (>= 1 Nm) within one cycle at an unchanged
+        # command: to the observer the same signal as a push of that size, which the
+        # detector must flag (a 1 Nm push on 2.9 Nm within 30 ms): a collision flagged within
+        # STEP_IMPACT of it is a true one, declared like the stiffening_moving scenario's
+        doc['metrics']['false_collisions'] = {
+            'windows': [[0.0, K_STEP_AT], [K_STEP_AT + STEP_IMPACT, cell.duration]]}
+    return doc
 
 
 def _environment(cell: Cell) -> Dict[str, Any]:

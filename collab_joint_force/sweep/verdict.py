@@ -16,7 +16,8 @@ Targets (ours, every cell; the law does not know which cell it is in):
    every cell whose surface is at most 30000 N/m, at the still_* approach speed (``1x``);
 4. ``false_collisions == 0`` on every cell (issue 16: no cell intends a collision; a
    collision flag there is the observer's residual against the controller's expectation
-   leaving ``collision_threshold``);
+   leaving ``collision_threshold``), except within ``grid.STEP_IMPACT`` of the kx3 row's
+   stiffness step: a load step of 2 F in one cycle, to the observer a push of that size;
 5. the shipped demo scenarios keep their results: judged by ``make demo`` against the
    previous ``metrics.json`` (:func:`demo_regressions`), not by the sweep.
 

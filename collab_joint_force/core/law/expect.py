@@ -28,7 +28,12 @@ only where the estimate leaves what the law intends.  Per joint, in force units:
   - a first contact whose stiffness is not learnt yet (``est_open_time`` after the onset, not
     a re-contact): ``E = max(E, F)``, the force measured: the onset's transient on an unknown
     surface is not predictable (on 100000 N/m with Fd = 0.2 Nm the force overshoots to
-    ~1.5 Nm), so no collision along the contact is flagged there, only one against it;
+    ~1.5 Nm), so no collision along the contact is flagged there, only one against it.
+    When the window closes the model restarts from the force measured then (``P = E = F``,
+    ``E'`` the measured rate), not from its own course: on a surface already moving in at the
+    first contact the force stands above ``Fd`` then, and the step down to the nominal
+    expectation was the sweep's false collision (10000 N/m moving 0.3 deg at 0.3 Hz from
+    t = 0: 0.27 Nm of residual at the window's end);
   - a surface seen moving in (the law's surface velocity ``v_e`` fed forward,
     ``surface_velocity``): ``M = k_s tau_h max(-v_e, 0)``, the force it adds over the law's
     prediction horizon ``tau_h`` (``force_errors``) before the correction lands, part of the
@@ -143,6 +148,7 @@ def expected_torque(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -
             st.exp_run = run
             st.expected = np.zeros(p.n)
             st.exp_band = None
+            st.exp_open = None
         return      # free motion without a desired force: nothing expected (the hot path)
     lag = st.exp_lag
     e_f = np.where(bound, cy.fd, 0.0)
@@ -154,6 +160,18 @@ def expected_torque(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -
             lag.y = np.where(start, np.minimum(np.maximum(F, 0.0), cy.fd), lag.y)
             lag.yd = np.where(start, np.where(F < cy.fd, np.maximum(fdot, 0.0), 0.0), lag.yd)
             st.exp_force = np.where(start, lag.y, st.exp_force)
+        learning = st.tracking & ~st.learnt & ~st.recontact
+        if st.exp_open is not None:
+            handover = run & st.exp_open & ~learning
+            if np.count_nonzero(handover):
+                # the stiffness is learnt: the model takes over from the force measured
+                # (where the open window left it, e.g. above Fd on a surface moving in),
+                # not from its own nominal course: no step down of the expectation
+                F = np.maximum(cy.F, 0.0)
+                lag.y = np.where(handover, F, lag.y)
+                lag.yd = np.where(handover, st.lag.yd[0], lag.yd)
+                st.exp_force = np.where(handover, F, st.exp_force)
+        st.exp_open = learning
         pf = st.exp_force + np.where(unload, 0.0, cy.dfd_ok)
         target = np.where(unload, 0.0, cy.fd_eff)
         w_c = cy.k_s / cy.b_s
@@ -173,7 +191,6 @@ def expected_torque(p: LawConstants, st: ImpedanceState, cy: Cycle, dt: float) -
             moving = (cy.k_s * tau_h) * np.maximum(-cy.ve, 0.0)
         y = y + model_band(p, st, cy, y, run, dt, moving,
                            st.env_uncertainty)
-        learning = st.tracking & ~st.learnt & ~st.recontact
         if np.count_nonzero(learning):
             # a first contact, its stiffness not learnt yet: the law's transient is not
             # predictable (an onset on a stiff surface overshoots): the force measured is

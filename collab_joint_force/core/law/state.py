@@ -109,8 +109,10 @@ class ImpedanceState:
     the joints it runs on (tracking or held), ``expected`` the external torque expected of the
     observer [Nm, the estimate's sign], ``exp_band`` the expectation's own uncertainty along the
     contact [Nm, >= 0] and the nominal expectation it was last judged against [Nm] (rows; None:
-    none yet) (:func:`.expect.model_band`), ``env_uncertainty`` an explicit surface estimate's
-    uncertainty for it (:class:`.expect.EnvUncertainty`; None: none).
+    none yet) (:func:`.expect.model_band`), ``exp_open`` the joints whose expectation was the
+    force measured last cycle (a first contact not learnt yet; None: none), ``env_uncertainty``
+    an explicit surface estimate's uncertainty for it (:class:`.expect.EnvUncertainty`; None:
+    none).
     """
 
     q_out: np.ndarray
@@ -176,6 +178,7 @@ class ImpedanceState:
     force_mask: np.ndarray = None  # type: ignore[assignment]
     counts: tuple = ()
     exp_band: Optional[np.ndarray] = None
+    exp_open: Optional[np.ndarray] = None
     env_uncertainty: Optional[Any] = None
 
     def set_phase(self, ph: np.ndarray) -> None:
