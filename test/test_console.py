@@ -47,7 +47,8 @@ sys.exit(getattr(console, '{node}')())
 '''
 
 
-@pytest.mark.parametrize('sig', ['SIGINT', 'SIGTERM'])
+# SIGTERM takes the same handler as SIGINT; its run (12 s) is -m slow (make test's budget)
+@pytest.mark.parametrize('sig', ['SIGINT', pytest.param('SIGTERM', marks=pytest.mark.slow)])
 def test_signal_during_the_imports_exits_0(sig: str) -> None:
     env = dict(os.environ, PYTHONPATH=str(REPO))
     procs = {node: subprocess.Popen([sys.executable, '-c', CHILD.format(sig=sig[3:], node=node)],

@@ -190,6 +190,9 @@ def replay_offline(plan: Plan, until: float) -> tuple:
     return onsets, z_max
 
 
+# -m slow (25 s; make test was over its 10-minute budget): the soak's plan offline, beside the
+# soak itself, which is slow too; CI runs both
+@pytest.mark.slow
 def test_soak_plan_offline_has_no_false_collision() -> None:
     """One round of the soak's plan (every surface and Fd step of round 0, the gain change,
     the release) offline in ~15 s: no collision. The soak at 5891faa flagged one in the

@@ -100,7 +100,9 @@ def test_verdicts_on_known_metrics() -> None:
     assert rows[4]['detail'] == '1 of 2 cells without one'
 
 
-@pytest.mark.parametrize('cell', [grid.Cell('still', 30000.0, 'fd0.5', '4x'),
+# the still cell (13 s) is -m slow (make test's budget): the moving one covers more of the path
+@pytest.mark.parametrize('cell', [pytest.param(grid.Cell('still', 30000.0, 'fd0.5', '4x'),
+                                               marks=pytest.mark.slow),
                                   grid.Cell('m0.3deg_1hz', 10000.0, 'fd_sine', '1x')],
                          ids=lambda c: c.name)
 def test_offline_path_scores_as_the_node_runner(cell: grid.Cell, tmp_path: pathlib.Path
