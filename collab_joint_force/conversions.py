@@ -132,6 +132,27 @@ def estimate_array(msg: Any, matcher: JointMatcher) -> np.ndarray:
     return tau
 
 
+def expected_array(msg: Any, matcher: JointMatcher) -> np.ndarray:
+    """A controller's ``expected_torque`` (JointState, ``effort``) -> torques in configured
+    joint order: a joint the message does not name is expected nothing (0), as a controller
+    of some of the joints expects nothing of the others (a single-joint law on one joint of an
+    arm); MessageError when it names none of them, or as :func:`estimate_array`."""
+    names = list(msg.name)
+    if all(n in names for n in matcher.names):
+        return estimate_array(msg, matcher)
+    if len(msg.effort) != len(names):
+        raise MessageError(f'{len(msg.effort)} efforts for {len(names)} names')
+    if len(set(names)) != len(names):
+        raise MessageError(f'duplicate joint names {names}')
+    where = {n: i for i, n in enumerate(names)}
+    if not any(n in where for n in matcher.names):
+        raise MessageError(f'none of the joints {matcher.names} in message names {names}')
+    e = np.array([msg.effort[where[n]] if n in where else 0.0 for n in matcher.names])
+    if not np.isfinite(e).all():
+        raise MessageError(f'non-finite expectation {e.tolist()}')
+    return e
+
+
 def float_array(msg: Any, n: int, what: str) -> np.ndarray:
     """std_msgs/Float64MultiArray -> array of length ``n``, all finite, or MessageError."""
     data = msg.data

@@ -6,6 +6,8 @@ sim_bridge:
     joint_names: ["joint1"]
     # what is simulated: the paper's joint, or the Panda, 7 joints from its URDF, each the flexible joint, a contact plane under the flange (one of: single_joint, panda), read-only at run time
     robot: 'single_joint'
+    # the joints position_command carries, in its order (['']: every joint the bridge publishes); the others keep their command, the initial posture (as ros2_control's forward_position_controller commands its joints only): robot panda with a single-joint impedance_controller on one of its joints, read-only at run time
+    command_joints: [""]
     # robot panda: initial joint angles (the ready posture) [rad] [-3.14159, 3.14159], read-only at run time
     arm_q0: [0.0, -0.7853981633974483, 0.0, -2.356194490192345, 0.0, 1.5707963267948966, 0.7853981633974483]
     # robot panda: a point mass 5 cm beyond the flange that the observer is not told about [kg] [0, 20], read-only at run time

@@ -27,7 +27,7 @@ import numpy as np
 from sensor_msgs.msg import JointState
 
 from collab_joint_force import qos
-from collab_joint_force.conversions import JointMatcher, MessageError, estimate_array, stamp_key
+from collab_joint_force.conversions import expected_array, JointMatcher, MessageError, stamp_key
 from collab_joint_force.cdr import decode_joint_state
 from collab_joint_force.core.observer.collision import CollisionResult
 from collab_joint_force.core.observer.contact import ContactParams
@@ -66,7 +66,7 @@ class NodeCollision:
         try:
             if isinstance(msg, bytes):
                 msg = decode_joint_state(msg)
-            e = estimate_array(msg, self.matcher)
+            e = expected_array(msg, self.matcher)
         except MessageError as exc:
             self.rejected += 1
             self.last_reason = f'expected_torque: {exc}'

@@ -8,7 +8,8 @@ startup and whenever a parameter change alters it)) and ``~/ground_truth``
 (sensor_msgs/JointState used as a named vector: ``name`` holds :data:`TRUTH_FIELDS`,
 ``position`` their values; for evaluation only, the observer and controller never read it).
 Subscribes ``position_command`` (std_msgs/Float64MultiArray, one entry per joint, as
-ros2_control's forward_position_controller).
+ros2_control's forward_position_controller; ``command_joints``: one per joint named there,
+the others keeping their command).
 
 Two clock modes (``mode``, fixed at startup):
 
@@ -58,7 +59,8 @@ from collab_joint_force.core.sim.plant_config import torque_resolution
 from collab_joint_force.nodes.runtime import Throttle, diagnostic_array, run
 from collab_joint_force.params import Config, NodeParameters
 from collab_joint_force.schemas.sim_bridge import (ARM_TRUTH_GLOBAL, ARM_TRUTH_JOINT, arm_plant,
-                                                   arm_surface, environment, joint_names,
+                                                   arm_surface, command_index, environment,
+                                                   joint_names,
                                                    PLANT_FIELDS, plant_config, SCHEMA,
                                                    TRUTH_FIELDS, validate)
 
@@ -81,6 +83,7 @@ class SimBridge(Node):
         self.lockstep = cfg['mode'] == 'lockstep'
         self.q_cmd: Any = self.plant.q_cmd.copy() if self.arm else cfg['q0']
         self.n = self.plant.n if self.arm else 1
+        self._cmd_idx = np.array(command_index(cfg))   # position_command's joints
         self.steps = 0
         self.commands = 0
         self.clamped = 0
@@ -214,10 +217,14 @@ class SimBridge(Node):
     # ---------------------------------------------------------------- commands
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:
-            q = float_array(msg, self.n, 'position_command')
+            q = float_array(msg, len(self._cmd_idx), 'position_command')
         except MessageError as exc:
             self._reject(str(exc))
             return
+        if self.arm and len(self._cmd_idx) != self.n:
+            full = self.q_cmd.copy()      # command_joints: the others keep their command
+            full[self._cmd_idx] = q
+            q = full
         if self.arm:
             lo, hi = self.plant.model.q_lower, self.plant.model.q_upper
         else:

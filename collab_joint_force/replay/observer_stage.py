@@ -9,7 +9,7 @@ and the same messages: ``joint_states`` -> ``joint_state_arrays`` ->
 (stamp of the input, the configured names, ``effort`` = estimate), ``contact`` (on every
 change and every ``1 / contact_rate`` s of bag time) and ``collision`` (the node's named
 vector, on every change and every ``1 / contact_rate`` s of bag time while any joint is
-active); ``expected_torque`` (the controller's, from the bag) -> ``estimate_array`` ->
+active); ``expected_torque`` (the controller's, from the bag) -> ``expected_array`` ->
 :meth:`~collab_joint_force.core.observer.cycle.ObserverCycle.expect`, stamp
 ``stamp_key * 1e-9`` as the node takes it. :meth:`ObserverStage.process_rows` does the same for
 a run of messages: one numpy decode of the joint states per layout
@@ -114,10 +114,10 @@ class ObserverStage:
 
     def _expect(self, data: bytes) -> None:
         """``expected_torque`` -> the cycle, as the node's subscription takes it."""
-        from collab_joint_force.conversions import estimate_array, MessageError, stamp_key
+        from collab_joint_force.conversions import expected_array, MessageError, stamp_key
         try:
             msg = decode_joint_state(data)
-            e = estimate_array(msg, self.expected_matcher)
+            e = expected_array(msg, self.expected_matcher)
         except MessageError:
             self.expected_rejected += 1
             return

@@ -42,6 +42,11 @@ SCHEMA = [
     Param('robot', 'single_joint', "what is simulated: the paper's joint, or the Panda, 7 "
           'joints from its URDF, each the flexible joint, a contact plane under the flange',
           read_only=True, choices=ROBOTS),
+    Param('command_joints', [''], "the joints position_command carries, in its order (['']: "
+          'every joint the bridge publishes); the others keep their command, the initial '
+          "posture (as ros2_control's forward_position_controller commands its joints "
+          'only): robot panda with a single-joint impedance_controller on one of its joints',
+          read_only=True),
     Param('arm_q0', list(READY), 'robot panda: initial joint angles (the ready posture)',
           'rad', -math.pi, math.pi, read_only=True),
     Param('arm_payload', 0.0, 'robot panda: a point mass 5 cm beyond the flange that the '
@@ -180,6 +185,24 @@ def joint_names(cfg: Config) -> List[str]:
     return list(PANDA_JOINTS) if cfg['robot'] == 'panda' else list(cfg['joint_names'])
 
 
+def command_index(cfg: Config) -> List[int]:
+    """The published joints' indices of ``position_command``'s entries, in its order."""
+    names = joint_names(cfg)
+    given = [j for j in cfg['command_joints'] if j]
+    return [names.index(j) for j in given] if given else list(range(len(names)))
+
+
+def _command_reasons(cfg: Config) -> List[str]:
+    names = joint_names(cfg)
+    given = [j for j in cfg['command_joints'] if j]
+    bad = [j for j in given if j not in names]
+    if bad:
+        return [f'command_joints {bad} are not joints the bridge publishes ({names})']
+    if len(set(given)) != len(given):
+        return [f'command_joints {given} names a joint twice']
+    return []
+
+
 def _arm_reasons(cfg: Config) -> List[str]:
     reasons = []
     if cfg['joint_names'] not in (['joint1'], list(PANDA_JOINTS)):
@@ -206,6 +229,7 @@ def validate(cfg: Config) -> List[str]:
     reasons = []
     if cfg['q_min'] >= cfg['q_max']:
         reasons.append(f"q_min {cfg['q_min']:g} must be below q_max {cfg['q_max']:g} rad")
+    reasons += _command_reasons(cfg)
     if cfg['robot'] == 'panda':
         return reasons + _arm_reasons(cfg)
     if len(cfg['joint_names']) != 1:
