@@ -105,7 +105,20 @@ def press(duration: float, desired_force: Profile, stiffness: float = 10000.0,
           gap: float = 0.002, inside: float = 0.0025, motion: Any = 0.0,
           law: Optional[Dict[str, Any]] = None, speed: float = 0.01,
           pushes: Sequence[Any] = (), reference: Optional[Profile] = None) -> ArmPress:
-    """A press on the plane ``gap`` [m] under the flange at the arm's ready posture: the
+    """A press (:func:`press_loop`, same arguments) run for ``duration`` [s]."""
+    loop = press_loop(desired_force, stiffness, gap, inside, motion, law, speed, pushes,
+                      reference)
+    rows = np.array([loop.step() for _ in range(int(round(duration / 0.002)))])
+    return ArmPress(*rows.T)
+
+
+def press_loop(desired_force: Profile, stiffness: float = 10000.0, gap: float = 0.002,
+               inside: float = 0.0025, motion: Any = 0.0,
+               law: Optional[Dict[str, Any]] = None, speed: float = 0.01,
+               pushes: Sequence[Any] = (), reference: Optional[Profile] = None
+               ) -> ArmForceLoop:
+    """The loop of a press on the plane ``gap`` [m] under the flange at the arm's ready
+    posture, to be stepped by the caller: the
     reference ramps at ``speed`` [rad/s of the virtual joint] to ``inside`` [m] beyond the plane
     (the single joint's sweep cells' approach, 2.5 mm/s at 1x), ``stiffness`` [N/m] (0: no
     plane), ``motion`` the plane's profile spec along its normal [m]; ``law``: controller
@@ -135,11 +148,9 @@ def press(duration: float, desired_force: Profile, stiffness: float = 10000.0,
     def ramp(t: float) -> float:
         return min(speed * t, reach)
 
-    loop = ArmForceLoop(plant, ob.build_cycle(ocfg), ic.build_controller(ccfg), ccfg,
+    return ArmForceLoop(plant, ob.build_cycle(ocfg), ic.build_controller(ccfg), ccfg,
                         ic.reaction_config(ccfg), fmap, desired_force, reference or ramp,
                         0.002)
-    rows = np.array([loop.step() for _ in range(int(round(duration / 0.002)))])
-    return ArmPress(*rows.T)
 
 
 @dataclass(frozen=True)
