@@ -17,6 +17,7 @@ from __future__ import annotations
 from typing import Any, List
 
 import numpy as np
+import pytest
 
 from conftest import spin_until
 
@@ -88,6 +89,8 @@ class _Probe:
         return float(self.truth[-1].position[names.index(field)])
 
 
+# -m slow (24 s on a loaded machine; make test is over its 10-minute budget); CI runs it
+@pytest.mark.slow
 def test_the_single_joint_law_presses_with_joint_4_of_the_arm(
         context: object, executor: object) -> None:
     from collab_joint_force.arm.panda import READY
