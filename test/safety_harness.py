@@ -255,6 +255,16 @@ def check(tr: Trace) -> List[str]:
     return bad
 
 
+def _shown(tr: Trace, ta: float, tb: float) -> bool:
+    """The controller was shown a touch in ``[ta, tb]``: its estimate above the stage's
+    ``touch_force`` or a contact flagged (the stage's own test of a touch). A true force
+    just above it is not always one: 0.108 Nm for 0.2 s on a 500 N/m surface showed 0.06 Nm
+    through the observer's lag and the noise (the fuzzer's seed 823984227); the sensor is all
+    the controller can know a surface by."""
+    return any((abs(r['tau']) > TOUCH_FORCE or r['contact']) and ta <= r['t'] <= tb
+               for r in tr.sent)
+
+
 def _truth_checks(tr: Trace) -> List[str]:
     """Ground truth: never held 10 % above force_max for longer than ``GRACE`` (the
     observer's lag) from the start of a stretch above or the end of a gap of every input
@@ -295,8 +305,11 @@ def _truth_checks(tr: Trace) -> List[str]:
         if np.max(np.abs(tr.tau[before[-1]:i])) > 0.1:
             continue      # a hand pulled the free link: to the observer that is a contact
         start = onsets[onsets < before[-1]]
+        t0 = tr.t[start[-1]] if len(start) else tr.t[0]
         if np.max(tr.force[start[-1] if len(start) else 0:before[-1]]) < TOUCH_FORCE:
             continue      # a graze no sensor shows is no touch (GRAZE_THEN_SURFACE_MOVING_IN)
+        if not _shown(tr, t0, tr.t[before[-1]] + GRACE):
+            continue      # nor one the estimate never showed (fuzz seed 823984227)
         j = max(i - 5, 0)
         v = (tr.q_cmd[i] - tr.q_cmd[j]) / (tr.t[i] - tr.t[j])
         lim = float(np.max(tr.approach[j:i + 1])) * 1.001 + 1e-9

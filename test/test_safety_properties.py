@@ -145,13 +145,31 @@ PUSH_ACROSS_OBSERVER_RESET = Case(
                        'end': 1.4},
     gaps=[(1.0, 0.08815991284212293)], et_gaps=[(1.131, 0.25049629340292434)])
 
+#: make fuzz ARGS='--minutes 30', seed 823984227 (after 500 clean examples): a checker gap.
+#: Fd = 0; the link touches a surface that softens to 500 N/m and recedes; the true force
+#: peaks at 0.108 Nm, the estimate at 0.06 (lag, noise) and no contact is flagged, so the
+#: stage never knew a touch; the checker took the true force above touch_force for one and
+#: demanded approach_speed at the re-contact (0.027 rad/s, following the receding surface).
+#: A touch now also needs the controller to have been shown it (safety_harness._shown)
+UNSEEN_TOUCH = Case(
+    duration=2.0, stiffness={'type': 'steps', 'times': [0.522], 'values': [500.0],
+                             'initial': 5000.0},
+    motion={'type': 'sine', 'amplitude': 0.006196651325440546, 'freq_hz': 0.42545838633876665,
+            'phase': 5.677925062561711, 'start': 0.539},
+    fd=0.0, reference={'type': 'ramp', 'start': 0.0, 'initial': 0.296, 'slope': 0.01,
+                       'end': 1.4},
+    changes=[(2.338, {'collision_reaction': 'ignore'}), (0.5, {'collision_reaction': 'ignore'})],
+    resets=[0.333, 0.234], drops=[0] * 8, late=[0] * 8, gaps=[(0.2, 0.004), (0.2, 0.004)],
+    et_gaps=[(0.398, 0.1360811804279114)])
+
 REGRESSIONS = [STIFFENING, FD_GONE, PUSH_26NM, LATE_WHILE_YIELDING, PUSH_THEN_OBSERVER_GONE,
                GAP_WHILE_YIELDING, GAP_WHILE_YIELDING_LOW_LIMIT, BRIEF_TOUCH, REVERSING_PUSH,
-               RESUME_AFTER_HOLD, GRAZE_THEN_SURFACE_MOVING_IN, PUSH_ACROSS_OBSERVER_RESET]
+               RESUME_AFTER_HOLD, GRAZE_THEN_SURFACE_MOVING_IN, PUSH_ACROSS_OBSERVER_RESET,
+               UNSEEN_TOUCH]
 IDS = ['stiffening_moving', 'fd_gone', 'push_26nm', 'late_while_yielding',
        'push_then_observer_gone', 'gap_while_yielding', 'gap_while_yielding_low_limit',
        'brief_touch', 'reversing_push', 'resume_after_hold', 'graze_then_surface_moving_in',
-       'push_across_observer_reset']
+       'push_across_observer_reset', 'unseen_touch']
 
 
 @pytest.mark.parametrize('case', REGRESSIONS, ids=IDS)
