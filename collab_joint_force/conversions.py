@@ -137,9 +137,12 @@ def expected_array(msg: Any, matcher: JointMatcher) -> np.ndarray:
     joint order: a joint the message does not name is expected nothing (0), as a controller
     of some of the joints expects nothing of the others (a single-joint law on one joint of an
     arm); MessageError when it names none of them, or as :func:`estimate_array`."""
-    names = list(msg.name)
-    if all(n in names for n in matcher.names):
-        return estimate_array(msg, matcher)
+    try:
+        return estimate_array(msg, matcher)    # every joint named: the cached hot path
+    except MessageError:
+        names = list(msg.name)
+        if all(n in names for n in matcher.names):
+            raise
     if len(msg.effort) != len(names):
         raise MessageError(f'{len(msg.effort)} efforts for {len(names)} names')
     if len(set(names)) != len(names):
